@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 OUT    ?= demo-output
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test test-fast lint bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -14,18 +14,22 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(PY) -m scripts.demo --out $(OUT)
+	$(VENV)/bin/wheelchair-ppr demo --out $(OUT)
 
 # pytest exits 5 when it collected no test: that fails here like any other non-zero status.
 test: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(PY) -m pytest -q -n 2 --durations=10
 
+# the loop for developers: everything but the statistical acceptance tests (marked slow)
+test-fast: $(STAMP)
+	$(PY) -m pytest -q -n 2 -m "not slow"
+
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 
 bench: $(STAMP)
-	$(PY) -m scripts.bench_grid
+	$(PY) scripts/bench_grid.py
 
 clean:
 	rm -rf $(VENV) $(OUT) build *.egg-info

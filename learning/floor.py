@@ -1,24 +1,121 @@
-"""The exact learner-view controller of the paper's section 5.3 (SPEC.md section 5, the floor).
+"""The learner-view controller C^L of the paper's section 5.3: the floor of every learner.
 
-The teacher and the world together are a hidden Markov process over joint states (world state,
-teacher state). Given the true transitions, the teacher's policy per joint state and what the
-learner observes in each joint state, a Bayes filter over joint states gives the best prediction
-any learner can make from its own observations and the teacher's actions. This is a
-:class:`PolicyModel` like the learned ones, so the same metrics apply.
+The teacher is a finite-state controller (Psi, eta) that acts on its own observations O^T; the
+learner sees other observations O^L of the same world. World and teacher together are a hidden
+Markov process over joint states ``j = s * K + z`` (world state s, teacher state z). Given the
+world's transitions, the teacher's controller and what each side observes, the Bayes filter over
+joint states (:class:`LearnerViewFilter`) gives the best prediction any learner can make from its
+own observations and the teacher's actions: C^L with node set the joint states, Psi^L the
+teacher's action distribution per joint state and eta^L the joint transition after an action.
 
-Inputs are plain arrays (this package never sees the world): ``transitions[a]`` a sparse or dense
-``(S, S)`` matrix Pr(s' | s, a) over joint states, ``policy`` ``(S, |A|)``, ``observation`` ``(S,)``
-the learner's observation id in each joint state, ``initial`` ``(S,)`` the distribution at a reset.
+Everything here takes plain arrays (this package never sees a world): :func:`joint_model` builds
+C^L from the world's transition matrices and the teacher's controller; ``sim.floor`` supplies those
+arrays for the route segments of the pathfinding task.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
+from scipy import sparse
 
 from learning.policy import PolicyModel
 
 
+@dataclass
+class JointModel:
+    """C^L in arrays: ``eta_l[a]`` the (J, J) joint transitions after action a, ``psi_l`` (J, |A|)
+    the teacher's action distribution per joint state, ``observation`` (J,) the learner's
+    observation id per joint state, ``world_of`` (J,) the world state of each joint state, and
+    ``teacher_states`` K."""
+
+    eta_l: list
+    psi_l: np.ndarray
+    observation: np.ndarray
+    world_of: np.ndarray
+    teacher_states: int
+
+    def initial(self, world_start: np.ndarray, teacher_initial=None, teacher_observation=None) -> np.ndarray:
+        """The joint distribution at a reset: the world state from ``world_start``; the teacher's
+        first state from ``teacher_initial[o^T_1]`` (z_1 ~ initial[o_1]) when it has memory."""
+        if self.teacher_states == 1:
+            return np.asarray(world_start, dtype=float).copy()
+        first = np.asarray(teacher_initial, dtype=float)[np.asarray(teacher_observation)]
+        return (np.asarray(world_start, dtype=float)[:, None] * first).ravel()
+
+    def chain(self) -> sparse.csr_matrix:
+        """The joint Markov chain under the teacher's policy: sum_a diag(Psi^L[:, a]) eta^L[a]."""
+        return sum(sparse.diags(self.psi_l[:, a]) @ sparse.csr_matrix(self.eta_l[a])
+                   for a in range(len(self.eta_l))).tocsr()
+
+
+def joint_model(transitions, psi, eta, teacher_observation, learner_observation) -> JointModel:
+    """C^L from the world's transitions and the teacher's controller.
+
+    Parameters
+    ----------
+    transitions : sequence of (S, S) sparse matrices
+        Pr(s' | s, a) of the world, one per action.
+    psi : (K, |A|) array
+        The teacher's Psi: Pr(a | z).
+    eta : (K, |A|, |O^T|, K) array
+        The teacher's eta: Pr(z' | z, a, o'), o' its observation of the next world state.
+    teacher_observation : (S,) int array
+        The teacher's observation id of each world state (O^T).
+    learner_observation : (S,) int array
+        The learner's observation id of each world state (O^L).
+
+    Returns
+    -------
+    JointModel
+        with joint index ``j = s * K + z``.
+    """
+    psi, eta = np.asarray(psi, dtype=float), np.asarray(eta, dtype=float)
+    teacher_observation = np.asarray(teacher_observation, dtype=np.int64)
+    n, k = transitions[0].shape[0], psi.shape[0]
+    s_idx, z_idx = np.repeat(np.arange(n), k), np.tile(np.arange(k), n)
+    eta_l = []
+    for a in range(len(transitions)):
+        t = sparse.coo_matrix(transitions[a])
+        # Pr(j' | j, a) = Pr(s' | s, a) eta[z, a, o^T(s'), z']: one (K, K) block per world transition
+        blocks = eta[:, a][:, teacher_observation[t.col], :].transpose(1, 0, 2)  # (nnz, K, K)
+        nz, z, z2 = np.nonzero(blocks)
+        eta_l.append(sparse.csr_matrix(
+            (t.data[nz] * blocks[nz, z, z2], (t.row[nz] * k + z, t.col[nz] * k + z2)), shape=(n * k, n * k)))
+    return JointModel(eta_l, psi[z_idx], np.asarray(learner_observation, dtype=np.int64)[s_idx], s_idx, k)
+
+
+def reachable(chain: sparse.csr_matrix, initial: np.ndarray, absorbing: np.ndarray) -> np.ndarray:
+    """States reachable from ``initial``'s support before an absorbing state ends the run."""
+    reach = initial > 0
+    while True:
+        grown = reach | (chain.T @ (reach & ~absorbing).astype(float) > 0)
+        if np.array_equal(grown, reach):
+            return reach & ~absorbing
+        reach = grown
+
+
+def arrival(chain: sparse.csr_matrix, initial: np.ndarray, absorbing: np.ndarray, cap: int,
+            tol: float = 1e-12) -> np.ndarray:
+    """The distribution over absorbing states at absorption within ``cap`` steps (the mass that has
+    not arrived by then is counted where it is, which is in the absorbing set for no run here)."""
+    mass = np.asarray(initial, dtype=float).copy()
+    arrived = np.zeros_like(mass)
+    for _ in range(cap):
+        arrived += np.where(absorbing, mass, 0.0)
+        mass = np.where(absorbing, 0.0, mass)
+        if mass.sum() < tol:
+            break
+        mass = chain.T @ mass
+    return arrived + np.where(absorbing, mass, 0.0)
+
+
 class LearnerViewFilter(PolicyModel):
+    """The Bayes filter over C^L's joint states, as a :class:`PolicyModel` (so the same metrics
+    apply). ``transitions[a]`` (J, J) is eta^L, ``policy`` (J, |A|) Psi^L, ``observation`` (J,) the
+    learner's id per joint state, ``initial`` (J,) the distribution at a reset."""
+
     def __init__(self, observations: list[str], actions: list[str], transitions, policy, observation, initial):
         self.observations = list(observations)
         self.actions = list(actions)
@@ -56,4 +153,4 @@ class LearnerViewFilter(PolicyModel):
 
     def to_json(self) -> dict:
         """The floor has no file format: it is rebuilt from the world's exact model each time."""
-        raise TypeError("the learner-view floor is not saved; rebuild it with scripts.floor.segment_models")
+        raise TypeError("the learner-view floor is not saved; rebuild it with sim.floor.segment_models")

@@ -1,7 +1,7 @@
 """How well can anyone do on Figures 5 and 6? The anomaly protocol run with the true teacher's
 own models (no learning), many times, for several switch probabilities.
 
-    python -m scripts.anomaly_limits [--trials N]
+    python scripts/anomaly_limits.py [--trials N]
 
 Prints, per rho: the classification error of 100-step scenarios (Figure 5's rule, the final
 belief), and on Figure 6's 200-step sequence the share of runs with no false alarm in the normal
@@ -17,7 +17,8 @@ import argparse
 import numpy as np
 
 from learning.anomaly import BehaviourFilter, alarms, classify, detection_delay
-from scripts.experiments import END, LENGTH, ONSET, default_world, scenario, teacher_models
+from wheelchair_ppr.experiments.anomaly import END, LENGTH, ONSET, scenario
+from wheelchair_ppr.experiments.common import default_world, teacher_models
 
 
 def main(argv=None) -> None:

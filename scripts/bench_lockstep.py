@@ -1,7 +1,7 @@
 """Issue 7's agreement target at full size: 10^4 lockstep primitives with ideal sensors on the
 default map and on other valid maps (a hand-made corridor map and random maps).
 
-    python -m scripts.bench_lockstep [--steps N] [--maps K]
+    python scripts/bench_lockstep.py [--steps N] [--maps K]
 
 Prints the state and observation agreement of each map and the time taken; target >= 99.9%.
 """

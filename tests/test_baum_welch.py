@@ -7,6 +7,7 @@ import os
 
 import numpy as np
 import pytest
+from hmmlearn import hmm  # the oracle (in the test extra)
 
 from learning import baum_welch
 from learning.baum_welch import BaumWelch, e_step_log_likelihood
@@ -14,8 +15,6 @@ from learning.episodes import EpisodeSet
 from learning.errors import UserInputError
 from learning.fsc import FSCModel
 from learning.policy import PolicyModel
-
-hmm = pytest.importorskip("hmmlearn.hmm")
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -343,7 +342,7 @@ QUALITY_TRIALS = int(os.environ.get("FSC_QUALITY_TRIALS", "20"))
 
 
 def test_obstacle_teacher_rmsd_at_3000_steps():
-    rollout = pytest.importorskip("sim.rollout")
+    import sim.rollout as rollout
     from sim.world import GridWorld
 
     world = GridWorld()
@@ -361,7 +360,7 @@ def test_obstacle_teacher_rmsd_at_3000_steps():
 def test_learn_fsc_arguments_and_fit():
     import argparse
 
-    from scripts.learn_fsc import add_fsc_arguments, fit_fsc
+    from wheelchair_ppr.commands.learn_fsc import add_fsc_arguments, fit_fsc
 
     parser = argparse.ArgumentParser()
     parser.add_argument("--seed", type=int, default=None)

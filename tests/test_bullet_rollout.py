@@ -6,9 +6,9 @@ import sys
 
 import numpy as np
 
-from scripts.cli import main
 from sim.bullet.rollout import bullet_obstacle_protocol, bullet_pathfinding_protocol
 from sim.rollout import obstacle_protocol, pathfinding_protocol
+from wheelchair_ppr.cli import main
 
 
 def same_episodes(a, b):
@@ -51,11 +51,11 @@ def test_render_command_writes_a_png(tmp_path):
 
 def test_render_command_user_mistakes_exit_2(tmp_path):
     for args in (["--state", "0", "0", "0"], ["--state", "6", "14", "9"]):
-        result = subprocess.run([sys.executable, "-m", "scripts.cli", "render", "--out",
+        result = subprocess.run([sys.executable, "-m", "wheelchair_ppr", "render", "--out",
                                  str(tmp_path / "x.png"), *args], capture_output=True, text=True, timeout=60)
         assert result.returncode == 2
         lines = [ln for ln in result.stderr.splitlines() if not ln.startswith("pybullet build time")]
         assert len(lines) == 1 and "not a free cell" in lines[0]
-    result = subprocess.run([sys.executable, "-m", "scripts.cli", "render", "--out", str(tmp_path / "no" / "x.png")],
+    result = subprocess.run([sys.executable, "-m", "wheelchair_ppr", "render", "--out", str(tmp_path / "no" / "x.png")],
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == 2

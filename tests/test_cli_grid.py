@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 
 from learning.episodes import read_episodes
-from scripts.cli import main
+from wheelchair_ppr.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -10,8 +10,8 @@ import pytest
 
 from learning.episodes import EpisodeSet, write_episodes
 from learning.ppr import PPRModel
-from scripts import cmd_learn
-from scripts.cli import main
+from wheelchair_ppr.cli import main
+from wheelchair_ppr.commands import learn as cmd_learn
 
 OBS = ["clear", "near", "ahead"]
 ACTS = ["forward", "left", "right"]
@@ -170,7 +170,7 @@ def test_methods_registry_is_open_for_another_learner(tmp_path, capsys, episodes
 
 
 def test_inspect_reads_an_fsc_model_when_there_is_one(tmp_path, capsys, episodes_file):
-    fsc = pytest.importorskip("learning.fsc")
+    import learning.fsc as fsc
     if "fsc" not in cmd_learn.METHODS:
         pytest.skip("no fsc method yet")
     out = tmp_path / "fsc.json"

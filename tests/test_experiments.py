@@ -1,10 +1,13 @@
-"""Issue 5's targets on fixed seeds, with fewer trials than the full figures (scripts run those)."""
+"""Issue 5's targets on fixed seeds, with fewer trials than the full figures (`reproduce` runs those)."""
 
 import numpy as np
 import pytest
 
-from scripts import experiments as E
-from scripts.figures import summarise
+from wheelchair_ppr.experiments.anomaly import classification_trial, sequence_trial
+from wheelchair_ppr.experiments.obstacle import obstacle_trial
+from wheelchair_ppr.experiments.tables import summarise
+
+pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
@@ -12,7 +15,7 @@ def obstacle_rows():
     rows = []
     for size in (120, 600, 3000):
         for trial in range(6):
-            rows.extend(E.obstacle_trial(size, trial))
+            rows.extend(obstacle_trial((size, trial)))
     return rows
 
 
@@ -29,12 +32,12 @@ def test_obstacle_ppr_near_oracle_and_not_worse_than_fsc(obstacle_rows):
 
 
 def test_trials_are_reproducible():
-    assert E.obstacle_trial(120, 3) == E.obstacle_trial(120, 3)
-    assert E.obstacle_trial(120, 3) != E.obstacle_trial(120, 4)
+    assert obstacle_trial((120, 3)) == obstacle_trial((120, 3))
+    assert obstacle_trial((120, 3)) != obstacle_trial((120, 4))
 
 
 def test_anomaly_sequence_delay():
-    rows = [r for t in range(10) for r in E.sequence_trial(3000, t)]
+    rows = [r for t in range(10) for r in sequence_trial((3000, t))]
     for method in ("ppr", "fsc"):
         delays = [r["value"] for r in rows if r["method"] == method and r["metric"] == "detection_delay"]
         assert np.nanmedian(delays) <= 8
@@ -45,7 +48,7 @@ def test_anomaly_sequence_delay():
 def test_false_alarms_are_the_protocols_not_the_learners():
     """Why issue 5's false-alarm target cannot hold: with the true teacher's own models, the
     belief crosses 1/2 in a normal stretch in most 200-step sequences (rho = 0.02, b_0 = 1/2)."""
-    rows = [r for t in range(10) for r in E.sequence_trial(300, t)]
+    rows = [r for t in range(10) for r in sequence_trial((300, t))]
     false = [r["value"] for r in rows if r["method"] == "teacher" and r["metric"] == "false_alarm"]
     assert np.mean(false) >= 0.5
     learned = [r["value"] for r in rows if r["method"] == "ppr" and r["metric"] == "false_alarm"]
@@ -53,6 +56,6 @@ def test_false_alarms_are_the_protocols_not_the_learners():
 
 
 def test_classification_error_matches_the_true_models():
-    rows = [r for t in range(4) for r in E.classification_trial(600, t)]
+    rows = [r for t in range(4) for r in classification_trial((600, t))]
     err = summarise(rows, "error_rate")
     assert err["ppr"][0][1] <= err["teacher"][0][1] + 0.05

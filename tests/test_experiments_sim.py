@@ -1,8 +1,11 @@
 """Issue 7's learning targets on a fixed seed (the 20-trial run: reproduce --figure sim)."""
 
 import numpy as np
+import pytest
 
-from scripts import experiments_sim as S
+from wheelchair_ppr.experiments import physics as S
+
+pytestmark = pytest.mark.slow
 
 
 def test_bullet_ideal_ppr_matches_grid_ppr_at_600_steps():

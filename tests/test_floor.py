@@ -5,7 +5,7 @@ from learning.episodes import EpisodeSet
 from learning.floor import LearnerViewFilter
 from learning.metrics import evaluate
 from learning.reactive import ActionCounts
-from scripts.floor import segment_models
+from sim.floor import segment_models
 from sim.maps import load_route
 from sim.rollout import pathfinding_protocol
 from sim.teachers import RouteTeacher

@@ -67,7 +67,7 @@ def test_teacher_file_loads_and_predicts_its_table(tmp_path):
 
 
 def test_teacher_written_by_the_grid_world_loads():
-    pytest.importorskip("sim.teachers")
+    import sim.teachers  # noqa: F401
     from sim.teachers import obstacle_teacher
     from sim.world import GridWorld
 

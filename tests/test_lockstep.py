@@ -5,11 +5,11 @@ import json
 import numpy as np
 import pytest
 
-from scripts.cli import main
 from sim.bullet.twin import BulletTwin
 from sim.lockstep import report, run_lockstep
 from sim.maps import parse_map, random_map_text
 from sim.world import GridWorld
+from wheelchair_ppr.cli import main
 
 
 def lockstep(text: str | None, steps: int, seed: int, noise="ideal") -> dict:

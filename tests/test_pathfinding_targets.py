@@ -12,8 +12,11 @@ import pytest
 from learning.metrics import evaluate
 from learning.ppr_learn import PPRLearner
 from learning.ppr_variants import ContextPPRLearner
-from scripts.experiments import default_world, pathfinding_setup, select
 from sim.rollout import pathfinding_protocol
+from wheelchair_ppr.experiments.common import default_world
+from wheelchair_ppr.experiments.pathfinding import pathfinding_setup, select
+
+pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")

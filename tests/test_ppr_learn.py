@@ -278,7 +278,7 @@ def _oracle_rmsd(data: EpisodeSet, test: EpisodeSet, truth) -> float:
 
 
 def _obstacle(steps: int, seed: int):
-    rollout = pytest.importorskip("sim.rollout")
+    import sim.rollout as rollout
     return rollout.obstacle_protocol(steps, seed=seed)
 
 
@@ -368,7 +368,7 @@ def test_limits_on_history_and_test_length():
 def test_corner_teacher_of_pathfinding_is_learned():
     """E -> F: a 2-phase teacher whose phase test (one observation) cannot follow most steps; the
     refit must carry the phase through them from the steps that do follow."""
-    rollout = pytest.importorskip("sim.rollout")
+    import sim.rollout as rollout
 
     def corner(rep: int, seed: int):
         r = rollout.pathfinding_protocol(rep, seed=seed)
@@ -386,7 +386,7 @@ def test_corner_teacher_of_pathfinding_is_learned():
 def test_rank_is_cut_to_what_held_out_episodes_support():
     """Pathfinding from 20 repetitions: discovery finds many core tests that the data cannot fit;
     the held-out fifth keeps the number that predicts best, and the route is predicted better."""
-    rollout = pytest.importorskip("sim.rollout")
+    import sim.rollout as rollout
     train = rollout.pathfinding_protocol(20, seed=20).data
     tests = [rollout.pathfinding_protocol(1, seed=100 + i) for i in range(3)]
     cut = PPRLearner().fit(train)

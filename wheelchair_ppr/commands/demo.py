@@ -1,4 +1,4 @@
-"""``make demo``: the main job, printing what it does as it goes (under 3 minutes on 2 cores).
+"""``wheelchair-ppr demo`` (``make demo``): the main job, printing what it does as it goes.
 
 1. a headless PyBullet rollout of the obstacle-avoidance teacher (the physics stream);
 2. PPR learned from it, inspected;
@@ -14,10 +14,15 @@ import sys
 import time
 from pathlib import Path
 
-from scripts.cli import main as cli
+from wheelchair_ppr.commands.common import non_negative_int, positive_int
+
+NAME = "demo"
+HELP = "the main job: a bullet rollout, PPR and FSC learned from it, evaluation, lockstep check, pictures"
 
 
 def step(title: str, argv: list[str]) -> None:
+    from wheelchair_ppr.cli import main as cli  # the demo is one of the commands it runs through
+
     print(f"\n== {title}\n$ wheelchair-ppr {' '.join(argv)}", flush=True)
     t0 = time.perf_counter()
     code = cli(argv)
@@ -26,12 +31,13 @@ def step(title: str, argv: list[str]) -> None:
     print(f"   ({time.perf_counter() - t0:.1f} s)", flush=True)
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="demo-output", help="folder for the demo's files")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--steps", type=int, default=600, help="primitives of the bullet rollout")
-    args = parser.parse_args(argv)
+    parser.add_argument("--seed", type=non_negative_int, default=0)
+    parser.add_argument("--steps", type=positive_int, default=600, help="primitives of the bullet rollout")
+
+
+def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     seed = str(args.seed)
@@ -60,6 +66,3 @@ def main(argv: list[str] | None = None) -> int:
           + ", ".join(sorted(p.name for p in out.iterdir())))
     return 0
 
-
-if __name__ == "__main__":
-    sys.exit(main())

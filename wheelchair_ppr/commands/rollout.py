@@ -6,9 +6,10 @@ import argparse
 
 from learning.episodes import write_episodes
 from learning.errors import UserInputError
-from scripts.common import (
+from wheelchair_ppr.commands.common import (
     add_map_argument,
     load_world,
+    non_negative_int,
     output_path,
     parse_noise,
     positive_int,
@@ -29,7 +30,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     size = parser.add_mutually_exclusive_group(required=True)
     size.add_argument("--steps", type=positive_int, help="stream length (obstacle tasks)")
     size.add_argument("--repetitions", type=positive_int, help="route traversals (pathfinding)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of every random draw (default 0)")
+    parser.add_argument("--seed", type=non_negative_int, default=0, help="seed of every random draw (default 0)")
     parser.add_argument("--out", type=output_path, required=True, metavar="FILE")
     parser.add_argument("--success-prob", type=probability, default=0.9)
     parser.add_argument("--episode-length", type=positive_int, default=3,

@@ -9,7 +9,12 @@ import numpy as np
 from learning.errors import UserInputError
 from learning.metrics import evaluate
 from learning.models import load_model
-from scripts.common import add_map_argument, load_world, positive_int
+from wheelchair_ppr.commands.common import (
+    add_map_argument,
+    load_world,
+    non_negative_int,
+    positive_int,
+)
 
 NAME = "evaluate"
 HELP = "RMSD and KL of a model against the true teacher on fresh test trajectories (SPEC.md section 5)"
@@ -23,7 +28,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--steps", type=positive_int, default=100,
                         help="length of an obstacle test stream (default 100, the protocol's)")
     parser.add_argument("--segment", help="pathfinding: score only this segment (e.g. E-F)")
-    parser.add_argument("--seed", type=int, default=10_000, help="seed of the test data (default 10000)")
+    parser.add_argument("--seed", type=non_negative_int, default=10_000, help="seed of the test data (default 10000)")
     add_map_argument(parser)
 
 
@@ -46,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _pathfinding(args, model, world) -> int:
-    from scripts.floor import segment_models
+    from sim.floor import segment_models
     from sim.maps import load_route
     from sim.rollout import pathfinding_observations, pathfinding_protocol
 

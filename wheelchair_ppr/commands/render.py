@@ -9,7 +9,12 @@ import numpy as np
 
 from learning.errors import UserInputError
 from learning.fileio import atomic_write_bytes
-from scripts.common import add_map_argument, output_path, positive_int
+from wheelchair_ppr.commands.common import (
+    add_map_argument,
+    non_negative_int,
+    output_path,
+    positive_int,
+)
 
 NAME = "render"
 HELP = "save a PNG picture of the bullet wheelchair in the map"
@@ -19,7 +24,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=output_path, required=True, metavar="FILE", help="PNG file to write")
     parser.add_argument("--state", type=int, nargs=3, metavar=("X", "Y", "K"),
                         help="cell and heading 0..7 (default: a random free state from --seed)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the random state (default 0)")
+    parser.add_argument("--seed", type=non_negative_int, default=0, help="seed of the random state (default 0)")
     parser.add_argument("--width", type=positive_int, default=640)
     parser.add_argument("--height", type=positive_int, default=480)
     add_map_argument(parser)

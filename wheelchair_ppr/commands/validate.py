@@ -9,9 +9,10 @@ from pathlib import Path
 import numpy as np
 
 from learning.fileio import atomic_write_text
-from scripts.common import (
+from wheelchair_ppr.commands.common import (
     add_map_argument,
     load_world,
+    non_negative_int,
     output_path,
     parse_noise,
     positive_int,
@@ -26,7 +27,7 @@ HELP = "drive the grid and bullet worlds with the same actions and fault draws; 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--steps", type=positive_int, default=1000, help="primitives (default 1000)")
     parser.add_argument("--noise", default="ideal", help="bullet sensors: ideal (default) or realistic")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=non_negative_int, default=0)
     parser.add_argument("--policy", choices=("random", "teacher"), default="random",
                         help="uniform random actions (default: every transition exercised) or the obstacle teacher")
     parser.add_argument("--success-prob", type=probability, default=0.9)
@@ -83,8 +84,8 @@ def summary(rep: dict) -> str:
 def draw_report(rep: dict, path) -> None:
     import matplotlib.pyplot as plt
 
-    from scripts.plotting import save_figure
     from sim.world import observation_names
+    from wheelchair_ppr.plotting import save_figure
 
     fig, axes = plt.subplots(2, 2, figsize=(11, 8))
     ax = axes[0, 0]

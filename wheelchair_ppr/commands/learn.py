@@ -15,7 +15,7 @@ from learning.episodes import EpisodeSet, read_episodes
 from learning.errors import UserInputError
 from learning.policy import PolicyModel
 from learning.ppr_learn import PPRLearner
-from scripts.common import output_path, positive_int
+from wheelchair_ppr.commands.common import non_negative_int, output_path, positive_int
 
 NAME = "learn"
 HELP = "learn a policy model (PPR by default) from a ppr-episodes file"
@@ -67,7 +67,7 @@ def _ppr_context(args: argparse.Namespace, data: EpisodeSet) -> PolicyModel:
 
 METHODS["ppr-context"] = _ppr_context
 
-from scripts.learn_fsc import add_fsc_arguments, fit_fsc  # noqa: E402  (Baum-Welch's own module)
+from wheelchair_ppr.commands.learn_fsc import add_fsc_arguments, fit_fsc  # noqa: E402  (Baum-Welch's own module)
 
 METHODS["fsc"] = fit_fsc
 METHOD_ARGUMENTS.append(add_fsc_arguments)
@@ -87,7 +87,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "core tests from the singular values of the policy matrix; ppr-context: a "
                              "finite-memory controller counted from the data, converted exactly to a PPR "
                              "(docs/ppr-variants.md); fsc: Baum-Welch on a finite-state controller")
-    parser.add_argument("--seed", type=int, default=0,
+    parser.add_argument("--seed", type=non_negative_int, default=0,
                         help="seed of any random draw (PPR learning draws none; default 0)")
     parser.add_argument("--segment", metavar="NAME",
                         help="learn from the episodes of one route segment only (pathfinding files name "

@@ -12,7 +12,7 @@ import math
 from learning.baum_welch import BaumWelch
 from learning.episodes import EpisodeSet
 from learning.fsc import FSCModel
-from scripts.common import positive_int
+from wheelchair_ppr.commands.common import positive_int
 
 _DEFAULTS = BaumWelch()
 

@@ -6,7 +6,7 @@ import argparse
 
 from learning.episodes import read_episodes
 from learning.errors import UserInputError
-from scripts.common import add_map_argument, output_path
+from wheelchair_ppr.commands.common import add_map_argument, output_path
 
 NAME = "map"
 HELP = "draw the map, its waypoints and route (and a trajectory from an episode file) as PNG"
@@ -21,8 +21,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from scripts.plotting import draw_map, new_figure, save_figure
     from sim.maps import MapError, load_map, load_route
+    from wheelchair_ppr.plotting import draw_map, new_figure, save_figure
 
     grid = load_map(args.map_path)
     try:

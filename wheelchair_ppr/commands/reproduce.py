@@ -12,12 +12,13 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from learning.fileio import atomic_write_text
-from scripts.common import positive_int, progress_bar
+from wheelchair_ppr.commands.common import positive_int, progress_bar
+from wheelchair_ppr.experiments import FIGURES, PAPER_FIGURES
 
 NAME = "reproduce"
 HELP = "run the paper's experiments (Figures 3-7) and write a CSV and a PNG per figure"
 COLUMNS = ["figure", "method", "size", "trial", "seed", "metric", "value"]
-CHOICES = ("3", "4", "5", "6", "7", "all", "sim")
+CHOICES = (*FIGURES, "all")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -30,28 +31,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quick", action="store_true", help="a small version for a first look (under a minute)")
 
 
-def tasks_for(figures: list[int], quick: bool, trials: int | None):
-    from scripts.experiments import FULL, QUICK
-
-    plans = QUICK if quick else FULL
+def tasks_for(keys: list[str], quick: bool, trials: int | None) -> list[tuple[str, object]]:
+    """(figure key, task) of every trial the figures need, the longest first so that the pool's last
+    minutes are not one slow trial."""
     out = []
-    for fig in figures:
-        plan = plans[fig]
-        n = trials or plan.trials
-        out.extend((fig, size, trial) for size in plan.sizes for trial in range(n))
-    # the longest first, so that the pool's last minutes are not one slow trial
-    return sorted(out, key=lambda t: -(t[1] if t[0] == 7 else t[1] / 300))
+    for key in keys:
+        fig = FIGURES[key]
+        plan = fig.plan_with_trials(fig.quick if quick else fig.full, trials)
+        out.extend((key, task) for task in fig.tasks(plan))
+    return sorted(out, key=lambda t: -FIGURES[t[0]].cost(t[1]))
 
 
-def _run(task):
-    from scripts.experiments import TRIALS
-
-    fig, size, trial = task
-    if fig == "sim":
-        from scripts.experiments_sim import run_task
-
-        return task, run_task(size)
-    return task, TRIALS[fig](size, trial)
+def _run(job: tuple[str, object]) -> list[dict]:
+    key, task = job
+    return FIGURES[key].trial(task)
 
 
 def write_csv(path: Path, rows: list[dict]) -> None:
@@ -69,32 +62,25 @@ def read_csv(path: Path) -> list[dict]:
                  "seed": int(r["seed"]), "value": float(r["value"])} for r in csv.DictReader(handle)]
 
 
-def run(args: argparse.Namespace) -> int:
-    from scripts.figures import PLOTS
+def wanted_figures(choice: str) -> list[str]:
+    """The figures a ``--figure`` choice writes: ``all`` is the paper's; a figure that reads another's
+    runs brings that one along (3 and 4 are the same runs)."""
+    keys = list(PAPER_FIGURES) if choice == "all" else [choice]
+    runners = {FIGURES[k].runner for k in keys}
+    return [k for k in FIGURES if k in keys or FIGURES[k].runner in runners]
 
+
+def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    if args.figure == "sim":
-        from scripts import experiments_sim
-
-        plan = experiments_sim.QUICK if args.quick else experiments_sim.FULL
-        if args.trials:
-            plan = experiments_sim.SimPlan(plan.sizes, args.trials, min(args.trials, plan.sweep_trials),
-                                           plan.sweep_size, plan.sweep_levels)
-        wanted = ["sim"]
-        tasks = [("sim", t, t[2]) for t in experiments_sim.tasks(plan)]
-    else:
-        wanted = [3, 4, 5, 6, 7] if args.figure == "all" else [int(args.figure)]
-        if {3, 4} & set(wanted):  # Figure 4 is the KL of Figure 3's runs: one run writes both
-            wanted = sorted(set(wanted) | {3, 4})
-        runs = sorted({3 if f == 4 else f for f in wanted})
-        tasks = tasks_for(runs, args.quick, args.trials)
+    wanted = wanted_figures(args.figure)
+    tasks = tasks_for(sorted({FIGURES[k].runner for k in wanted}), args.quick, args.trials)
     t0 = time.perf_counter()
     rows: list[dict] = []
     with progress_bar(len(tasks), "reproduce", unit="trial") as bar:
         if args.jobs == 1:
             for task in tasks:
-                rows.extend(_run(task)[1])
+                rows.extend(_run(task))
                 bar.update(1)
         else:
             # one BLAS thread per worker: the workers already fill the cores, and threaded BLAS on
@@ -104,13 +90,13 @@ def run(args: argparse.Namespace) -> int:
             context = multiprocessing.get_context("spawn")
             with ProcessPoolExecutor(max_workers=args.jobs, mp_context=context) as pool:
                 for future in as_completed([pool.submit(_run, t) for t in tasks]):
-                    rows.extend(future.result()[1])
+                    rows.extend(future.result())
                     bar.update(1)
-    for fig in wanted:
-        mine = [r for r in rows if r["figure"] == fig]
-        csv_path, png_path = out / f"figure{fig}.csv", out / f"figure{fig}.png"
+    for key in wanted:
+        mine = [r for r in rows if str(r["figure"]) == key]
+        csv_path, png_path = out / f"figure{key}.csv", out / f"figure{key}.png"
         write_csv(csv_path, mine)
-        PLOTS[fig](mine, png_path)
+        FIGURES[key].plot(mine, png_path)
         print(f"wrote {csv_path} ({len(mine)} rows) and {png_path}")
     print(f"{len(tasks)} trials in {time.perf_counter() - t0:.0f} s with {args.jobs} jobs")
     return 0

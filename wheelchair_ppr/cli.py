@@ -1,6 +1,6 @@
-"""``wheelchair-ppr``: one console command, one module per subcommand.
+"""``wheelchair-ppr``: one console command, one module of :mod:`wheelchair_ppr.commands` per subcommand.
 
-Each module in :data:`COMMANDS` defines ``NAME``, ``HELP``, ``add_arguments(parser)`` and
+Each module named in :data:`COMMANDS` defines ``NAME``, ``HELP``, ``add_arguments(parser)`` and
 ``run(args) -> int``. A user's mistake (:class:`~learning.errors.UserInputError`, a missing file)
 exits 2 with one line on stderr, never a traceback.
 """
@@ -12,18 +12,13 @@ import importlib
 import sys
 
 from learning.errors import UserInputError
+from wheelchair_ppr import __version__
 
-COMMANDS = [
-    "scripts.cmd_rollout",
-    "scripts.cmd_map",
-    "scripts.cmd_render",
-    "scripts.cmd_evaluate",
-    "scripts.cmd_detect",
-    "scripts.cmd_reproduce",
-    "scripts.cmd_learn",
-    "scripts.cmd_inspect",
-    "scripts.cmd_validate",
-]
+DESCRIPTION = "Predictive Policy Representations on a grid world and a PyBullet wheelchair"
+
+#: The subcommands, in the order ``--help`` lists them (modules of :mod:`wheelchair_ppr.commands`).
+COMMANDS = ["demo", "rollout", "map", "render", "learn", "inspect", "evaluate", "detect", "reproduce",
+            "results", "validate"]
 
 
 class _Parser(argparse.ArgumentParser):
@@ -32,10 +27,11 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="wheelchair-ppr", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="wheelchair-ppr", description=DESCRIPTION)
+    parser.add_argument("--version", action="version", version=f"wheelchair-ppr {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for name in COMMANDS:
-        module = importlib.import_module(name)
+        module = importlib.import_module(f"wheelchair_ppr.commands.{name}")
         command = sub.add_parser(module.NAME, help=module.HELP, description=module.HELP)
         module.add_arguments(command)
         command.set_defaults(_run=module.run)

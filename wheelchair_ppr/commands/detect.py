@@ -11,7 +11,7 @@ from learning.episodes import read_episodes
 from learning.errors import UserInputError
 from learning.fileio import atomic_write_text
 from learning.models import load_model
-from scripts.common import output_path, probability
+from wheelchair_ppr.commands.common import output_path, probability
 
 NAME = "detect"
 HELP = "anomaly detection: the two-state belief (normal, abnormal) step by step, and the alarms"

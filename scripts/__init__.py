@@ -1,1 +1,0 @@
-"""The command line (``wheelchair-ppr``) and the experiment programs that compose ``sim`` and ``learning``."""

@@ -1,0 +1,17 @@
+"""The application layer of wheelchair-ppr: the ``wheelchair-ppr`` command line, the experiment
+registry (:mod:`wheelchair_ppr.experiments`) and the figures.
+
+The library is in two packages beside this one: :mod:`sim` (the worlds, teachers, protocols and
+environments) and :mod:`learning` (the learners and models, numpy and scipy only).
+"""
+
+from __future__ import annotations
+
+from importlib.metadata import PackageNotFoundError, version
+
+try:
+    __version__ = version("wheelchair-ppr")
+except PackageNotFoundError:  # a checkout on sys.path without an install
+    __version__ = "0+unknown"
+
+__all__ = ["__version__"]

@@ -1,0 +1,36 @@
+"""``wheelchair-ppr results``: the README's results tables, from the CSVs ``reproduce`` wrote."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from learning.errors import UserInputError
+from wheelchair_ppr.commands.reproduce import read_csv
+from wheelchair_ppr.experiments import FIGURES
+
+NAME = "results"
+HELP = "print the results tables (Markdown) of the figures whose CSVs a folder holds"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("folder", type=Path, help="the --out folder of reproduce")
+
+
+def run(args: argparse.Namespace) -> int:
+    if not args.folder.is_dir():
+        raise UserInputError(f"{args.folder}: not a folder")
+    printed = 0
+    for key, fig in FIGURES.items():
+        path = args.folder / f"figure{key}.csv"
+        if not path.exists():
+            continue
+        lines = fig.table(read_csv(path))
+        if len(lines) > 2:
+            print(f"#### {fig.title}\n")
+            print("\n".join(lines))
+            print()
+            printed += 1
+    if not printed:
+        raise UserInputError(f"{args.folder}: no figure CSVs (run `wheelchair-ppr reproduce --out {args.folder}` first)")
+    return 0
