@@ -37,15 +37,10 @@ from scipy import sparse
 from learning.episodes import EpisodeSet
 from learning.errors import UserInputError
 from learning.fsc import FSCModel, validate_parameters
+from learning.probability import normalise_rows
 
 #: Episodes x steps x K x K floats handled in one block of the E-step (bounds the memory).
 _BLOCK_ELEMENTS = 1 << 22
-
-
-def _normalise(x: np.ndarray) -> np.ndarray:
-    """Rows (last axis) divided by their sums; rows with no mass become uniform."""
-    s = x.sum(axis=-1, keepdims=True)
-    return np.where(s > 0, x / np.where(s > 0, s, 1.0), 1.0 / x.shape[-1])
 
 
 @dataclass
@@ -381,13 +376,13 @@ class BaumWelch:
 
     def _m_step(self, s: _Stats):
         alpha = float(self.smoothing)
-        initial = _normalise(s.initial + alpha)
-        psi = _normalise(s.psi + alpha)
+        initial = normalise_rows(s.initial + alpha)
+        psi = normalise_rows(s.psi + alpha)
         if self.tied_transitions:
-            trans = _normalise(s.eta.sum(axis=1) + alpha)  # (K, O, K)
+            trans = normalise_rows(s.eta.sum(axis=1) + alpha)  # (K, O, K)
             eta = np.repeat(trans[:, None], s.eta.shape[1], axis=1)
         else:
-            eta = _normalise(s.eta + alpha)
+            eta = normalise_rows(s.eta + alpha)
         return initial, psi, eta
 
     # ------------------------------------------------------------------- EM

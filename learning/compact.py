@@ -19,12 +19,8 @@ UNSEEN = "<unseen>"
 
 def compact(data: EpisodeSet) -> tuple[EpisodeSet, np.ndarray]:
     """The episodes over the used ids (then one unseen id), and the map full id -> compact id."""
-    steps = np.concatenate([e for e in data.episodes if len(e)] or [np.zeros((0, 2), np.int64)])
-    used = np.unique(steps[:, 0])
-    mapping = np.full(data.n_observations, len(used), dtype=np.int64)
-    mapping[used] = np.arange(len(used))
+    used, mapping, episodes = data.compact_observations()
     names = [data.observations[i] for i in used] + [UNSEEN]
-    episodes = [np.column_stack([mapping[e[:, 0]], e[:, 1]]) for e in data.episodes]
     return EpisodeSet(names, data.actions, episodes, dict(data.meta)), mapping
 
 

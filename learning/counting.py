@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from learning.episodes import EpisodeSet
+from learning.probability import normalise_rows
 
 #: Prior weight of the pooled Pr(a | o) in the smoothed frequencies used for variances only.
 PRIOR_WEIGHT = 1.0
@@ -188,7 +189,7 @@ class PrefixTree:
             trials = np.concatenate(trialss)
         pooled_s = np.zeros((n_obs, n_act))
         np.add.at(pooled_s, (obs[1:], act[1:]), count[1:])
-        pooled = _normalise_rows(pooled_s)
+        pooled = normalise_rows(pooled_s)
         tr = trials[onode[1:]].astype(np.float64)
         cond = np.ones(n_nodes)
         cond[1:] = count[1:] / tr
@@ -243,9 +244,3 @@ class PrefixTree:
             np.ones(len(on_node), np.int64), np.full((n_observations, n_actions), 1.0 / n_actions),
             exact=True,
         )
-
-
-def _normalise_rows(counts: np.ndarray) -> np.ndarray:
-    total = counts.sum(axis=1, keepdims=True)
-    uniform = np.full_like(counts, 1.0 / counts.shape[1])
-    return np.where(total > 0, counts / np.maximum(total, 1e-300), uniform)

@@ -43,6 +43,21 @@ class EpisodeSet:
     def n_steps(self) -> int:
         return int(sum(len(e) for e in self.episodes))
 
+    def steps(self) -> np.ndarray:
+        """Every step of every episode, ``(n_steps, 2)``."""
+        return np.concatenate([e for e in self.episodes if len(e)] or [np.zeros((0, 2), np.int64)])
+
+    def compact_observations(self) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+        """The observation ids that occur (sorted), the map full id -> compact id (ids that never
+        occur -> ``len(used)``, one shared "unseen" id), and the episodes over compact ids.
+
+        Pathfinding uses about ten of its 272 ids per segment; learners whose tables grow with
+        the vocabulary fit on the compact one."""
+        used = np.unique(self.steps()[:, 0])
+        mapping = np.full(self.n_observations, len(used), dtype=np.int64)
+        mapping[used] = np.arange(len(used))
+        return used, mapping, [np.column_stack([mapping[e[:, 0]], e[:, 1]]) for e in self.episodes]
+
     def to_json(self) -> dict[str, Any]:
         return {
             **header(FORMAT, VERSION, self.observations, self.actions),

@@ -29,6 +29,7 @@ import numpy as np
 from learning.errors import UserInputError
 from learning.fileio import check_header, check_names, header, nested_array, read_json
 from learning.policy import PolicyModel
+from learning.probability import normalise_rows
 
 FORMAT = "fsc-model"
 VERSION = 1
@@ -85,12 +86,6 @@ def validate_parameters(
     return initial, psi, eta
 
 
-def _normalise_rows(x: np.ndarray) -> np.ndarray:
-    """Divide the last axis by its sum; rows with no mass become uniform."""
-    s = x.sum(axis=-1, keepdims=True)
-    return np.where(s > 0, x / np.where(s > 0, s, 1.0), 1.0 / x.shape[-1])
-
-
 class FSCModel(PolicyModel):
     """A K-state finite-state controller as a policy model (see the module docstring)."""
 
@@ -130,12 +125,12 @@ class FSCModel(PolicyModel):
             b = w @ self.eta[:, a, observation, :]
             total = b.sum()
             b = b / total if total > 0 else self.initial[observation]
-        b = _normalise_rows(b)
+        b = normalise_rows(b)
         self._cache = (observation, b)
         return b
 
     def predict(self, observation: int) -> np.ndarray:
-        return _normalise_rows(self.belief(observation) @ self.psi)
+        return normalise_rows(self.belief(observation) @ self.psi)
 
     def update(self, observation: int, action: int) -> None:
         observation, action = int(observation), int(action)

@@ -15,6 +15,7 @@ from collections.abc import Iterable
 import numpy as np
 
 from learning.fileio import write_json
+from learning.probability import draw
 
 
 class PolicyModel(ABC):
@@ -53,8 +54,7 @@ class PolicyModel(ABC):
 
     def sample(self, observation: int, rng: np.random.Generator) -> int:
         """Draw an action for ``observation`` (the caller then calls :meth:`update`)."""
-        p = self.predict(observation)
-        return int(min(np.searchsorted(np.cumsum(p), rng.random(), side="right"), len(p) - 1))
+        return draw(self.predict(observation), rng.random())
 
     def predict_episode(self, episode: np.ndarray) -> np.ndarray:
         """Predictions ``(n, |A|)`` along one episode, from a reset."""

@@ -45,20 +45,6 @@ TOLERANCE = 1e-7
 FOLD_SEED = 0
 
 
-# ------------------------------------------------------------------------- observations
-
-
-def _compact(data: EpisodeSet) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
-    """Used observation ids, the map full id -> compact id (unused -> the last, "unseen"), and
-    the episodes over compact ids."""
-    steps = np.concatenate([e for e in data.episodes if len(e)] or [np.zeros((0, 2), np.int64)])
-    used = np.unique(steps[:, 0])
-    mapping = np.full(data.n_observations, len(used), dtype=np.int64)
-    mapping[used] = np.arange(len(used))
-    episodes = [np.column_stack([mapping[e[:, 0]], e[:, 1]]) for e in data.episodes]
-    return used, mapping, episodes
-
-
 # ------------------------------------------------------------------------- the exact conversion
 
 
@@ -445,7 +431,7 @@ class ContextPPRLearner:
         self._check()
         if data.n_steps == 0:
             raise ValueError("the episodes hold no step to learn from")
-        used, mapping, episodes = _compact(data)
+        used, mapping, episodes = data.compact_observations()
         n_obs, n_act = len(used) + 1, data.n_actions
         episodes = [e for e in episodes if len(e)]
         orders, smoothings, mins = list(self.orders), list(self.smoothings), list(self.min_counts)

@@ -12,6 +12,7 @@ import numpy as np
 from learning.episodes import EpisodeSet
 from learning.fileio import header
 from learning.policy import PolicyModel
+from learning.probability import normalise_rows
 
 
 class ReactivePolicy(PolicyModel):
@@ -50,12 +51,11 @@ class ActionCounts:
         self.smoothing = smoothing
 
     def fit(self, data: EpisodeSet) -> ActionCounts:
-        steps = np.concatenate([e for e in data.episodes if len(e)] or [np.zeros((0, 2), np.int64)])
+        steps = data.steps()
         counts = np.zeros((data.n_observations, data.n_actions))
         np.add.at(counts, (steps[:, 0], steps[:, 1]), 1.0)
         counts += self.smoothing
-        totals = counts.sum(axis=1, keepdims=True)
-        table = np.where(totals > 0, counts / np.where(totals > 0, totals, 1), 1.0 / data.n_actions)
+        table = normalise_rows(counts)
         self.counts_ = counts
         self.model_ = ReactivePolicy(data.observations, data.actions, table)
         return self

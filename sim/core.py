@@ -18,6 +18,8 @@ class Action(IntEnum):
 ACTION_NAMES = ["forward", "left", "right"]
 N_ACTIONS = 3
 N_HEADINGS = 8
+#: The angle between neighbouring headings (radians): heading k points at k * HEADING_ANGLE.
+HEADING_ANGLE = 2 * np.pi / N_HEADINGS
 
 #: Step (dx, dy) of heading k, k * pi/4 counter-clockwise from east.
 HEADING_STEPS = np.array(

@@ -14,9 +14,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from learning.episodes import EpisodeSet
-from sim.core import ACTION_NAMES
+from learning.probability import draw
+from sim.core import ACTION_NAMES, N_ACTIONS, N_HEADINGS
 from sim.maps import Route, load_route
-from sim.teachers import FSCTeacher, RouteTeacher, Teacher, corner_teacher, draw, obstacle_teacher
+from sim.teachers import FSCTeacher, RouteTeacher, Teacher, corner_teacher, obstacle_teacher
 from sim.world import GridWorld, observation_names
 
 PROGRESS_CHUNK = 65536
@@ -35,7 +36,7 @@ class Rollout:
         """Per episode, the visited states as ``[x, y, heading]`` (for pictures and checks)."""
         cells = np.array(world.cells)
         return [
-            np.column_stack([cells[st // 8], st % 8]).tolist() for st in self.states
+            np.column_stack([cells[st // N_HEADINGS], st % N_HEADINGS]).tolist() for st in self.states
         ]
 
 
@@ -92,7 +93,7 @@ def teacher_steps(
     teacher.start(s, rng)
     obs, acts, dists, states = [], [], [], [s]
     for _ in range(max_steps):
-        if goal is not None and s // 8 == goal:
+        if goal is not None and s // N_HEADINGS == goal:
             break
         p = np.array(teacher.distribution(s), dtype=float)
         a = draw(p, rng.random())
@@ -105,7 +106,7 @@ def teacher_steps(
     return (
         np.array(obs, dtype=np.int64),
         np.array(acts, dtype=np.int64),
-        np.array(dists).reshape(-1, 3),
+        np.array(dists).reshape(-1, N_ACTIONS),
         np.array(states, dtype=np.int64),
     )
 
@@ -187,7 +188,7 @@ def pathfinding_protocol(
             states.append(st)
             names.append(name)
             s = int(st[-1])
-            reached.append(bool(world.cells[s // 8] == cells[-1]))
+            reached.append(bool(world.cells[s // N_HEADINGS] == cells[-1]))
         if progress is not None:
             progress(1)
     data = EpisodeSet(

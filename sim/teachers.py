@@ -11,6 +11,7 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
+from learning.probability import draw
 from sim.core import ACTION_NAMES, HEADING_STEPS, N_ACTIONS, Action, turn_toward
 from sim.world import GridWorld, observation_names
 
@@ -19,9 +20,11 @@ OBSTACLE_NORMAL = np.array([[0.8, 0.1, 0.1], [0.1, 0.45, 0.45], [0.0, 0.5, 0.5]]
 OBSTACLE_ABNORMAL = np.array([[1 / 3, 1 / 3, 1 / 3], [1 / 3, 1 / 3, 1 / 3], [0.0, 0.5, 0.5]])
 
 
-def draw(p: np.ndarray, u: float) -> int:
-    """The action with cumulative probability just above ``u`` (one uniform, inverse CDF)."""
-    return int(min(np.searchsorted(np.cumsum(p), u, side="right"), len(p) - 1))
+def pick_state(p: np.ndarray, rng: np.random.Generator) -> int:
+    """A controller's next state from the row ``p``: a deterministic row draws nothing, so
+    deterministic controllers keep the random stream of the fast paths."""
+    k = int(np.argmax(p))
+    return k if p[k] == 1.0 else draw(p, rng.random())
 
 
 class Teacher(ABC):
@@ -53,20 +56,14 @@ class FSCTeacher(Teacher):
         self._obs = world.observations[observation_model]
         self.z = 0
 
-    @staticmethod
-    def _pick(p: np.ndarray, rng: np.random.Generator) -> int:
-        # a deterministic row draws nothing, so deterministic controllers share the fast path's stream
-        k = int(np.argmax(p))
-        return k if p[k] == 1.0 else draw(p, rng.random())
-
     def start(self, state: int, rng: np.random.Generator) -> None:
-        self.z = self._pick(self.initial[self._obs[state]], rng)
+        self.z = pick_state(self.initial[self._obs[state]], rng)
 
     def distribution(self, state: int) -> np.ndarray:
         return self.psi[self.z]
 
     def advance(self, action: int, next_state: int, rng: np.random.Generator) -> None:
-        self.z = self._pick(self.eta[self.z, action, self._obs[next_state]], rng)
+        self.z = pick_state(self.eta[self.z, action, self._obs[next_state]], rng)
 
     @property
     def n_states(self) -> int:

@@ -8,7 +8,7 @@ import pytest
 from learning.episodes import EpisodeSet
 from learning.fsc import FSCModel
 from learning.ppr import PPRModel
-from learning.ppr_variants import ContextPPRLearner, _compact, fsc_to_ppr
+from learning.ppr_variants import ContextPPRLearner, fsc_to_ppr
 
 
 def random_fsc(rng, k=3, n_obs=4, n_act=3) -> FSCModel:
@@ -73,7 +73,7 @@ def test_context_learner_ppr_equals_its_controller():
     data = EpisodeSet(fsc.observations, fsc.actions, sample_episodes(fsc, rng, n=40))
     learner = ContextPPRLearner(orders=(0, 1, 2))
     assert learner.fit(data) is learner
-    _, mapping, _ = _compact(data)
+    _, mapping, _ = data.compact_observations()
     for episode in sample_episodes(fsc, rng, n=10):
         compact = np.column_stack([mapping[episode[:, 0]], episode[:, 1]])
         want = learner.controller_.predict_episode(compact)

@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 
+from sim.core import N_HEADINGS
 from sim.maps import load_route
 from sim.rollout import teacher_steps
 from sim.teachers import (
@@ -42,7 +43,7 @@ def test_route_teacher_follows_the_chain(world):
         for k in range(8):
             o, a, d, st = teacher_steps(world, teacher, world.observations["neighbors"],
                                         world.state_index(x, y, k), rng, 1000, goal_cell=cells[-1])
-            visited = [world.cells[s // 8] for s in st]
+            visited = [world.cells[s // N_HEADINGS] for s in st]
             assert visited[-1] == cells[-1]
             assert set(visited) <= set(cells)
             assert np.allclose(d.sum(1), 1) and np.all(d[np.arange(len(a)), a] > 0)
@@ -65,8 +66,8 @@ def test_corner_teacher_reaches_f(world):
         start = world.state_index(*e, i % 8)
         o, a, d, st = teacher_steps(world, teacher, world.observations["heading-ahead"], start, rng, 200,
                                     goal_cell=f)
-        reached += world.cells[st[-1] // 8] == f
-        paths.add(tuple(dict.fromkeys(world.cells[s // 8] for s in st)))
+        reached += world.cells[st[-1] // N_HEADINGS] == f
+        paths.add(tuple(dict.fromkeys(world.cells[s // N_HEADINGS] for s in st)))
     assert reached / runs >= 0.95
     assert len(paths) > 5  # it takes different paths
 

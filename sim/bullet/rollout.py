@@ -13,10 +13,11 @@ from collections.abc import Callable
 import numpy as np
 
 from learning.episodes import EpisodeSet
+from learning.probability import draw
 from sim.bullet.noise import noise_model, noise_name
 from sim.bullet.twin import BulletTwin
 from sim.bullet.world import DEFAULT_CELL_SIZE, DEFAULT_TIME_STEP
-from sim.core import ACTION_NAMES
+from sim.core import ACTION_NAMES, N_ACTIONS, N_HEADINGS
 from sim.maps import load_map, load_route
 from sim.rollout import (
     HEADING_AHEAD_OFFSET,
@@ -25,7 +26,7 @@ from sim.rollout import (
     pathfinding_observations,
     segment_teachers,
 )
-from sim.teachers import FSCTeacher, Teacher, draw, obstacle_teacher
+from sim.teachers import FSCTeacher, Teacher, obstacle_teacher, pick_state
 from sim.world import GridWorld, observation_names
 
 
@@ -38,23 +39,17 @@ class SensedFSCTeacher(Teacher):
         self.twin = twin
         self.z = 0
 
-    @staticmethod
-    def _pick(p: np.ndarray, rng: np.random.Generator) -> int:
-        # as FSCTeacher: a deterministic row draws nothing
-        k = int(np.argmax(p))
-        return k if p[k] == 1.0 else draw(p, rng.random())
-
     def _observe(self) -> int:
         return self.twin.observe(self.teacher.observation_model)
 
     def start(self, state: int, rng: np.random.Generator) -> None:
-        self.z = self._pick(self.teacher.initial[self._observe()], rng)
+        self.z = pick_state(self.teacher.initial[self._observe()], rng)
 
     def distribution(self, state: int) -> np.ndarray:
         return self.teacher.psi[self.z]
 
     def advance(self, action: int, next_state: int, rng: np.random.Generator) -> None:
-        self.z = self._pick(self.teacher.eta[self.z, action, self._observe()], rng)
+        self.z = pick_state(self.teacher.eta[self.z, action, self._observe()], rng)
 
 
 def _state_index(world: GridWorld, twin: BulletTwin) -> int:
@@ -74,7 +69,7 @@ def _teacher_steps(twin: BulletTwin, world: GridWorld, teacher: Teacher, observe
     teacher.start(s, rng)
     obs, acts, dists, states = [], [], [], [s]
     for _ in range(max_steps):
-        if goal is not None and s // 8 == goal:
+        if goal is not None and s // N_HEADINGS == goal:
             break
         p = np.array(teacher.distribution(s), dtype=float)
         a = draw(p, rng.random())
@@ -87,7 +82,7 @@ def _teacher_steps(twin: BulletTwin, world: GridWorld, teacher: Teacher, observe
         teacher.advance(a, s, rng)
         if progress is not None:
             progress(1)
-    return (np.array(obs, dtype=np.int64), np.array(acts, dtype=np.int64), np.array(dists).reshape(-1, 3),
+    return (np.array(obs, dtype=np.int64), np.array(acts, dtype=np.int64), np.array(dists).reshape(-1, N_ACTIONS),
             np.array(states, dtype=np.int64))
 
 
@@ -173,7 +168,7 @@ def bullet_pathfinding_protocol(
                 dists.append(d)
                 states.append(st)
                 names.append(name)
-                reached.append(bool(s // 8 == goal))
+                reached.append(bool(s // N_HEADINGS == goal))
             if progress is not None:
                 progress(1)
         data = EpisodeSet(

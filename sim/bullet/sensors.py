@@ -28,9 +28,8 @@ import pybullet as pb
 from sim.bullet.chair import SENSOR_HEIGHT, WHEEL_RADIUS
 from sim.bullet.noise import NoiseModel
 from sim.bullet.world import BulletWorld
-from sim.core import HEADING_STEPS, N_HEADINGS
+from sim.core import HEADING_ANGLE, HEADING_STEPS, N_HEADINGS
 
-HEADING_ANGLE = math.pi / 4
 #: Angular resolution of the lidar (rad): the corner beams are its beams nearest the corners.
 BEAM_RESOLUTION = math.radians(0.25)
 #: Cells either side of the chair's cell in the evidence window (the observations need 2).

@@ -10,7 +10,6 @@ nothing either. The discrete state is read from the continuous pose.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,10 +19,8 @@ from sim.bullet.noise import NoiseModel, noise_model
 from sim.bullet.primitives import MotionController, MotionLimits
 from sim.bullet.sensors import RangeScanner, Reading
 from sim.bullet.world import DEFAULT_CELL_SIZE, DEFAULT_TIME_STEP, BulletWorld
-from sim.core import HEADING_STEPS, N_HEADINGS, Action, turn
+from sim.core import HEADING_ANGLE, HEADING_STEPS, N_HEADINGS, Action, turn
 from sim.maps import GridMap, load_map
-
-HEADING_ANGLE = math.pi / 4
 
 
 @dataclass(frozen=True)

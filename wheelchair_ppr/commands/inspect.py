@@ -6,14 +6,9 @@ import argparse
 
 import numpy as np
 
-from learning.errors import UserInputError
-from learning.fileio import read_json
+from learning.fsc import FSCModel
+from learning.models import load_model
 from learning.ppr import PPRModel
-
-try:  # the FSC model belongs to the Baum-Welch issue; inspect reads it when it is there
-    from learning.fsc import FSCModel
-except ImportError:  # pragma: no cover
-    FSCModel = None
 
 NAME = "inspect"
 HELP = "print a model's core tests (or controller states), initial predictions and size"
@@ -24,15 +19,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    obj = read_json(args.model)
-    fmt = obj.get("format") if isinstance(obj, dict) else None
-    if fmt == "ppr-model":
-        lines = describe_ppr(PPRModel.from_json(obj, args.model))
-    elif fmt == "fsc-model" and FSCModel is not None:
-        lines = describe_fsc(FSCModel.from_json(obj, args.model))
-    else:
-        known = "'ppr-model' or 'fsc-model'" if FSCModel is not None else "'ppr-model'"
-        raise UserInputError(f"{args.model}: format is {fmt!r}, expected {known}")
+    model = load_model(args.model)  # the one dispatch by format (a bad file is the user's mistake)
+    lines = describe_ppr(model) if isinstance(model, PPRModel) else describe_fsc(model)
     print(f"{args.model}:")
     print("\n".join(lines))
     return 0
@@ -71,9 +59,8 @@ def describe_ppr(model: PPRModel) -> list[str]:
     return lines + _initial_predictions(model)
 
 
-def describe_fsc(model) -> list[str]:
-    obj = model.to_json()
-    k = int(np.asarray(obj["psi"]).shape[0])
+def describe_fsc(model: FSCModel) -> list[str]:
+    k = model.n_states
     n_obs, n_act = model.n_observations, model.n_actions
     params = n_obs * k + k * n_act + k * n_act * n_obs * k
     lines = [
@@ -82,6 +69,6 @@ def describe_fsc(model) -> list[str]:
         f"eta {k}x{n_act}x{n_obs}x{k})",
         "Pr(a | state):",
     ]
-    for s, row in enumerate(np.asarray(obj["psi"], dtype=float)):
+    for s, row in enumerate(model.psi):
         lines.append(f"  s{s}: {_row(model, row)}")
     return lines + _initial_predictions(model)
