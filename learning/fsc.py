@@ -26,8 +26,10 @@ from typing import Any
 
 import numpy as np
 
+from learning.episodes import EpisodeSet
 from learning.errors import UserInputError
 from learning.fileio import check_header, check_names, header, nested_array, read_json
+from learning.forward_backward import forward_log_likelihood
 from learning.policy import PolicyModel
 from learning.probability import normalise_rows
 
@@ -143,47 +145,13 @@ class FSCModel(PolicyModel):
 
     # ------------------------------------------------------- vectorised likelihood
     def log_likelihood(self, episodes: Iterable[np.ndarray], floor: float = 1e-300) -> float:
-        """Same number as :meth:`PolicyModel.log_likelihood`, computed for all the episodes of one
-        length at once; episodes that hit a zero-probability case go through the step-by-step
-        filter so that its fallbacks apply exactly."""
-        by_length: dict[int, list[np.ndarray]] = {}
-        for episode in episodes:
-            episode = np.asarray(episode, dtype=np.int64).reshape(-1, 2)
-            if len(episode):
-                by_length.setdefault(len(episode), []).append(episode)
-        total = 0.0
-        eta_t = self.eta.transpose(1, 2, 0, 3)  # (A, O, K, K)
-        for _, group in sorted(by_length.items()):
-            x = np.stack(group)  # (E, L, 2)
-            obs, act = x[:, :, 0], x[:, :, 1]
-            if obs.min() < 0 or obs.max() >= self.n_observations:
-                raise ValueError("observation id out of range")
-            if act.min() < 0 or act.max() >= self.n_actions:
-                raise ValueError("action id out of range")
-            n, length = obs.shape
-            rows = np.arange(n)
-            bad = np.zeros(n, dtype=bool)
-            ll = np.zeros(n)
-            b = self.initial[obs[:, 0]]
-            for i in range(length):
-                q = b @ self.psi
-                z = q.sum(axis=1)
-                p = q[rows, act[:, i]] / np.where(z > 0, z, 1.0)
-                bad |= ~(z > 0) | ~(p > floor)
-                ll += np.log(np.maximum(p, floor))
-                if i + 1 == length:
-                    break
-                w = b * self.psi.T[act[:, i]]
-                ws = w.sum(axis=1, keepdims=True)
-                bad |= ~(ws[:, 0] > 0)
-                w = w / np.where(ws > 0, ws, 1.0)
-                b = np.einsum("ek,ekj->ej", w, eta_t[act[:, i], obs[:, i + 1]])
-                bs = b.sum(axis=1, keepdims=True)
-                bad |= ~(bs[:, 0] > 0)
-                b = b / np.where(bs > 0, bs, 1.0)
-            total += float(ll[~bad].sum())
-            if np.any(bad):
-                total += PolicyModel.log_likelihood(self, [x[j] for j in np.flatnonzero(bad)], floor)
+        """Same number as :meth:`PolicyModel.log_likelihood`, by the forward pass over all the
+        episodes at once; where a step's probability is at or below ``floor`` the step-by-step
+        filter runs instead, so that its fallbacks apply exactly."""
+        data = EpisodeSet(self.observations, self.actions, list(episodes))
+        total = forward_log_likelihood(self.initial, self.psi, self.eta, data, floor)
+        if total is None:
+            total = PolicyModel.log_likelihood(self, data.episodes, floor)
         self.reset()
         return total
 

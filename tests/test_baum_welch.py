@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from hmmlearn import hmm  # the oracle (in the test extra)
 
-from learning import baum_welch
+from learning import forward_backward
 from learning.baum_welch import BaumWelch, e_step_log_likelihood
 from learning.episodes import EpisodeSet
 from learning.errors import UserInputError
@@ -150,13 +150,13 @@ def test_tiny_probabilities_take_the_careful_pass_and_stay_exact(monkeypatch):
     expected = PolicyModel.log_likelihood(model, episodes)
     assert expected < -1000
     periods = []
-    original = baum_welch._passes
+    original = forward_backward._passes
 
     def spy(*args):
         periods.append(args[4])
         return original(*args)
 
-    monkeypatch.setattr(baum_welch, "_passes", spy)
+    monkeypatch.setattr(forward_backward, "_passes", spy)
     assert e_step_log_likelihood(model, data) == pytest.approx(expected, rel=1e-12)
     assert 1 in periods  # the careful pass did run
     bw = BaumWelch(n_states=2, max_iter=3, tol=-np.inf, smoothing=0.0, init=model).fit(data)
