@@ -1,4 +1,4 @@
-"""Anomaly detection (SPEC.md section 6, the paper's eq. 1 on two states).
+"""Anomaly detection (docs/spec.md section 6, the paper's eq. 1 on two states).
 
 A two-state belief over {normal, abnormal}: the behaviour switches with probability ``rho`` per
 step, and each state's likelihood of the action taken is its own policy model's prediction. Both

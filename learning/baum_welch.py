@@ -1,7 +1,7 @@
 """Baum-Welch (EM) for a finite-state controller: the paper's baseline (sections 5.1 and 6.2).
 
 The controller is an input-output HMM: the observations drive its transitions and the actions are
-what it emits (SPEC.md section 4): s_1 ~ initial[o_1], a_i ~ psi[s_i], s_{i+1} ~ eta[s_i, a_i,
+what it emits (docs/spec.md section 4): s_1 ~ initial[o_1], a_i ~ psi[s_i], s_{i+1} ~ eta[s_i, a_i,
 o_{i+1}]. Observations are inputs, so the likelihood maximised is Pr(a_1..a_n | o_1..o_n) summed
 over the episodes, each starting at a reset point.
 

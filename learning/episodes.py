@@ -1,4 +1,4 @@
-"""Episodes of (observation, action) pairs and the ``ppr-episodes`` file format (SPEC.md section 4).
+"""Episodes of (observation, action) pairs and the ``ppr-episodes`` file format (docs/spec.md section 4).
 
 In memory an episode is an ``int64`` array of shape ``(n, 2)``: column 0 the observation id
 perceived just before the action, column 1 the action id. Every episode starts at a reset point.

@@ -1,4 +1,4 @@
-"""Finite-state controllers (FSCs) as policy models, and the ``fsc-model`` file (SPEC.md section 4).
+"""Finite-state controllers (FSCs) as policy models, and the ``fsc-model`` file (docs/spec.md section 4).
 
 A K-state controller over |O| observations and |A| actions is three tables:
 

@@ -1,4 +1,4 @@
-"""RMSD and KL of a policy model against the teacher's true distributions (SPEC.md section 5).
+"""RMSD and KL of a policy model against the teacher's true distributions (docs/spec.md section 5).
 
 A test trajectory is a list of episodes (each from a reset point) with, per step, the teacher's
 true action distribution. The model is reset at the start of every episode.

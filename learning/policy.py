@@ -46,7 +46,7 @@ class PolicyModel(ABC):
 
     @abstractmethod
     def to_json(self) -> dict:
-        """The model as its JSON file's object (``ppr-model`` or ``fsc-model``, SPEC.md section 4)."""
+        """The model as its JSON file's object (``ppr-model`` or ``fsc-model``, docs/spec.md section 4)."""
 
     def save(self, path: str | os.PathLike) -> None:
         """Write the model's JSON file atomically."""

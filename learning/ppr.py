@@ -1,8 +1,8 @@
-"""The linear Predictive Policy Representation (paper section 4, SPEC.md section 4).
+"""The linear Predictive Policy Representation (paper section 4, docs/spec.md section 4).
 
 The state is p = Pr(Q | h), the success probabilities of the N core tests after the history h
 (``p[0]`` is the empty test, always 1). ``predict`` is eq. 5 and ``update`` eq. 4, with the clipping
-and the fall-back that SPEC.md fixes so that a learned (hence slightly wrong) model can run for ever
+and the fall-back that docs/spec.md fixes so that a learned (hence slightly wrong) model can run for ever
 without producing an invalid distribution or a non-finite state.
 """
 
@@ -26,7 +26,7 @@ from learning.policy import PolicyModel
 
 FORMAT = "ppr-model"
 VERSION = 1
-#: Below this the denominator Pr(o a | h) of eq. 4 counts as zero (SPEC.md section 4).
+#: Below this the denominator Pr(o a | h) of eq. 4 counts as zero (docs/spec.md section 4).
 DENOMINATOR_FLOOR = 1e-9
 
 

@@ -1,4 +1,4 @@
-"""The small vocabulary every part of the simulation shares: actions and headings (SPEC.md section 1)."""
+"""The small vocabulary every part of the simulation shares: actions and headings (docs/spec.md section 1)."""
 
 from __future__ import annotations
 

@@ -134,7 +134,7 @@ def durations_summary(run: LockstepRun) -> dict:
 
 
 def report(run: LockstepRun, noise: str, map_path: str) -> dict:
-    """The JSON report of SPEC.md section 7, and more."""
+    """The JSON report of docs/spec.md section 7, and more."""
     world = run.world
     grid_tuples = np.array([world.state_tuple(s) for s in run.grid_states])
     state_ok = np.all(grid_tuples == run.bullet_states, axis=1)[1:]

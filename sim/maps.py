@@ -1,4 +1,4 @@
-"""Map files (SPEC.md section 1) and the preferred route kept with a map.
+"""Map files (docs/spec.md section 1) and the preferred route kept with a map.
 
 A map file is plain text, one line per row, the first line the north-most row: ``#`` a wall,
 ``.`` a free cell, ``A``..``Z`` a free cell that is a named waypoint. Cells are ``(x, y)`` with

@@ -1,4 +1,4 @@
-"""The data-generating protocols of SPEC.md section 6 on the grid world.
+"""The data-generating protocols of docs/spec.md section 6 on the grid world.
 
 Every draw comes from one ``numpy.random.Generator`` seeded by the caller. A step draws two
 uniforms, the action's (inverse CDF of the teacher's distribution) and the actuator's (success

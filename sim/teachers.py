@@ -1,4 +1,4 @@
-"""The teachers of the paper's experiments (SPEC.md section 3).
+"""The teachers of the paper's experiments (docs/spec.md section 3).
 
 A teacher acts on the world state through its own perception: the FSC teachers see one of the
 observation models and keep a controller state; the route teacher sees the exact state. Every
@@ -70,7 +70,7 @@ class FSCTeacher(Teacher):
         return len(self.psi)
 
     def to_fsc_json(self) -> dict:
-        """This controller as an ``fsc-model`` file (SPEC.md section 4)."""
+        """This controller as an ``fsc-model`` file (docs/spec.md section 4)."""
         return {
             "format": "fsc-model",
             "version": 1,

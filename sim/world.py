@@ -1,4 +1,4 @@
-"""The ideal grid world (SPEC.md sections 1 and 2) as exact, precomputed tables.
+"""The ideal grid world (docs/spec.md sections 1 and 2) as exact, precomputed tables.
 
 A state is ``(x, y, heading)``; its index is ``8 * cell_index + heading`` with cells in the order
 of :meth:`GridMap.free_cells`. Everything a rollout, a filter or a test needs is a table lookup:

@@ -297,7 +297,7 @@ def test_bad_input_is_a_user_error():
 
 # --------------------------------------------------------------------------- quality
 def rmsd(model: FSCModel, rollout) -> float:
-    """SPEC.md section 5, the model reset at each cut."""
+    """docs/spec.md section 5, the model reset at each cut."""
     errors = [(model.predict_episode(e) - d) ** 2 for e, d in zip(rollout.data.episodes, rollout.distributions)]
     return float(np.sqrt(np.mean(np.concatenate(errors))))
 
@@ -335,7 +335,7 @@ def test_learns_a_reactive_teacher_on_synthetic_data():
     assert rmsd(bw.model_, Roll) < 0.035
 
 
-#: The full check is 20 trials (SPEC.md section 6), about 15 s of CPU; FSC_QUALITY_TRIALS=5 runs
+#: The full check is 20 trials (docs/spec.md section 6), about 15 s of CPU; FSC_QUALITY_TRIALS=5 runs
 #: the first few only. The seeds (1000 + trial, test streams 11000 + trial) are not the ones the
 #: defaults were tuned on (5000 + trial, see docs/fsc.md).
 QUALITY_TRIALS = int(os.environ.get("FSC_QUALITY_TRIALS", "20"))

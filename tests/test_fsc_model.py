@@ -19,7 +19,7 @@ TEACHER_PSI = [[0.8, 0.1, 0.1], [0.1, 0.45, 0.45], [0.0, 0.5, 0.5]]
 
 
 def teacher_json() -> dict:
-    """The obstacle teacher as SPEC.md section 3 and 4 write it: its state is the observation."""
+    """The obstacle teacher as docs/spec.md section 3 and 4 write it: its state is the observation."""
     eta = np.zeros((3, 3, 3, 3))
     for o in range(3):
         eta[:, :, o, o] = 1.0

@@ -102,7 +102,7 @@ def sample_stream(teacher: MealyTeacher, steps: int, episode_length: int, seed: 
 
 
 def rmsd(model, data: EpisodeSet, distributions) -> float:
-    """SPEC.md section 5, the model reset at each episode."""
+    """docs/spec.md section 5, the model reset at each episode."""
     sq, n = 0.0, 0
     for episode, true in zip(data.episodes, distributions):
         sq += float(((model.predict_episode(episode) - true) ** 2).sum())

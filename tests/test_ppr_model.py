@@ -1,4 +1,4 @@
-"""The PPR model: eq. 5 and eq. 4 as SPEC.md section 4 fixes them, and the ppr-model file."""
+"""The PPR model: eq. 5 and eq. 4 as docs/spec.md section 4 fixes them, and the ppr-model file."""
 
 from __future__ import annotations
 

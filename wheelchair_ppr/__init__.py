@@ -7,11 +7,6 @@ environments) and :mod:`learning` (the learners and models, numpy and scipy only
 
 from __future__ import annotations
 
-from importlib.metadata import PackageNotFoundError, version
-
-try:
-    __version__ = version("wheelchair-ppr")
-except PackageNotFoundError:  # a checkout on sys.path without an install
-    __version__ = "0+unknown"
+from learning import __version__
 
 __all__ = ["__version__"]

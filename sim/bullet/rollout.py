@@ -1,4 +1,4 @@
-"""The protocols of SPEC.md section 6 in the bullet world, writing the grid's episode format.
+"""The protocols of docs/spec.md section 6 in the bullet world, writing the grid's episode format.
 
 The draws mirror :mod:`sim.rollout` step for step (one uniform for the action by inverse CDF,
 one for the actuator; the start state as the grid draws it), so with the ``ideal`` noise a bullet

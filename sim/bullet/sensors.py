@@ -38,7 +38,7 @@ WINDOW = 2
 
 @dataclass(frozen=True)
 class Reading:
-    """The discrete observations of one scan (SPEC.md section 2), in the world frame."""
+    """The discrete observations of one scan (docs/spec.md section 2), in the world frame."""
 
     heading: int  # the heading the chair read its scan with
     neighbors: int  # sum over k of 2^k [cell of heading k is a wall]

@@ -17,7 +17,7 @@ from wheelchair_ppr.commands.common import (
 )
 
 NAME = "evaluate"
-HELP = "RMSD and KL of a model against the true teacher on fresh test trajectories (SPEC.md section 5)"
+HELP = "RMSD and KL of a model against the true teacher on fresh test trajectories (docs/spec.md section 5)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -1,4 +1,4 @@
-"""``wheelchair-ppr rollout``: a teacher's episodes under a protocol of SPEC.md section 6."""
+"""``wheelchair-ppr rollout``: a teacher's episodes under a protocol of docs/spec.md section 6."""
 
 from __future__ import annotations
 
