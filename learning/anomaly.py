@@ -12,6 +12,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from learning.errors import UserInputError
 from learning.policy import PolicyModel
 
 NORMAL, ABNORMAL = 0, 1
@@ -23,7 +24,7 @@ class BehaviourFilter:
     def __init__(self, normal: PolicyModel, abnormal: PolicyModel, rho: float = 0.02,
                  prior: Sequence[float] = (0.5, 0.5), likelihood_floor: float = 1e-6):
         if not 0.0 <= rho <= 1.0:
-            raise ValueError(f"rho must be in [0, 1], got {rho}")
+            raise UserInputError(f"rho must be in [0, 1], got {rho}")
         self.models = (normal, abnormal)
         self.rho = float(rho)
         self.prior = np.asarray(prior, dtype=float)

@@ -47,6 +47,7 @@ from scipy.stats import chi2, norm
 
 from learning.counting import PRIOR_WEIGHT, PrefixTree
 from learning.episodes import EpisodeSet
+from learning.errors import UserInputError
 from learning.ppr import PPRModel
 
 #: Pivots below this count as zero even for exact data (floating-point rounding).
@@ -706,22 +707,22 @@ class PPRLearner:
 
     def _check(self) -> None:
         if self.method not in ("gauss-jordan", "svd"):
-            raise ValueError(f"method must be 'gauss-jordan' or 'svd', got {self.method!r}")
+            raise UserInputError(f"method must be 'gauss-jordan' or 'svd', got {self.method!r}")
         if self.epsilon is not None and not 0.0 < self.epsilon <= 1.0:
-            raise ValueError(f"epsilon must be in (0, 1], got {self.epsilon!r}")
+            raise UserInputError(f"epsilon must be in (0, 1], got {self.epsilon!r}")
         for name in ("max_history", "max_test"):
             v = getattr(self, name)
             if v is not None and v < 1:
-                raise ValueError(f"{name} must be at least 1, got {v!r}")
+                raise UserInputError(f"{name} must be at least 1, got {v!r}")
         if self.max_core_tests < 1:
-            raise ValueError(f"max_core_tests must be at least 1, got {self.max_core_tests!r}")
+            raise UserInputError(f"max_core_tests must be at least 1, got {self.max_core_tests!r}")
         if not 0.0 < self.alpha < 1.0:
-            raise ValueError(f"alpha must be in (0, 1), got {self.alpha!r}")
+            raise UserInputError(f"alpha must be in (0, 1), got {self.alpha!r}")
 
     def fit(self, data: EpisodeSet) -> PPRLearner:
         self._check()
         if data.n_steps == 0:
-            raise ValueError("the episodes hold no step to learn from")
+            raise UserInputError("the episodes hold no step to learn from")
         depth = None
         if self.max_history is not None and self.max_test is not None:
             depth = self.max_history + self.max_test

@@ -36,6 +36,7 @@ import numpy as np
 from scipy.linalg import solve_triangular
 
 from learning.episodes import EpisodeSet
+from learning.errors import UserInputError
 from learning.fsc import FSCModel
 from learning.ppr import PPRModel
 
@@ -419,18 +420,18 @@ class ContextPPRLearner:
 
     def _check(self) -> None:
         if not len(self.orders) or min(self.orders) < 0:
-            raise ValueError(f"orders must be a non-empty list of lengths >= 0, got {self.orders!r}")
+            raise UserInputError(f"orders must be a non-empty list of lengths >= 0, got {self.orders!r}")
         if not len(self.smoothings) or min(self.smoothings) <= 0:
-            raise ValueError(f"smoothings must be a non-empty list of numbers > 0, got {self.smoothings!r}")
+            raise UserInputError(f"smoothings must be a non-empty list of numbers > 0, got {self.smoothings!r}")
         if not 0.0 <= self.floor < 1.0:
-            raise ValueError(f"floor must be in [0, 1), got {self.floor!r}")
+            raise UserInputError(f"floor must be in [0, 1), got {self.floor!r}")
         if self.folds < 2:
-            raise ValueError(f"folds must be at least 2, got {self.folds!r}")
+            raise UserInputError(f"folds must be at least 2, got {self.folds!r}")
 
     def fit(self, data: EpisodeSet) -> ContextPPRLearner:
         self._check()
         if data.n_steps == 0:
-            raise ValueError("the episodes hold no step to learn from")
+            raise UserInputError("the episodes hold no step to learn from")
         used, mapping, episodes = data.compact_observations()
         n_obs, n_act = len(used) + 1, data.n_actions
         episodes = [e for e in episodes if len(e)]

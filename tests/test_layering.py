@@ -49,7 +49,8 @@ def test_the_wheel_installs_no_scripts_package():
 
 
 def test_no_file_refers_outside_the_repository():
-    """A clone has no sibling folders: nothing may point at ../shared or at a SPEC.md."""
+    """A clone has no sibling folders: nothing may point at a folder beside the checkout, nor at
+    the conventions file the project came from (docs/spec.md is the reference)."""
     bad = []
     for path in ROOT.rglob("*"):
         rel = path.relative_to(ROOT)

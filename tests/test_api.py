@@ -1,0 +1,48 @@
+"""The public API: what `learning` and `sim` export, their version, and one error type for a
+user's bad input from every learner."""
+
+from importlib.metadata import version
+
+import numpy as np
+import pytest
+
+import learning
+import sim
+import wheelchair_ppr
+from learning import (
+    ActionCounts,
+    BaumWelch,
+    BehaviourFilter,
+    ContextPPRLearner,
+    EpisodeSet,
+    PPRLearner,
+    ReactivePolicy,
+    UserInputError,
+)
+
+
+def test_versions_come_from_the_package_metadata():
+    assert learning.__version__ == sim.__version__ == wheelchair_ppr.__version__ == version("wheelchair-ppr")
+
+
+@pytest.mark.parametrize("package", [learning, sim])
+def test_every_exported_name_exists(package):
+    assert package.__all__ and all(hasattr(package, name) for name in package.__all__)
+
+
+EMPTY = EpisodeSet(["o"], ["a", "b"], [np.zeros((0, 2), np.int64)])
+
+
+@pytest.mark.parametrize("learner", [PPRLearner(), PPRLearner(epsilon=2.0), PPRLearner(method="bogus"),
+                                     ContextPPRLearner(orders=[]), BaumWelch(n_states=2)])
+def test_learners_refuse_bad_input_with_user_input_error(learner):
+    with pytest.raises(UserInputError):
+        learner.fit(EMPTY)
+
+
+def test_user_input_error_is_a_value_error():
+    assert issubclass(UserInputError, ValueError)
+    model = ReactivePolicy(["o"], ["a", "b"], np.array([[0.5, 0.5]]))
+    with pytest.raises(UserInputError):
+        BehaviourFilter(model, model, rho=1.5)
+    assert ActionCounts().fit(EpisodeSet(["o"], ["a", "b"], [np.array([[0, 1]])])).model_.predict(0)[1] == 1.0
