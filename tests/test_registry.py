@@ -6,7 +6,13 @@ import math
 
 import pytest
 
-from wheelchair_ppr.commands.reproduce import COLUMNS, read_csv, tasks_for, wanted_figures, write_csv
+from wheelchair_ppr.commands.reproduce import (
+    COLUMNS,
+    read_csv,
+    tasks_for,
+    wanted_figures,
+    write_csv,
+)
 from wheelchair_ppr.experiments import FIGURES, PAPER_FIGURES
 
 RUNNERS = sorted({f.runner for f in FIGURES.values()})
