@@ -1,0 +1,22 @@
+"""The programs of scripts/ run one way, `python scripts/NAME.py`, from any folder: each at least
+parses its arguments (a broken import or a stale module path fails here, not in a user's hands)."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+SCRIPTS = sorted((Path(__file__).resolve().parents[1] / "scripts").glob("*.py"))
+
+
+def test_there_are_scripts():
+    assert SCRIPTS
+
+
+@pytest.mark.parametrize("script", SCRIPTS, ids=lambda p: p.name)
+def test_script_runs_by_path(script, tmp_path):
+    result = subprocess.run([sys.executable, str(script), "--help"], cwd=tmp_path, capture_output=True,
+                            text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.startswith("usage:")
