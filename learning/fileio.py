@@ -6,6 +6,8 @@ import json
 import math
 import os
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -23,23 +25,72 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> None:
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically (temporary file in the same folder, fsync, rename)."""
+    """Write ``data`` to ``path`` atomically (temporary file in the same folder, fsync, rename).
+
+    Inside :func:`deferred_writes` the rename waits for the end of the block, so that a run
+    writes all of its outputs or none. A failure names ``path``, never the temporary file.
+    """
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
         raise UserInputError(f"{path}: folder {folder} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+    tmp = None
     try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; a written file gets the usual mode
         with os.fdopen(fd, "wb") as handle:
             handle.write(data)
             handle.flush()
             os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
+        if _STAGED:
+            _STAGED[-1].append((tmp, path))
+        else:
+            _replace(tmp, path)
+    except BaseException as exc:
+        if tmp is not None and os.path.exists(tmp):
             os.unlink(tmp)
+        if isinstance(exc, OSError):
+            raise UserInputError(f"{path}: cannot write the file ({exc.strerror or exc})") from None
         raise
+
+
+def _replace(tmp: str, path: Path) -> None:
+    try:
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise UserInputError(f"{path}: cannot write the file ({exc.strerror or exc})") from None
+
+
+#: The open :func:`deferred_writes` blocks, innermost last: (temporary file, destination) pairs.
+_STAGED: list[list[tuple[str, Path]]] = []
+
+
+@contextmanager
+def deferred_writes() -> Iterator[None]:
+    """Every :func:`atomic_write_bytes` inside the block is written to its temporary file at
+    once but renamed into place only when the block ends without an exception; on any exception
+    (an interrupt included) the temporary files are removed and no output appears."""
+    staged: list[tuple[str, Path]] = []
+    _STAGED.append(staged)
+    try:
+        yield
+    except BaseException:
+        _STAGED.pop()
+        _discard(staged)
+        raise
+    _STAGED.pop()
+    try:
+        for i, (tmp, path) in enumerate(staged):
+            _replace(tmp, path)
+            staged[i] = ("", path)
+    finally:
+        _discard(staged)
+
+
+def _discard(staged: list[tuple[str, Path]]) -> None:
+    for tmp, _ in staged:
+        if tmp and os.path.exists(tmp):
+            os.unlink(tmp)
 
 
 def _umask() -> int:

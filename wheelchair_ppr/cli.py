@@ -1,17 +1,29 @@
 """``wheelchair-ppr``: one console command, one module of :mod:`wheelchair_ppr.commands` per subcommand.
 
 Each module named in :data:`COMMANDS` defines ``NAME``, ``HELP``, ``add_arguments(parser)`` and
-``run(args) -> int``. A user's mistake (:class:`~learning.errors.UserInputError`, a missing file)
-exits 2 with one line on stderr, never a traceback.
+``run(args) -> int``, and declares which arguments name files it reads (``INPUTS``) and writes
+(``OUTPUTS``), as argument ``dest`` names; ``finish_arguments(args)``, if defined, fills defaults
+that depend on other arguments. A user's mistake (:class:`~learning.errors.UserInputError`, a
+missing file) exits 2 with one line on stderr, never a traceback.
+
+The rule for outputs lives here, for every command alike: an output naming one of the inputs or
+another output is refused before any work; outputs are renamed into place only when the whole
+run succeeded (:func:`~learning.fileio.deferred_writes`); SIGTERM is an interrupt, so that no
+temporary file is left behind.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
+import threading
+from contextlib import contextmanager
+from pathlib import Path
 
 from learning.errors import UserInputError
+from learning.fileio import deferred_writes
 from wheelchair_ppr import __version__
 
 DESCRIPTION = "Predictive Policy Representations on a grid world and a PyBullet wheelchair"
@@ -26,6 +38,26 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
+class Terminated(BaseException):
+    """SIGTERM, raised where the run is so that ``finally`` blocks clean up as on Ctrl-C."""
+
+
+@contextmanager
+def _terminate_as_exception():
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        raise Terminated
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="wheelchair-ppr", description=DESCRIPTION)
     parser.add_argument("--version", action="version", version=f"wheelchair-ppr {__version__}")
@@ -34,23 +66,54 @@ def build_parser() -> argparse.ArgumentParser:
         module = importlib.import_module(f"wheelchair_ppr.commands.{name}")
         command = sub.add_parser(module.NAME, help=module.HELP, description=module.HELP)
         module.add_arguments(command)
-        command.set_defaults(_run=module.run)
+        command.set_defaults(_run=module.run, _module=module, _parser=command)
     return parser
 
 
+def declared_paths(args: argparse.Namespace) -> tuple[list[tuple[str, Path]], list[tuple[str, Path]]]:
+    """The (option, path) pairs of the files a parsed command reads and writes."""
+    from wheelchair_ppr.commands.common import map_files
+
+    module, parser = args._module, args._parser
+    label = {a.dest: (a.option_strings[-1] if a.option_strings else (a.metavar or a.dest))
+             for a in parser._actions}
+
+    def pairs(dests):
+        out = []
+        for dest in dests:
+            value = getattr(args, dest, None)
+            if dest == "map_path":
+                out.extend(("--map", p) for p in map_files(value))
+            elif value is not None:
+                out.append((label[dest], Path(value)))
+        return out
+
+    return pairs(getattr(module, "INPUTS", ())), pairs(getattr(module, "OUTPUTS", ()))
+
+
 def main(argv: list[str] | None = None) -> int:
+    from wheelchair_ppr.commands.common import check_paths
+
     args = build_parser().parse_args(argv)
     try:
-        return int(args._run(args) or 0)
+        with _terminate_as_exception(), deferred_writes():
+            finish = getattr(args._module, "finish_arguments", None)
+            if finish is not None:
+                finish(args)
+            check_paths(*declared_paths(args))
+            return int(args._run(args) or 0)
     except UserInputError as exc:
         print(f"wheelchair-ppr {args.command}: error: {exc}", file=sys.stderr)
         return 2
-    except (FileNotFoundError, IsADirectoryError, PermissionError) as exc:
+    except (FileNotFoundError, IsADirectoryError, PermissionError, NotADirectoryError) as exc:
         print(f"wheelchair-ppr {args.command}: error: {exc.filename}: {exc.strerror}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"wheelchair-ppr {args.command}: interrupted", file=sys.stderr)
         return 130
+    except Terminated:
+        print(f"wheelchair-ppr {args.command}: terminated", file=sys.stderr)
+        return 143
 
 
 if __name__ == "__main__":

@@ -43,14 +43,70 @@ def probability(text: str) -> float:
 
 
 def output_path(text: str) -> Path:
-    """An output file whose folder exists (checked before any work is done)."""
+    """An output file whose folder exists and is writable (checked before any work is done)."""
     path = Path(text)
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
+        if _under_a_file(folder):
+            raise argparse.ArgumentTypeError(f"{text}: {_under_a_file(folder)} is a file, not a folder")
         raise argparse.ArgumentTypeError(f"{text}: folder {folder} does not exist")
     if path.is_dir():
         raise argparse.ArgumentTypeError(f"{text}: is a folder, not a file")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise argparse.ArgumentTypeError(f"{text}: folder {folder} is not writable")
     return path
+
+
+def output_folder(text: str) -> Path:
+    """An output folder: an existing folder, or one that can be made (no file in the way)."""
+    path = Path(text)
+    if path.exists() and not path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text}: is a file, not a folder")
+    blocker = _under_a_file(path)
+    if blocker:
+        raise argparse.ArgumentTypeError(f"{text}: {blocker} is a file, not a folder")
+    existing = next((p for p in (path, *path.parents) if p.exists()), Path("."))
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise argparse.ArgumentTypeError(f"{text}: folder {existing} is not writable")
+    return path
+
+
+def _under_a_file(path: Path) -> Path | None:
+    """The first of ``path``'s parents (or ``path`` itself) that is a file, if any."""
+    for p in reversed((path, *path.parents)):
+        if p.exists() and not p.is_dir():
+            return p
+    return None
+
+
+def map_files(map_path: str | os.PathLike | None) -> list[Path]:
+    """The files ``--map`` reads: the map and the route kept beside it."""
+    from sim.maps import default_map_path, route_path_for
+
+    path = default_map_path() if map_path is None else Path(map_path)
+    return [path, route_path_for(path)]
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        if a.exists() and b.exists():
+            return os.path.samefile(a, b)
+        return a.resolve() == b.resolve()
+    except (OSError, RuntimeError):  # a symlink loop, a path too long: compare the text
+        return os.path.abspath(a) == os.path.abspath(b)
+
+
+def check_paths(inputs: list[tuple[str, Path]], outputs: list[tuple[str, Path]]) -> None:
+    """The one rule for outputs, applied before any work: an output is never one of the inputs,
+    nor another output of the same run. ``inputs`` and ``outputs`` are (option, path) pairs."""
+    for i, (name, out) in enumerate(outputs):
+        for in_name, src in inputs:
+            if _same_file(out, src):
+                raise UserInputError(f"{name} {out}: is the input {in_name} ({src}); it would be "
+                                     "overwritten, choose another output file")
+        for other_name, other in outputs[:i]:
+            if _same_file(out, other):
+                raise UserInputError(f"{name} {out}: is also {other_name}; give each output its own file")
 
 
 def add_map_argument(parser: argparse.ArgumentParser) -> None:

@@ -14,10 +14,13 @@ import sys
 import time
 from pathlib import Path
 
-from wheelchair_ppr.commands.common import non_negative_int, positive_int
+from wheelchair_ppr.commands.common import non_negative_int, output_folder, positive_int
 
 NAME = "demo"
 HELP = "the main job: a bullet rollout, PPR and FSC learned from it, evaluation, lockstep check, pictures"
+#: The arguments naming files the command reads and writes (the rule for outputs, in cli.py).
+INPUTS = ()
+OUTPUTS = ()
 
 
 def step(title: str, argv: list[str]) -> None:
@@ -32,7 +35,7 @@ def step(title: str, argv: list[str]) -> None:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", default="demo-output", help="folder for the demo's files")
+    parser.add_argument("--out", type=output_folder, default="demo-output", help="folder for the demo's files")
     parser.add_argument("--seed", type=non_negative_int, default=0)
     parser.add_argument("--steps", type=positive_int, default=600, help="primitives of the bullet rollout")
 

@@ -15,6 +15,9 @@ from wheelchair_ppr.commands.common import output_path, probability
 
 NAME = "detect"
 HELP = "anomaly detection: the two-state belief (normal, abnormal) step by step, and the alarms"
+#: The arguments naming files the command reads and writes (the rule for outputs, in cli.py).
+INPUTS = ("episodes", "normal", "abnormal")
+OUTPUTS = ("csv",)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -18,6 +18,9 @@ from wheelchair_ppr.commands.common import (
 
 NAME = "evaluate"
 HELP = "RMSD and KL of a model against the true teacher on fresh test trajectories (SPEC.md section 5)"
+#: The arguments naming files the command reads and writes (the rule for outputs, in cli.py).
+INPUTS = ("model", "map_path")
+OUTPUTS = ()
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

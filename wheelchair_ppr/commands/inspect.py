@@ -17,6 +17,9 @@ except ImportError:  # pragma: no cover
 
 NAME = "inspect"
 HELP = "print a model's core tests (or controller states), initial predictions and size"
+#: The arguments naming files the command reads and writes (the rule for outputs, in cli.py).
+INPUTS = ("model",)
+OUTPUTS = ()
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -19,6 +19,9 @@ from wheelchair_ppr.commands.common import non_negative_int, output_path, positi
 
 NAME = "learn"
 HELP = "learn a policy model (PPR by default) from a ppr-episodes file"
+#: The arguments naming files the command reads and writes (the rule for outputs, in cli.py).
+INPUTS = ("episodes",)
+OUTPUTS = ("out",)
 
 
 def _epsilon(text: str) -> float:

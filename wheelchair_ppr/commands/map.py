@@ -10,6 +10,9 @@ from wheelchair_ppr.commands.common import add_map_argument, output_path
 
 NAME = "map"
 HELP = "draw the map, its waypoints and route (and a trajectory from an episode file) as PNG"
+#: The arguments naming files the command reads and writes (the rule for outputs, in cli.py).
+INPUTS = ("map_path", "episodes")
+OUTPUTS = ("out",)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

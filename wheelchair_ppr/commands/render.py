@@ -18,6 +18,9 @@ from wheelchair_ppr.commands.common import (
 
 NAME = "render"
 HELP = "save a PNG picture of the bullet wheelchair in the map"
+#: The arguments naming files the command reads and writes (the rule for outputs, in cli.py).
+INPUTS = ("map_path",)
+OUTPUTS = ("out",)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -12,11 +12,14 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from learning.fileio import atomic_write_text
-from wheelchair_ppr.commands.common import positive_int, progress_bar
+from wheelchair_ppr.commands.common import output_folder, positive_int, progress_bar
 from wheelchair_ppr.experiments import FIGURES, PAPER_FIGURES
 
 NAME = "reproduce"
 HELP = "run the paper's experiments (Figures 3-7) and write a CSV and a PNG per figure"
+#: The arguments naming files the command reads and writes (the rule for outputs, in cli.py).
+INPUTS = ()
+OUTPUTS = ()
 COLUMNS = ["figure", "method", "size", "trial", "seed", "metric", "value"]
 CHOICES = (*FIGURES, "all")
 
@@ -24,7 +27,7 @@ CHOICES = (*FIGURES, "all")
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--figure", choices=CHOICES, default="all",
                         help="3-7 or all (the paper's figures on the grid), or sim (learning from the physics stream)")
-    parser.add_argument("--out", required=True, metavar="DIR", help="folder for the CSVs and PNGs (created)")
+    parser.add_argument("--out", type=output_folder, required=True, metavar="DIR", help="folder for the CSVs and PNGs (created)")
     parser.add_argument("--trials", type=positive_int, help="trials per size (default 20; --quick: fewer)")
     parser.add_argument("--jobs", type=positive_int, default=os.cpu_count() or 1,
                         help="worker processes (default: the machine's cores)")

@@ -11,6 +11,9 @@ from wheelchair_ppr.experiments import FIGURES
 
 NAME = "results"
 HELP = "print the results tables (Markdown) of the figures whose CSVs a folder holds"
+#: The arguments naming files the command reads and writes (the rule for outputs, in cli.py).
+INPUTS = ("folder",)
+OUTPUTS = ()
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -19,6 +19,9 @@ from wheelchair_ppr.commands.common import (
 
 NAME = "rollout"
 HELP = "roll a teacher out in the grid (or bullet) world and write a ppr-episodes file"
+#: The arguments naming files the command reads and writes (the rule for outputs, in cli.py).
+INPUTS = ("map_path",)
+OUTPUTS = ("out",)
 TASKS = ("obstacle", "obstacle-abnormal", "pathfinding")
 #: Above this many steps the visited states are left out of the file (they are for pictures).
 MAX_STATES_KEPT = 200_000

@@ -22,6 +22,9 @@ from wheelchair_ppr.commands.common import (
 
 NAME = "validate"
 HELP = "drive the grid and bullet worlds with the same actions and fault draws; report where they differ"
+#: The arguments naming files the command reads and writes (the rule for outputs, in cli.py).
+INPUTS = ("map_path",)
+OUTPUTS = ("out", "plot")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -35,6 +38,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=output_path, required=True, metavar="REPORT.json")
     parser.add_argument("--plot", type=output_path, metavar="PNG", help="the picture (default: REPORT.png)")
     add_map_argument(parser)
+
+
+def finish_arguments(args: argparse.Namespace) -> None:
+    if args.plot is None:
+        args.plot = Path(args.out).with_suffix(".png")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -61,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
                 "cell_size": twin.cell_size, "time_step": twin.world.time_step})
     atomic_write_text(args.out, json.dumps(rep) + "\n")
     plot = args.plot or Path(args.out).with_suffix(".png")
-    draw_report(rep, plot)
+    draw_report(rep, plot)  # both files appear together when the run ends (cli.main)
     print(summary(rep))
     print(f"wrote {args.out} and {plot}")
     return 0

@@ -1,0 +1,114 @@
+"""The one rule for outputs (cli.main): never an input, never twice, all or nothing, no temp file left."""
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+from learning.errors import UserInputError
+from learning.fileio import atomic_write_text, deferred_writes
+from wheelchair_ppr.cli import main
+
+
+def run(argv, capsys):
+    try:
+        code = main([str(a) for a in argv])
+    except SystemExit as exc:
+        code = exc.code
+    return code, capsys.readouterr().err
+
+
+@pytest.fixture
+def episodes(tmp_path):
+    path = tmp_path / "E.json"
+    assert main(["rollout", "--task", "obstacle", "--steps", "30", "--out", str(path)]) == 0
+    return path
+
+
+def test_an_output_naming_an_input_is_refused_before_any_work(tmp_path, episodes, capsys):
+    before = episodes.read_bytes()
+    link = tmp_path / "link.json"
+    link.symlink_to(episodes)
+    room = tmp_path / "M.txt"
+    room.write_text("#####\n#...#\n#####\n")
+    cases = [
+        ["learn", episodes, "--out", episodes],
+        ["learn", episodes, "--method", "fsc", "--out", tmp_path / "." / "E.json"],
+        ["learn", episodes, "--out", link],
+        ["detect", episodes, "--normal", "n.json", "--abnormal", "a.json", "--csv", episodes],
+        ["map", "--episodes", episodes, "--out", episodes],
+        ["rollout", "--map", room, "--task", "obstacle", "--steps", "5", "--out", room],
+        ["rollout", "--map", room, "--task", "obstacle", "--steps", "5", "--out", tmp_path / "M.route.json"],
+        ["validate", "--out", tmp_path / "R.json", "--plot", tmp_path / "R.json"],
+        ["validate", "--out", tmp_path / "R.png"],
+    ]
+    for argv in cases:
+        code, err = run(argv, capsys)
+        assert code == 2, argv
+        assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+        assert "overwritten" in err or "its own file" in err, err
+    assert episodes.read_bytes() == before
+    assert room.read_text() == "#####\n#...#\n#####\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["E.json", "M.txt", "link.json"]
+
+
+@pytest.mark.parametrize("target", ["file", "under-file"])
+def test_output_folders_must_be_folders(tmp_path, episodes, capsys, target):
+    out = episodes if target == "file" else episodes / "figures"
+    code, err = run(["reproduce", "--out", out, "--quick"], capsys)
+    assert code == 2 and "is a file, not a folder" in err and len(err.strip().splitlines()) == 1
+
+
+def test_outputs_appear_together_or_not_at_all(tmp_path):
+    a, b = tmp_path / "a.txt", tmp_path / "b.txt"
+    with pytest.raises(UserInputError, match="b.txt"):
+        with deferred_writes():
+            atomic_write_text(a, "one")
+            assert not a.exists()  # staged, not yet in place
+            atomic_write_text(b, "two")
+            raise UserInputError("b.txt: the plot failed")
+    assert sorted(os.listdir(tmp_path)) == []
+    with deferred_writes():
+        atomic_write_text(a, "one")
+        atomic_write_text(b, "two")
+    assert a.read_text() == "one" and b.read_text() == "two"
+    assert sorted(os.listdir(tmp_path)) == ["a.txt", "b.txt"]
+
+
+def test_write_errors_name_the_users_path(tmp_path):
+    target = tmp_path / "folder"
+    target.mkdir()
+    with pytest.raises(UserInputError) as info:
+        atomic_write_text(target, "x")  # rename onto a folder fails
+    assert str(info.value).startswith(f"{target}: cannot write") and ".tmp" not in str(info.value)
+    assert os.listdir(tmp_path) == ["folder"]
+
+
+def test_sigterm_during_a_run_leaves_no_temporary_file(tmp_path):
+    out = tmp_path / "o.json"
+    script = textwrap.dedent(f"""
+        import sys, time
+        import wheelchair_ppr.commands.rollout as rollout
+        from learning.episodes import write_episodes
+
+        def slow(path, data):
+            write_episodes(path, data)  # staged: its temporary file exists now
+            print("staged", flush=True)
+            time.sleep(60)
+
+        rollout.write_episodes = slow
+        from wheelchair_ppr.cli import main
+        sys.exit(main(["rollout", "--task", "obstacle", "--steps", "20", "--out", {str(out)!r}]))
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    assert proc.stdout.readline().strip() == "staged"
+    assert any(p.name.endswith(".tmp") for p in tmp_path.iterdir())
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 143
+    assert err.strip().splitlines() == ["wheelchair-ppr rollout: terminated"]
+    assert list(tmp_path.iterdir()) == []
