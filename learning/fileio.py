@@ -15,6 +15,12 @@ import numpy as np
 
 from learning.errors import UserInputError
 
+#: The largest project file read (bytes), checked before reading: the JSON of a 10**7-step
+#: rollout is about 70 MB; parsing takes about 20 bytes of memory per byte of file.
+MAX_FILE_BYTES = 128 * 2**20
+#: The deepest nesting of lists and objects read (the formats need 6), checked before parsing.
+MAX_DEPTH = 64
+
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
     """Write ``text`` (UTF-8) to ``path`` through a temporary file in the same folder, then rename.

@@ -20,6 +20,9 @@ from sim.core import HEADING_STEPS
 
 ROUTE_FORMAT = "ppr-route"
 ROUTE_WAYPOINTS = "ABCDEF"
+#: The widest and tallest map read (cells), and the largest map file (bytes).
+MAX_MAP_SIDE = 1000
+MAX_MAP_BYTES = (MAX_MAP_SIDE + 2) * MAX_MAP_SIDE
 
 
 class MapError(UserInputError):

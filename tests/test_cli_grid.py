@@ -49,7 +49,7 @@ def test_map_picture(tmp_path):
     "argv, message",
     [
         (["rollout", "--task", "pathfinding", "--steps", "10", "--out", "{tmp}/x.json"], "takes --repetitions"),
-        (["rollout", "--task", "obstacle", "--steps", "-3", "--out", "{tmp}/x.json"], "expected a positive number"),
+        (["rollout", "--task", "obstacle", "--steps", "-3", "--out", "{tmp}/x.json"], "the limit of --steps"),
         (["rollout", "--task", "obstacle", "--steps", "10", "--out", "{tmp}/no/x.json"], "does not exist"),
         (["rollout", "--task", "obstacle", "--steps", "10", "--map", "{tmp}/none.txt", "--out", "{tmp}/x.json"],
          "no such map file"),

@@ -3,12 +3,85 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 from pathlib import Path
 
 from tqdm import tqdm
 
 from learning.errors import UserInputError
+
+#: The stated limits of the command line, checked when the arguments are parsed (the message
+#: gives the limit); the README's "Limits" section lists them. Option name -> (smallest,
+#: largest) accepted value, both included. The readers' own limits (file size, nesting depth,
+#: map size) live with the readers and are listed here too, in :data:`READER_LIMITS`.
+LIMITS: dict[str, tuple[float, float]] = {
+    "seed": (0, 2**63 - 1),  # any non-negative 64-bit seed
+    "steps": (1, 10_000_000),  # a rollout's, a test stream's or a lockstep run's primitives
+    "repetitions": (1, 100_000),  # route traversals of a pathfinding rollout
+    "trials": (1, 10_000),  # test trajectories of evaluate, trials per size of reproduce
+    "episode-length": (1, 10_000_000),
+    "max-steps": (0, 10_000_000),  # map: steps of the trajectory drawn
+    "max-length": (1, 64),  # PPR: longest history and test
+    "states": (1, 100),  # FSC controller states (the eta table is K x |A| x |O| x K)
+    "restarts": (1, 1_000),
+    "max-iter": (1, 1_000_000),
+    "tol": (0.0, 1e6),
+    "smoothing": (0.0, 1e6),
+    "width": (1, 4096),  # render: image pixels (PyBullet's software renderer)
+    "height": (1, 4096),
+    "jobs": (1, 256),
+    "cell-size": (1.0, 10.0),  # validate: metres per cell (the chair turns in a cell of 1 m)
+}
+#: The noise presets of the bullet world (sim.bullet.noise.PRESETS; a test keeps them equal).
+NOISE_PRESETS = ("ideal", "realistic")
+
+
+def reader_limits() -> dict[str, int]:
+    """The readers' limits, checked before a file is parsed."""
+    from learning.fileio import MAX_DEPTH, MAX_FILE_BYTES
+    from sim.maps import MAX_MAP_BYTES, MAX_MAP_SIDE
+
+    return {"file bytes": MAX_FILE_BYTES, "nesting depth": MAX_DEPTH, "map side": MAX_MAP_SIDE,
+            "map bytes": MAX_MAP_BYTES}
+
+
+def limited_int(name: str):
+    """An argument type: a whole number within ``LIMITS[name]``."""
+    low, high = LIMITS[name]
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(
+                f"expected a whole number from {low} to {high:,} (the limit of --{name}), got {value}"
+            )
+        return value
+
+    parse.__name__ = name
+    return parse
+
+
+def limited_float(name: str):
+    """An argument type: a finite number within ``LIMITS[name]``."""
+    low, high = LIMITS[name]
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        if not (math.isfinite(value) and low <= value <= high):
+            raise argparse.ArgumentTypeError(
+                f"expected a finite number from {low:g} to {high:g} (the limit of --{name}), got {text}"
+            )
+        return value
+
+    parse.__name__ = name
+    return parse
 
 
 def positive_int(text: str) -> int:
@@ -22,14 +95,8 @@ def positive_int(text: str) -> int:
 
 
 def non_negative_int(text: str) -> int:
-    """A seed or a count that may be 0."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {value}")
-    return value
+    """A seed: a whole number from 0 to 2**63 - 1."""
+    return limited_int("seed")(text)
 
 
 def probability(text: str) -> float:
@@ -38,7 +105,7 @@ def probability(text: str) -> float:
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text!r}") from None
     if not 0.0 <= value <= 1.0:
-        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {value}")
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text}")
     return value
 
 

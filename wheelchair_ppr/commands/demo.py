@@ -14,7 +14,7 @@ import sys
 import time
 from pathlib import Path
 
-from wheelchair_ppr.commands.common import non_negative_int, output_folder, positive_int
+from wheelchair_ppr.commands.common import limited_int, non_negative_int, output_folder
 
 NAME = "demo"
 HELP = "the main job: a bullet rollout, PPR and FSC learned from it, evaluation, lockstep check, pictures"
@@ -37,7 +37,7 @@ def step(title: str, argv: list[str]) -> None:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=output_folder, default="demo-output", help="folder for the demo's files")
     parser.add_argument("--seed", type=non_negative_int, default=0)
-    parser.add_argument("--steps", type=positive_int, default=600, help="primitives of the bullet rollout")
+    parser.add_argument("--steps", type=limited_int("steps"), default=600, help="primitives of the bullet rollout")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -11,9 +11,9 @@ from learning.metrics import evaluate
 from learning.models import load_model
 from wheelchair_ppr.commands.common import (
     add_map_argument,
+    limited_int,
     load_world,
     non_negative_int,
-    positive_int,
 )
 
 NAME = "evaluate"
@@ -26,9 +26,9 @@ OUTPUTS = ()
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("model", metavar="MODEL", help="ppr-model or fsc-model file")
     parser.add_argument("--task", choices=("obstacle", "obstacle-abnormal", "pathfinding"), required=True)
-    parser.add_argument("--trials", type=positive_int, default=20,
+    parser.add_argument("--trials", type=limited_int("trials"), default=20,
                         help="fresh test trajectories, averaged (default 20)")
-    parser.add_argument("--steps", type=positive_int, default=100,
+    parser.add_argument("--steps", type=limited_int("steps"), default=100,
                         help="length of an obstacle test stream (default 100, the protocol's)")
     parser.add_argument("--segment", help="pathfinding: score only this segment (e.g. E-F)")
     parser.add_argument("--seed", type=non_negative_int, default=10_000, help="seed of the test data (default 10000)")

@@ -15,7 +15,7 @@ from learning.episodes import EpisodeSet, read_episodes
 from learning.errors import UserInputError
 from learning.policy import PolicyModel
 from learning.ppr_learn import PPRLearner
-from wheelchair_ppr.commands.common import non_negative_int, output_path, positive_int
+from wheelchair_ppr.commands.common import limited_int, non_negative_int, output_path
 
 NAME = "learn"
 HELP = "learn a policy model (PPR by default) from a ppr-episodes file"
@@ -49,7 +49,7 @@ def _add_ppr_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--epsilon", type=_epsilon, default=None, metavar="E",
                        help="fixed pivot cutoff of core-test discovery, as in the paper (0.9 in its "
                             "section 6.2); default: a cutoff from the sampling noise of the counts")
-    group.add_argument("--max-length", type=positive_int, default=None, metavar="K",
+    group.add_argument("--max-length", type=limited_int("max-length"), default=None, metavar="K",
                        help="longest history and test used (default: every history, tests up to "
                             f"{PPRLearner().max_test} steps)")
 

@@ -6,7 +6,7 @@ import argparse
 
 from learning.episodes import read_episodes
 from learning.errors import UserInputError
-from wheelchair_ppr.commands.common import add_map_argument, output_path
+from wheelchair_ppr.commands.common import add_map_argument, limited_int, output_path
 
 NAME = "map"
 HELP = "draw the map, its waypoints and route (and a trajectory from an episode file) as PNG"
@@ -18,7 +18,7 @@ OUTPUTS = ("out",)
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=output_path, required=True, metavar="PNG")
     parser.add_argument("--episodes", metavar="FILE", help="draw the states visited in this rollout")
-    parser.add_argument("--max-steps", type=int, default=300,
+    parser.add_argument("--max-steps", type=limited_int("max-steps"), default=300,
                         help="draw at most this many steps of the trajectory (default 300)")
     add_map_argument(parser)
 
@@ -40,6 +40,7 @@ def run(args: argparse.Namespace) -> int:
         if not isinstance(states, list):
             raise UserInputError(f"{args.episodes}: the file records no visited states (meta.states); "
                                  "rollouts of more than 200000 steps leave them out")
+        _check_states(args.episodes, states)
         trajectory = []
         for episode_states in states:
             # consecutive episodes of a stream share their boundary state
@@ -56,3 +57,15 @@ def run(args: argparse.Namespace) -> int:
     save_figure(fig, args.out)
     print(f"wrote {args.out}")
     return 0
+
+
+def _check_states(path, states: list) -> None:
+    """``meta.states``: per episode, a list of ``[x, y, heading]`` whole-number triples."""
+    for i, episode_states in enumerate(states):
+        if not isinstance(episode_states, list):
+            raise UserInputError(f"{path}: meta.states[{i}] must be a list of [x, y, heading] states")
+        for j, state in enumerate(episode_states):
+            if not (isinstance(state, list) and len(state) == 3
+                    and all(type(v) is int for v in state) and 0 <= state[2] < 8):
+                raise UserInputError(f"{path}: meta.states[{i}][{j}] must be [x, y, heading] with whole "
+                                     f"numbers and a heading 0..7, got {state!r}")

@@ -11,9 +11,9 @@ from learning.errors import UserInputError
 from learning.fileio import atomic_write_bytes
 from wheelchair_ppr.commands.common import (
     add_map_argument,
+    limited_int,
     non_negative_int,
     output_path,
-    positive_int,
 )
 
 NAME = "render"
@@ -28,8 +28,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--state", type=int, nargs=3, metavar=("X", "Y", "K"),
                         help="cell and heading 0..7 (default: a random free state from --seed)")
     parser.add_argument("--seed", type=non_negative_int, default=0, help="seed of the random state (default 0)")
-    parser.add_argument("--width", type=positive_int, default=640)
-    parser.add_argument("--height", type=positive_int, default=480)
+    parser.add_argument("--width", type=limited_int("width"), default=640)
+    parser.add_argument("--height", type=limited_int("height"), default=480)
     add_map_argument(parser)
 
 

@@ -12,7 +12,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from learning.fileio import atomic_write_text
-from wheelchair_ppr.commands.common import output_folder, positive_int, progress_bar
+from wheelchair_ppr.commands.common import LIMITS, limited_int, output_folder, progress_bar
 from wheelchair_ppr.experiments import FIGURES, PAPER_FIGURES
 
 NAME = "reproduce"
@@ -28,8 +28,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--figure", choices=CHOICES, default="all",
                         help="3-7 or all (the paper's figures on the grid), or sim (learning from the physics stream)")
     parser.add_argument("--out", type=output_folder, required=True, metavar="DIR", help="folder for the CSVs and PNGs (created)")
-    parser.add_argument("--trials", type=positive_int, help="trials per size (default 20; --quick: fewer)")
-    parser.add_argument("--jobs", type=positive_int, default=os.cpu_count() or 1,
+    parser.add_argument("--trials", type=limited_int("trials"), help="trials per size (default 20; --quick: fewer)")
+    parser.add_argument("--jobs", type=limited_int("jobs"), default=min(os.cpu_count() or 1, LIMITS["jobs"][1]),
                         help="worker processes (default: the machine's cores)")
     parser.add_argument("--quick", action="store_true", help="a small version for a first look (under a minute)")
 

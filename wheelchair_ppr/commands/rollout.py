@@ -7,12 +7,13 @@ import argparse
 from learning.episodes import write_episodes
 from learning.errors import UserInputError
 from wheelchair_ppr.commands.common import (
+    NOISE_PRESETS,
     add_map_argument,
+    limited_int,
     load_world,
     non_negative_int,
     output_path,
     parse_noise,
-    positive_int,
     probability,
     progress_bar,
 )
@@ -31,14 +32,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sim", choices=("grid", "bullet"), default="grid", help="which world (default grid)")
     parser.add_argument("--task", choices=TASKS, required=True)
     size = parser.add_mutually_exclusive_group(required=True)
-    size.add_argument("--steps", type=positive_int, help="stream length (obstacle tasks)")
-    size.add_argument("--repetitions", type=positive_int, help="route traversals (pathfinding)")
+    size.add_argument("--steps", type=limited_int("steps"), help="stream length (obstacle tasks)")
+    size.add_argument("--repetitions", type=limited_int("repetitions"), help="route traversals (pathfinding)")
     parser.add_argument("--seed", type=non_negative_int, default=0, help="seed of every random draw (default 0)")
     parser.add_argument("--out", type=output_path, required=True, metavar="FILE")
     parser.add_argument("--success-prob", type=probability, default=0.9)
-    parser.add_argument("--episode-length", type=positive_int, default=3,
+    parser.add_argument("--episode-length", type=limited_int("episode-length"), default=3,
                         help="reset point every N steps of the obstacle stream (default 3)")
-    parser.add_argument("--noise", default="ideal", help="bullet sensors: ideal or realistic")
+    parser.add_argument("--noise", choices=NOISE_PRESETS, default="ideal", help="bullet sensors: ideal or realistic")
     add_map_argument(parser)
 
 

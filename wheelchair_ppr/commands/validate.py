@@ -10,12 +10,14 @@ import numpy as np
 
 from learning.fileio import atomic_write_text
 from wheelchair_ppr.commands.common import (
+    NOISE_PRESETS,
     add_map_argument,
+    limited_float,
+    limited_int,
     load_world,
     non_negative_int,
     output_path,
     parse_noise,
-    positive_int,
     probability,
     progress_bar,
 )
@@ -28,13 +30,13 @@ OUTPUTS = ("out", "plot")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--steps", type=positive_int, default=1000, help="primitives (default 1000)")
-    parser.add_argument("--noise", default="ideal", help="bullet sensors: ideal (default) or realistic")
+    parser.add_argument("--steps", type=limited_int("steps"), default=1000, help="primitives (default 1000)")
+    parser.add_argument("--noise", choices=NOISE_PRESETS, default="ideal", help="bullet sensors: ideal (default) or realistic")
     parser.add_argument("--seed", type=non_negative_int, default=0)
     parser.add_argument("--policy", choices=("random", "teacher"), default="random",
                         help="uniform random actions (default: every transition exercised) or the obstacle teacher")
     parser.add_argument("--success-prob", type=probability, default=0.9)
-    parser.add_argument("--cell-size", type=float, default=None, help="metres per cell (default: the bullet world's)")
+    parser.add_argument("--cell-size", type=limited_float("cell-size"), default=None, help="metres per cell (default: the bullet world's)")
     parser.add_argument("--out", type=output_path, required=True, metavar="REPORT.json")
     parser.add_argument("--plot", type=output_path, metavar="PNG", help="the picture (default: REPORT.png)")
     add_map_argument(parser)
