@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import sparse
 
-from learning.episodes import EpisodeSet
+from learning.episodes import EpisodeSet, check_episode_set
 from learning.errors import UserInputError
 from learning.fsc import FSCModel, validate_parameters
 
@@ -410,6 +410,7 @@ class BaumWelch:
         )
 
     def fit(self, data: EpisodeSet) -> BaumWelch:
+        check_episode_set(data)
         self._check()
         n_obs, n_act = data.n_observations, data.n_actions
         groups = _prepare(data, self.merge_duplicates, self.n_states)

@@ -29,7 +29,14 @@ class EpisodeSet:
     meta: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        self.episodes = [np.asarray(e, dtype=np.int64).reshape(-1, 2) for e in self.episodes]
+        _check_names(self.observations, "observations")
+        _check_names(self.actions, "actions")
+        if isinstance(self.episodes, (str, bytes, dict, np.ndarray)) or not hasattr(self.episodes, "__iter__"):
+            raise UserInputError(f"episodes must be a list of (n, 2) arrays of [observation id, action id] "
+                                 f"steps, got {type(self.episodes).__name__}")
+        self.episodes = [
+            _steps(e, i, self.n_observations, self.n_actions) for i, e in enumerate(self.episodes)
+        ]
 
     @property
     def n_observations(self) -> int:
@@ -49,6 +56,102 @@ class EpisodeSet:
             "episodes": [e.tolist() for e in self.episodes],
             "meta": self.meta,
         }
+
+
+def _check_names(names: Any, key: str) -> None:
+    if not isinstance(names, (list, tuple)) or not names or not all(isinstance(n, str) for n in names):
+        raise UserInputError(f"{key} must be a non-empty list of names, got {names!r:.80}")
+
+
+_COLUMNS = ("observation", "action")
+
+
+def _steps(raw: Any, i: int, n_obs: int, n_act: int) -> np.ndarray:
+    """Episode ``i`` as an ``int64`` array of shape ``(n, 2)``: ids whole numbers (bools, NaN and
+    1.5 refused, never truncated) within the names; errors name the episode and step."""
+    if isinstance(raw, np.ndarray):
+        if raw.dtype == np.int64 and raw.ndim == 2 and raw.shape[1] == 2:
+            arr = raw
+        elif raw.size == 0 and raw.ndim <= 2 and (raw.ndim < 2 or raw.shape[1] == 2):
+            return np.zeros((0, 2), dtype=np.int64)
+        elif raw.ndim != 2 or raw.shape[1] != 2:
+            raise UserInputError(f"episode {i}: expected (n, 2) [observation id, action id] steps, "
+                                 f"got an array of shape {raw.shape}")
+        else:
+            arr = _whole_array(raw, i)
+    elif isinstance(raw, (list, tuple)):
+        arr = _whole_list(raw, i)
+    else:
+        raise UserInputError(f"episode {i}: expected a list of [observation id, action id] steps, "
+                             f"got {type(raw).__name__}")
+    for col, size in ((0, n_obs), (1, n_act)):
+        bad = np.flatnonzero((arr[:, col] < 0) | (arr[:, col] >= size))
+        if len(bad):
+            j = int(bad[0])
+            raise UserInputError(f"episode {i}, step {j}: unknown {_COLUMNS[col]} id {int(arr[j, col])} "
+                                 f"(out of range 0..{size - 1}: there are {size} {_COLUMNS[col]} names)")
+    return arr
+
+
+def _whole_array(arr: np.ndarray, i: int) -> np.ndarray:
+    kind = arr.dtype.kind
+    if kind in "iu":
+        if kind == "u" and arr.max() > np.iinfo(np.int64).max:
+            j = int(np.argmax(arr.max(axis=1)))
+            raise UserInputError(f"episode {i}, step {j}: id {arr[j].tolist()} is too large")
+        return arr.astype(np.int64)
+    if kind == "f":
+        with np.errstate(invalid="ignore"):
+            ok = np.isfinite(arr) & (arr == np.round(arr)) & (np.abs(arr) < 2**62)
+        if not ok.all():
+            j, c = (int(v) for v in np.argwhere(~ok)[0])
+            raise UserInputError(f"episode {i}, step {j}: {_COLUMNS[c]} id {float(arr[j, c])!r} is not a whole number")
+        return arr.astype(np.int64)
+    if kind == "O":
+        return _whole_list(arr.tolist(), i)
+    raise UserInputError(f"episode {i}, step 0: ids must be whole numbers, got "
+                         f"{'booleans' if kind == 'b' else arr.dtype.name} ({arr[0].tolist()!r})")
+
+
+def _whole_list(steps: list | tuple, i: int) -> np.ndarray:
+    out = np.empty((len(steps), 2), dtype=np.int64)
+    for j, step in enumerate(steps):
+        if isinstance(step, np.ndarray):
+            step = step.tolist()
+        if not isinstance(step, (list, tuple)) or len(step) != 2:
+            raise UserInputError(f"episode {i}, step {j}: expected [observation id, action id], got {step!r:.60}")
+        for c, v in enumerate(step):
+            if isinstance(v, (bool, np.bool_)):
+                raise UserInputError(f"episode {i}, step {j}: {_COLUMNS[c]} id {v!r} is a boolean, not a whole number")
+            if isinstance(v, (int, np.integer)):
+                value = int(v)
+            elif isinstance(v, (float, np.floating)) and np.isfinite(v) and float(v).is_integer():
+                value = int(v)
+            else:
+                raise UserInputError(f"episode {i}, step {j}: {_COLUMNS[c]} id {v!r:.40} is not a whole number")
+            if not -(2**62) < value < 2**62:
+                raise UserInputError(f"episode {i}, step {j}: {_COLUMNS[c]} id {value} is out of range")
+            out[j, c] = value
+    return out
+
+
+def check_episode_set(data: Any) -> EpisodeSet:
+    """What every learner's ``fit`` checks first: ``data`` is an :class:`EpisodeSet` whose
+    episodes (possibly changed since it was made) are ``(n, 2)`` whole-number ids within the
+    names; a :class:`UserInputError` naming the episode and step otherwise."""
+    if not isinstance(data, EpisodeSet):
+        raise UserInputError(
+            f"expected an EpisodeSet (learning.episodes: observation and action names and a list of "
+            f"episodes), got {type(data).__name__}; read a file with read_episodes(path)"
+        )
+    _check_names(data.observations, "observations")
+    _check_names(data.actions, "actions")
+    if not isinstance(data.episodes, list):
+        raise UserInputError(f"EpisodeSet.episodes must be a list, got {type(data.episodes).__name__}")
+    data.episodes = [
+        _steps(e, i, data.n_observations, data.n_actions) for i, e in enumerate(data.episodes)
+    ]
+    return data
 
 
 def write_episodes(path: str | os.PathLike, data: EpisodeSet) -> None:

@@ -719,6 +719,9 @@ class PPRLearner:
             raise ValueError(f"alpha must be in (0, 1), got {self.alpha!r}")
 
     def fit(self, data: EpisodeSet) -> PPRLearner:
+        from learning.episodes import check_episode_set  # the check every learner's fit shares
+
+        check_episode_set(data)
         self._check()
         if data.n_steps == 0:
             raise ValueError("the episodes hold no step to learn from")

@@ -35,7 +35,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import solve_triangular
 
-from learning.episodes import EpisodeSet
+from learning.episodes import EpisodeSet, check_episode_set
 from learning.fsc import FSCModel
 from learning.ppr import PPRModel
 
@@ -442,6 +442,7 @@ class ContextPPRLearner:
             raise ValueError(f"folds must be at least 2, got {self.folds!r}")
 
     def fit(self, data: EpisodeSet) -> ContextPPRLearner:
+        check_episode_set(data)
         self._check()
         if data.n_steps == 0:
             raise ValueError("the episodes hold no step to learn from")

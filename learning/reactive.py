@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from learning.episodes import EpisodeSet
+from learning.episodes import EpisodeSet, check_episode_set
 from learning.fileio import header
 from learning.policy import PolicyModel
 
@@ -50,6 +50,7 @@ class ActionCounts:
         self.smoothing = smoothing
 
     def fit(self, data: EpisodeSet) -> ActionCounts:
+        check_episode_set(data)
         steps = np.concatenate([e for e in data.episodes if len(e)] or [np.zeros((0, 2), np.int64)])
         counts = np.zeros((data.n_observations, data.n_actions))
         np.add.at(counts, (steps[:, 0], steps[:, 1]), 1.0)
