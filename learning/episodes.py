@@ -161,7 +161,7 @@ def write_episodes(path: str | os.PathLike, data: EpisodeSet) -> None:
 
 def read_episodes(path: str | os.PathLike) -> EpisodeSet:
     """Read and validate a ``ppr-episodes`` file; errors name the episode and step."""
-    obj = read_json(path)
+    obj = read_json(path, (FORMAT,))
     return episodes_from_json(obj, path)
 
 

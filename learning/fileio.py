@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -110,23 +111,103 @@ def write_json(path: str | os.PathLike, obj: Any) -> None:
     atomic_write_text(path, json.dumps(obj, separators=(",", ":")) + "\n")
 
 
-def read_json(path: str | os.PathLike) -> Any:
-    """Read a JSON file; a missing, empty or malformed file is a :class:`UserInputError`."""
+def read_json(path: str | os.PathLike, formats: tuple[str, ...] = ()) -> Any:
+    """Read a JSON file; a missing, empty, malformed, too large or too deeply nested file is a
+    :class:`UserInputError`.
+
+    The size (:data:`MAX_FILE_BYTES`) is checked before reading, the nesting depth
+    (:data:`MAX_DEPTH`) before parsing; with ``formats``, a file whose first key names another
+    format is refused from its first bytes, before the rest is read or parsed.
+    """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        with open(path, "rb") as handle:
+            size = os.fstat(handle.fileno()).st_size
+            if size > MAX_FILE_BYTES:
+                raise UserInputError(f"{path}: the file has {size:,} bytes, more than the limit of "
+                                     f"{MAX_FILE_BYTES:,} ({MAX_FILE_BYTES // 2**20} MiB)")
+            head = handle.read(4096)
+            if formats:
+                _check_format_from_head(path, head, formats)
+            data = head + handle.read(MAX_FILE_BYTES + 1 - len(head))
     except FileNotFoundError:
         raise UserInputError(f"{path}: no such file") from None
     except IsADirectoryError:
         raise UserInputError(f"{path}: is a folder, not a file") from None
+    except OSError as exc:
+        raise UserInputError(f"{path}: cannot read the file ({exc.strerror or exc})") from None
+    if len(data) > MAX_FILE_BYTES:  # grew while being read
+        raise UserInputError(f"{path}: the file has more than the limit of {MAX_FILE_BYTES:,} bytes")
+    try:
+        text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise UserInputError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     if not text.strip():
         raise UserInputError(f"{path}: the file is empty")
+    depth, where = nesting_depth(data, MAX_DEPTH)
+    if depth > MAX_DEPTH:
+        raise UserInputError(f"{path}: lists and objects nested more than {MAX_DEPTH} deep "
+                             f"(at byte {where}); no project file is")
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
         raise UserInputError(f"{path}:{exc.lineno}:{exc.colno}: not JSON ({exc.msg})") from None
+    except RecursionError:  # unreachable below MAX_DEPTH; kept so that no traceback escapes
+        raise UserInputError(f"{path}: nested too deeply") from None
+
+
+_FORMAT_KEY = re.compile(rb'\A\s*\{\s*"format"\s*:\s*"((?:[^"\\]|\\.){0,200})"')
+
+
+def _check_format_from_head(path: Path, head: bytes, formats: tuple[str, ...]) -> None:
+    """Refuse, from the first bytes, a file that is not a JSON object or whose leading
+    ``"format"`` key (the writers put it first) names another format. A file whose first key
+    is another one is left to the full check after parsing."""
+    stripped = head.lstrip()
+    if stripped and not stripped.startswith(b"{"):
+        if stripped[:1] in b'["0123456789-tfn':
+            raise UserInputError(f"{path}: expected a JSON object with \"format\": \"{formats[0]}\"")
+        return  # not JSON at all: the parser names the place
+    match = _FORMAT_KEY.match(head)
+    if match:
+        try:
+            fmt = json.loads(b'"' + match.group(1) + b'"')
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            return
+        if fmt not in formats:
+            expected = " or ".join(repr(f) for f in formats)
+            raise UserInputError(f"{path}: format is {fmt!r}, expected {expected}")
+
+
+def nesting_depth(data: bytes, limit: int, chunk: int = 1 << 20) -> tuple[int, int]:
+    """The deepest nesting of ``[`` and ``{`` outside strings in JSON ``data`` (vectorised,
+    ``chunk`` bytes at a time), stopping once it exceeds ``limit``: (depth, byte offset)."""
+    buf = np.frombuffer(data, dtype=np.uint8)
+    depth = 0  # carried from chunk to chunk: the depth, the string parity, the trailing backslashes
+    in_string = 0
+    backslashes = 0
+    deepest = 0
+    for start in range(0, len(buf), chunk):
+        a = buf[start:start + chunk]
+        n = len(a)
+        idx = np.arange(n)
+        is_bs = a == 92
+        last = np.maximum.accumulate(np.where(is_bs, -1 - backslashes, idx))
+        before = np.concatenate(([-1 - backslashes], last[:-1]))
+        run = idx - 1 - before  # backslashes right before each byte
+        real_quote = (a == 34) & (run % 2 == 0)
+        parity = (np.cumsum(real_quote) + in_string) % 2
+        outside = parity == 0
+        delta = np.where(outside, (a == 91).astype(np.int64) + (a == 123) - (a == 93) - (a == 125), 0)
+        levels = depth + np.cumsum(delta)
+        top = int(levels.max(initial=depth))
+        if top > limit:
+            return top, start + int(np.argmax(levels > limit))
+        deepest = max(deepest, top)
+        depth = int(levels[-1]) if n else depth
+        in_string = int(parity[-1]) if n else in_string
+        backslashes = int(n - 1 - last[-1]) if n and is_bs[-1] else 0
+    return deepest, len(buf)
 
 
 def header(fmt: str, version: int, observations, actions) -> dict[str, Any]:
@@ -140,9 +221,10 @@ def check_header(path: str | os.PathLike, obj: Any, fmt: str, version: int) -> N
         raise UserInputError(f"{path}: expected a JSON object with \"format\": \"{fmt}\"")
     if obj.get("format") != fmt:
         raise UserInputError(f"{path}: format is {obj.get('format')!r}, expected {fmt!r}")
-    if obj.get("version") != version:
+    got = obj.get("version")
+    if type(got) is not int or got != version:  # not True, not 1.0
         raise UserInputError(
-            f"{path}: {fmt} version {obj.get('version')!r} is not supported (expected {version})"
+            f"{path}: {fmt} version {got!r} is not supported (expected {version})"
         )
 
 

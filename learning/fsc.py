@@ -221,7 +221,7 @@ class FSCModel(PolicyModel):
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> FSCModel:
-        return cls.from_json(read_json(path), path)
+        return cls.from_json(read_json(path, (FORMAT,)), path)
 
 
 def load_fsc(path: str | os.PathLike) -> FSCModel:

@@ -11,7 +11,7 @@ from learning.policy import PolicyModel
 
 def load_model(path: str | os.PathLike) -> PolicyModel:
     """A ``ppr-model`` or ``fsc-model`` file as its policy model."""
-    obj = read_json(path)
+    obj = read_json(path, ("ppr-model", "fsc-model"))
     fmt = obj.get("format") if isinstance(obj, dict) else None
     if fmt == "ppr-model":
         from learning.ppr import PPRModel

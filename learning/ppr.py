@@ -71,10 +71,11 @@ class PPRModel(PolicyModel):
         self._p = self.initial.copy()
 
     def predict(self, observation: int) -> np.ndarray:
-        r = self.m_oa[self._check_obs(observation)] @ self._p
-        r = np.maximum(r, 0.0)  # also turns a NaN (impossible: the state is finite) into 0
-        total = r.sum()
-        if total > 0.0:
+        with np.errstate(over="ignore", invalid="ignore"):  # an overflow is guarded below
+            r = self.m_oa[self._check_obs(observation)] @ self._p
+            r = np.where(r > 0.0, r, 0.0)  # negatives and NaN (an overflow of m_oa @ p) count as 0
+            total = r.sum()
+        if 0.0 < total < np.inf:
             return r / total
         return np.full(self.n_actions, 1.0 / self.n_actions)
 
@@ -82,10 +83,13 @@ class PPRModel(PolicyModel):
         o = self._check_obs(observation)
         if not 0 <= action < self.n_actions:
             raise ValueError(f"action id {action} is out of range 0..{self.n_actions - 1}")
-        denominator = float(self.m_oa[o, action] @ self._p)
-        if denominator > DENOMINATOR_FLOOR:
-            p = (self.m_oaq[o, action] @ self._p) / denominator
-        else:  # an (o, a) the model thinks impossible: start afresh rather than divide by ~0
+        with np.errstate(over="ignore", invalid="ignore"):  # an overflow is guarded below
+            denominator = float(self.m_oa[o, action] @ self._p)
+            if denominator > DENOMINATOR_FLOOR:
+                p = (self.m_oaq[o, action] @ self._p) / denominator
+            else:  # an (o, a) the model thinks impossible: start afresh rather than divide by ~0
+                p = self.initial.copy()
+        if not np.isfinite(p).all():  # an overflow (values near 1e308): start afresh as above
             p = self.initial.copy()
         p = np.clip(p, 0.0, 1.0)
         p[0] = 1.0
@@ -113,7 +117,7 @@ class PPRModel(PolicyModel):
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> PPRModel:
-        return cls.from_json(read_json(path), path)
+        return cls.from_json(read_json(path, (FORMAT,)), path)
 
     @classmethod
     def from_json(cls, obj: Any, path: str | os.PathLike = "<ppr-model>") -> PPRModel:

@@ -7,7 +7,6 @@ A map file is plain text, one line per row, the first line the north-most row: `
 
 from __future__ import annotations
 
-import json
 import os
 from collections import deque
 from dataclasses import dataclass
@@ -16,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from learning.errors import UserInputError
+from learning.fileio import read_json
 from sim.core import HEADING_STEPS
 
 ROUTE_FORMAT = "ppr-route"
@@ -83,6 +83,9 @@ def parse_map(text: str, path: str = "<map>", required_waypoints: str = "") -> G
     if width < 3 or len(lines) < 3:
         raise MapError(f"{path}:1:1: a map needs at least 3 rows and 3 columns")
     height = len(lines)
+    if width > MAX_MAP_SIDE or height > MAX_MAP_SIDE:
+        raise MapError(f"{path}: the map is {width} x {height} cells, more than the limit of "
+                       f"{MAX_MAP_SIDE} x {MAX_MAP_SIDE}")
     walls = np.zeros((height, width), dtype=bool)
     waypoints: dict[str, tuple[int, int]] = {}
     for i, line in enumerate(lines):
@@ -124,6 +127,10 @@ def load_map(path: str | os.PathLike | None = None, required_waypoints: str = ""
     """Load a map file; ``None`` is the default map shipped with the package."""
     path = default_map_path() if path is None else Path(path)
     try:
+        size = path.stat().st_size
+        if size > MAX_MAP_BYTES and path.is_file():
+            raise MapError(f"{path}: the map file has {size:,} bytes, more than the limit of "
+                           f"{MAX_MAP_BYTES:,} (a {MAX_MAP_SIDE} x {MAX_MAP_SIDE} map)")
         text = Path(path).read_text(encoding="utf-8")
     except FileNotFoundError:
         raise MapError(f"{path}: no such map file") from None
@@ -131,6 +138,8 @@ def load_map(path: str | os.PathLike | None = None, required_waypoints: str = ""
         raise MapError(f"{path}: is a folder, not a map file") from None
     except UnicodeDecodeError:
         raise MapError(f"{path}: not a text file") from None
+    except OSError as exc:
+        raise MapError(f"{path}: cannot read the map file ({exc.strerror or exc})") from None
     return parse_map(text, str(path), required_waypoints)
 
 
@@ -211,13 +220,14 @@ def load_route(grid: GridMap, map_path: str | os.PathLike | None = None) -> Rout
         ]
         return Route(segments, start_heading=0)
     try:
-        obj = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise MapError(f"{path}: not a JSON route file ({exc})") from None
-    if not isinstance(obj, dict) or obj.get("format") != ROUTE_FORMAT or obj.get("version") != 1:
+        obj = read_json(path, (ROUTE_FORMAT,))
+    except UserInputError as exc:
+        raise MapError(str(exc)) from None
+    if not isinstance(obj, dict) or obj.get("format") != ROUTE_FORMAT or type(obj.get("version")) is not int \
+            or obj.get("version") != 1:
         raise MapError(f"{path}: expected format {ROUTE_FORMAT!r} version 1")
     heading = obj.get("start_heading", 0)
-    if not isinstance(heading, int) or not 0 <= heading < 8:
+    if type(heading) is not int or not 0 <= heading < 8:
         raise MapError(f"{path}: start_heading must be an integer 0..7")
     raw = obj.get("segments")
     if not isinstance(raw, list) or len(raw) != len(ROUTE_WAYPOINTS) - 1:
@@ -227,7 +237,7 @@ def load_route(grid: GridMap, map_path: str | os.PathLike | None = None) -> Rout
         a, b = ROUTE_WAYPOINTS[i], ROUTE_WAYPOINTS[i + 1]
         cells = seg.get("cells") if isinstance(seg, dict) else None
         if not isinstance(cells, list) or len(cells) < 2 or not all(
-            isinstance(c, list) and len(c) == 2 and all(isinstance(v, int) for v in c) for c in cells
+            isinstance(c, list) and len(c) == 2 and all(type(v) is int for v in c) for c in cells
         ):
             raise MapError(f"{path}: segment {a}-{b} needs \"cells\", a list of [x, y] pairs")
         segments.append((a, b, [(int(c[0]), int(c[1])) for c in cells]))

@@ -72,5 +72,5 @@ def test_route_file_errors(tmp_path):
     with pytest.raises(MapError, match="segment A-B, cell 1 \\[3, 2\\] is not one forward move"):
         load_route(grid, path)
     route_path_for(path).write_text("{")
-    with pytest.raises(MapError, match="not a JSON route file"):
+    with pytest.raises(MapError, match="route.json:1:2: not JSON"):
         load_route(grid, path)

@@ -27,7 +27,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    obj = read_json(args.model)
+    obj = read_json(args.model, ("ppr-model", "fsc-model"))
     fmt = obj.get("format") if isinstance(obj, dict) else None
     if fmt == "ppr-model":
         lines = describe_ppr(PPRModel.from_json(obj, args.model))
