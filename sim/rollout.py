@@ -33,9 +33,8 @@ class Rollout:
 
     def state_triples(self, world: GridWorld) -> list[list[list[int]]]:
         """Per episode, the visited states as ``[x, y, heading]`` (for pictures and checks)."""
-        cells = np.array(world.cells)
         return [
-            np.column_stack([cells[st // 8], st % 8]).tolist() for st in self.states
+            np.column_stack([world.xs[st], world.ys[st], world.headings[st]]).tolist() for st in self.states
         ]
 
 
@@ -53,7 +52,7 @@ def reactive_stream(
     c0 = cum[:, 0].tolist()
     c1 = cum[:, 1].tolist()
     obs_of = observation.tolist()
-    nxt = world.next_state.tolist()
+    nxt = world.next_state.ravel().tolist()  # flat: a big map's table converts in a blink
     p = world.success_prob
     obs = [0] * steps
     acts = [0] * steps
@@ -71,7 +70,7 @@ def reactive_stream(
             acts[i] = a
             states[i] = s
             if uniforms[j + 1] < p:
-                s = nxt[s][a]
+                s = nxt[3 * s + a]
             j += 2
         if progress is not None:
             progress(end - begin)

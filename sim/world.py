@@ -12,7 +12,7 @@ from functools import cached_property
 import numpy as np
 from scipy import sparse
 
-from sim.core import ACTION_NAMES, HEADING_NAMES, HEADING_STEPS, N_ACTIONS, N_HEADINGS, Action, turn
+from sim.core import ACTION_NAMES, HEADING_NAMES, HEADING_STEPS, N_ACTIONS, N_HEADINGS, Action
 from sim.maps import GridMap, load_map
 
 OBSERVATION_MODELS = ("obstacle", "neighbors", "heading-ahead")
@@ -48,54 +48,71 @@ class GridWorld:
             raise ValueError(f"success_prob must be in [0, 1], got {success_prob}")
         self.map = grid_map if grid_map is not None else load_map()
         self.success_prob = float(success_prob)
-        self.cells = self.map.free_cells()
-        self.cell_index = {c: i for i, c in enumerate(self.cells)}
-        self.n_states = N_HEADINGS * len(self.cells)
+        self.n_states = N_HEADINGS * self.map.n_free
         self.n_actions = N_ACTIONS
         self.action_names = list(ACTION_NAMES)
         self._build()
 
     # ------------------------------------------------------------------ states
+    @cached_property
+    def cells(self) -> list[tuple[int, int]]:
+        """The free cells in the order of state indices (:meth:`GridMap.free_cells`)."""
+        return self.map.free_cells()
+
+    @cached_property
+    def cell_index(self) -> dict[tuple[int, int], int]:
+        return {c: i for i, c in enumerate(self.cells)}
+
     def state_index(self, x: int, y: int, heading: int) -> int:
-        cell = self.cell_index.get((int(x), int(y)))
-        if cell is None or not 0 <= heading < N_HEADINGS:
+        x, y, heading = int(x), int(y), int(heading)
+        inside = 0 <= x < self.map.width and 0 <= y < self.map.height
+        cell = int(self._cell_id[y, x]) if inside else -1
+        if cell < 0 or not 0 <= heading < N_HEADINGS:
             raise ValueError(f"({x}, {y}, {heading}) is not a free cell with a heading 0..7")
-        return N_HEADINGS * cell + int(heading)
+        return N_HEADINGS * cell + heading
 
     def state_tuple(self, s: int) -> tuple[int, int, int]:
-        x, y = self.cells[s // N_HEADINGS]
-        return x, y, s % N_HEADINGS
+        return int(self.xs[s]), int(self.ys[s]), int(self.headings[s])
 
     def _build(self) -> None:
+        """Every table at once with numpy, per cell and heading (state ``8 * cell + heading``)."""
+        walls = self.map.walls
+        height, width = walls.shape
+        cell_y, cell_x = np.nonzero(~walls)  # the order of free_cells
+        n_cells = len(cell_x)
+        cell_id = np.full((height + 2, width + 2), -1, dtype=np.int64)  # padded: outside is wall
+        cell_id[cell_y + 1, cell_x + 1] = np.arange(n_cells)
+        self._cell_id = cell_id[1:-1, 1:-1]
         n = self.n_states
-        xs = np.repeat([c[0] for c in self.cells], N_HEADINGS)
-        ys = np.repeat([c[1] for c in self.cells], N_HEADINGS)
-        ks = np.tile(np.arange(N_HEADINGS), len(self.cells))
-        self.xs, self.ys, self.headings = xs, ys, ks
-        blocked = np.array([self.map.forward_blocked(x, y, k) for x, y, k in zip(xs, ys, ks)])
+        ks = np.tile(np.arange(N_HEADINGS), n_cells)
+        self.xs = np.repeat(cell_x.astype(np.int64), N_HEADINGS)
+        self.ys = np.repeat(cell_y.astype(np.int64), N_HEADINGS)
+        self.headings = ks
+        # the cell one step along each heading, and whether it is a wall: (cells, 8)
+        around = np.stack([cell_id[cell_y + 1 + dy, cell_x + 1 + dx] for dx, dy in HEADING_STEPS], axis=1)
+        wall = around < 0
+        # GridMap.forward_blocked: the target is a wall or, diagonally, a cut corner is a wall
+        # (the corners of heading k are the cells east or west (heading 0 or 4) and north or
+        # south (2 or 6) of the chair)
+        side_x = np.where(HEADING_STEPS[:, 0] > 0, 0, 4)
+        side_y = np.where(HEADING_STEPS[:, 1] > 0, 2, 6)
+        diagonal = (HEADING_STEPS[:, 0] != 0) & (HEADING_STEPS[:, 1] != 0)
+        blocked = (wall | (diagonal & (wall[:, side_x] | wall[:, side_y]))).ravel()
+        states = np.arange(n, dtype=np.int64)
+        base = states - ks
         nxt = np.empty((n, N_ACTIONS), dtype=np.int64)
-        for s in range(n):
-            x, y, k = int(xs[s]), int(ys[s]), int(ks[s])
-            if blocked[s]:
-                nxt[s, Action.FORWARD] = s
-            else:
-                dx, dy = HEADING_STEPS[k]
-                nxt[s, Action.FORWARD] = self.state_index(x + dx, y + dy, k)
-            nxt[s, Action.LEFT] = self.state_index(x, y, turn(k, Action.LEFT))
-            nxt[s, Action.RIGHT] = self.state_index(x, y, turn(k, Action.RIGHT))
+        nxt[:, Action.FORWARD] = np.where(blocked, states, N_HEADINGS * around.ravel() + ks)
+        nxt[:, Action.LEFT] = base + (ks + 1) % N_HEADINGS
+        nxt[:, Action.RIGHT] = base + (ks - 1) % N_HEADINGS
         self.next_state = nxt
         self.blocked = blocked
         # near: not ahead, and forward would be blocked from the cell ahead (same heading)
-        ahead_state = nxt[:, Action.FORWARD]
-        near = ~blocked & blocked[ahead_state]
+        near = ~blocked & blocked[nxt[:, Action.FORWARD]]
         obstacle = np.where(blocked, 2, np.where(near, 1, 0))
-        neighbours = np.zeros(n, dtype=np.int64)
-        for k, (dx, dy) in enumerate(HEADING_STEPS):
-            wall = np.array([self.map.is_wall(x + dx, y + dy) for x, y in zip(xs, ys)])
-            neighbours |= wall.astype(np.int64) << k
+        neighbours = (wall.astype(np.int64) << np.arange(N_HEADINGS)).sum(axis=1)
         self.observations = {
             "obstacle": obstacle.astype(np.int64),
-            "neighbors": neighbours,
+            "neighbors": np.repeat(neighbours, N_HEADINGS),
             "heading-ahead": (2 * ks + blocked).astype(np.int64),
         }
 

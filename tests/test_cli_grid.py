@@ -97,3 +97,27 @@ def test_learn_one_segment(tmp_path, capsys):
     assert main(["learn", str(episodes), "--segment", "Z-Q", "--out", str(tmp_path / "x.json")]) == 2
     assert "no episode of segment 'Z-Q'" in capsys.readouterr().err
     assert not (tmp_path / "x.json").exists()
+
+
+@pytest.mark.parametrize("argv", [
+    ["rollout", "--task", "pathfinding", "--repetitions", "1", "--out", "{tmp}/x.json"],
+    ["rollout", "--sim", "bullet", "--task", "pathfinding", "--repetitions", "1", "--out", "{tmp}/x.json"],
+    ["evaluate", "{tmp}/model.json", "--task", "pathfinding"],
+])
+def test_missing_waypoints_are_found_before_any_world_is_built(tmp_path, capsys, monkeypatch, argv):
+    from sim.world import GridWorld
+
+    room = tmp_path / "room.txt"
+    room.write_text("#" * 60 + "\n" + ("#" + "." * 58 + "#\n") * 40 + "#" * 60 + "\n")
+    model = tmp_path / "model.json"
+    assert main(["rollout", "--task", "obstacle", "--steps", "30", "--out", str(tmp_path / "e.json")]) == 0
+    assert main(["learn", str(tmp_path / "e.json"), "--out", str(model)]) == 0
+
+    def refuse(self):
+        raise AssertionError("the world was built before the waypoints were checked")
+
+    monkeypatch.setattr(GridWorld, "_build", refuse)
+    capsys.readouterr()
+    code = main([a.replace("{tmp}", str(tmp_path)) for a in argv] + ["--map", str(room)])
+    err = capsys.readouterr().err
+    assert code == 2 and "needs waypoints A..F" in err and len(err.strip().splitlines()) == 1

@@ -88,3 +88,27 @@ def test_default_map_observation_counts(world):
         o = world.observations[model]
         assert o.min() >= 0 and o.max() < size
     assert set(np.unique(world.observations["heading-ahead"])) == set(range(16))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_tables_built_with_numpy_match_the_map_cell_by_cell(seed):
+    from sim.core import HEADING_STEPS, turn
+    from sim.maps import parse_map, random_map_text
+    from sim.world import GridWorld
+
+    grid = parse_map(random_map_text(seed, width=9 + seed, height=7 + seed % 3, density=0.3), "<random>")
+    world = GridWorld(grid)
+    assert world.cells == grid.free_cells()
+    for s in range(world.n_states):
+        x, y, k = world.state_tuple(s)
+        assert world.state_index(x, y, k) == s and world.cells[s // 8] == (x, y)
+        blocked = grid.forward_blocked(x, y, k)
+        dx, dy = (int(v) for v in HEADING_STEPS[k])
+        ahead = s if blocked else world.state_index(x + dx, y + dy, k)
+        assert world.next_state[s].tolist() == [ahead, world.state_index(x, y, turn(k, 1)),
+                                                world.state_index(x, y, turn(k, 2))]
+        near = not blocked and grid.forward_blocked(x + dx, y + dy, k)
+        assert world.observe(s, "obstacle") == (2 if blocked else 1 if near else 0)
+        walls = sum(grid.is_wall(x + int(hx), y + int(hy)) << j for j, (hx, hy) in enumerate(HEADING_STEPS))
+        assert world.observe(s, "neighbors") == walls
+        assert world.observe(s, "heading-ahead") == 2 * k + blocked

@@ -97,8 +97,9 @@ def _meta(twin: BulletTwin, world: GridWorld) -> dict:
             "cell_size": twin.cell_size, "time_step": twin.world.time_step}
 
 
-def _twin_and_world(map_path, noise, success_prob, cell_size, time_step, seed):
+def _twin_and_world(map_path, noise, success_prob, cell_size, time_step, seed, with_route=False):
     grid_map = load_map(map_path)
+    route = load_route(grid_map, grid_map.path) if with_route else None  # before anything is built
     world = GridWorld(grid_map, success_prob)
     sequence = np.random.SeedSequence(seed)
     rng = np.random.default_rng(sequence)  # the grid protocols' stream
@@ -106,7 +107,7 @@ def _twin_and_world(map_path, noise, success_prob, cell_size, time_step, seed):
     twin = BulletTwin(grid_map, cell_size=cell_size, time_step=time_step, noise=noise_model(noise),
                       success_prob=success_prob)
     twin.set_generators(rng, noise_rng)
-    return twin, world, rng
+    return (twin, world, rng, route) if with_route else (twin, world, rng)
 
 
 def bullet_obstacle_protocol(
@@ -150,9 +151,9 @@ def bullet_pathfinding_protocol(
 ) -> Rollout:
     """Figure 7 in the bullet world: the route teacher sees the exact state read from the pose;
     the learner (and the E -> F teacher) see the scan's ``neighbors`` / ``heading-ahead``."""
-    twin, world, rng = _twin_and_world(map_path, noise, success_prob, cell_size, time_step, seed)
+    twin, world, rng, route = _twin_and_world(map_path, noise, success_prob, cell_size, time_step, seed,
+                                              with_route=True)
     try:
-        route = load_route(world.map, world.map.path)
         segments = []
         for name, teacher, _, cap in segment_teachers(world, route):
             if isinstance(teacher, FSCTeacher):

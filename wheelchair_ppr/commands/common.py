@@ -181,11 +181,16 @@ def add_map_argument(parser: argparse.ArgumentParser) -> None:
                         help="map file (default: the flat shipped with the package)")
 
 
-def load_world(map_path: str | os.PathLike | None, success_prob: float = 0.9):
-    from sim.maps import load_map
+def load_world(map_path: str | os.PathLike | None, success_prob: float = 0.9, with_route: bool = False):
+    """The grid world of ``--map``; with ``with_route``, ``(world, route)``, the waypoints and the
+    route checked before the world is built (a big map without waypoints fails at once)."""
+    from sim.maps import load_map, load_route
     from sim.world import GridWorld
 
-    return GridWorld(load_map(map_path), success_prob)
+    grid = load_map(map_path)
+    route = load_route(grid, grid.path) if with_route else None
+    world = GridWorld(grid, success_prob)
+    return (world, route) if with_route else world
 
 
 def progress_bar(total: int, desc: str, unit: str = "step"):

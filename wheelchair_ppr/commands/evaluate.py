@@ -37,9 +37,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     model = load_model(args.model)
-    world = load_world(args.map_path)
     if args.task == "pathfinding":
-        return _pathfinding(args, model, world)
+        return _pathfinding(args, model, *load_world(args.map_path, with_route=True))
+    world = load_world(args.map_path)
     from sim.rollout import obstacle_protocol
 
     if model.n_observations != 3 or model.n_actions != 3:
@@ -53,15 +53,13 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _pathfinding(args, model, world) -> int:
+def _pathfinding(args, model, world, route) -> int:
     from sim.floor import segment_models
-    from sim.maps import load_route
     from sim.rollout import pathfinding_observations, pathfinding_protocol
 
     if model.n_observations != len(pathfinding_observations()):
         raise UserInputError(f"{args.model}: a pathfinding model has {len(pathfinding_observations())} "
                              f"observations, this one {model.n_observations}")
-    route = load_route(world.map, world.map.path)
     floors = {m.name: m.filter for m in segment_models(world, route)}
     names = [args.segment] if args.segment else route.names()
     if args.segment and args.segment not in floors:

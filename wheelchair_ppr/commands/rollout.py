@@ -62,15 +62,14 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _grid(args):
-    from sim.maps import load_route
     from sim.rollout import obstacle_protocol, pathfinding_protocol
 
-    world = load_world(args.map_path, args.success_prob)
     if args.task == "pathfinding":
-        route = load_route(world.map, world.map.path)
+        world, route = load_world(args.map_path, args.success_prob, with_route=True)
         with progress_bar(args.repetitions, "rollout", unit="route") as bar:
             rollout = pathfinding_protocol(args.repetitions, args.seed, world, route, progress=bar.update)
     else:
+        world = load_world(args.map_path, args.success_prob)
         with progress_bar(args.steps, "rollout") as bar:
             rollout = obstacle_protocol(args.steps, args.seed, args.task == "obstacle-abnormal", world,
                                         args.episode_length, progress=bar.update)
@@ -81,7 +80,9 @@ def _bullet(args):
     from sim.bullet.rollout import bullet_obstacle_protocol, bullet_pathfinding_protocol
 
     noise = parse_noise(args.noise)
-    world = load_world(args.map_path, args.success_prob)  # validates the map before any physics starts
+    # validates the map (and the route) before any physics starts
+    world = load_world(args.map_path, args.success_prob, with_route=args.task == "pathfinding")
+    world = world[0] if isinstance(world, tuple) else world
     common = {"map_path": args.map_path, "noise": noise, "success_prob": args.success_prob}
     if args.task == "pathfinding":
         with progress_bar(args.repetitions, "bullet rollout", unit="route") as bar:
