@@ -10,6 +10,7 @@ from gymnasium import spaces
 
 from sim.bullet.twin import BulletTwin
 from sim.bullet.world import DEFAULT_CELL_SIZE, DEFAULT_TIME_STEP
+from sim.envs.checks import check_action, state_from_options
 from sim.maps import load_map
 from sim.world import OBSERVATION_SIZES, GridWorld, check_observation_model
 
@@ -101,23 +102,19 @@ class WheelchairBulletEnv(gym.Env):
                 self._noise_rng = np.random.default_rng(seed_seq.spawn(1)[0])
             else:  # a generator set by hand without a seed sequence: draw a seed from it
                 self._noise_rng = np.random.default_rng(int(self.np_random.integers(2**63)))
+        state = state_from_options(options, self.world)  # checked before anything moves
         self.twin.set_generators(self.np_random, self._noise_rng)
-        if options and options.get("state") is not None:
-            state = options["state"]
-            if len(state) != 3:
-                raise ValueError(f"options['state'] must be [x, y, heading], got {state!r}")
-            x, y, k = (int(v) for v in state)
-            self.world.state_index(x, y, k)  # raises for a wall or a bad heading
+        if state is not None:
+            x, y, k = state
         else:
             x, y, k = self.world.state_tuple(int(self.np_random.integers(self.world.n_states)))
         self.twin.place(x, y, k)
         return self.twin.observe(self.observation_model), self._info()
 
     def step(self, action):
-        if not self.action_space.contains(action):
-            raise ValueError(f"action {action!r} is not in Discrete(3)")
+        action = check_action(action, self.action_space)
         success = bool(self.np_random.random() < self.twin.success_prob)
-        outcome = self.twin.act(int(action), success)
+        outcome = self.twin.act(action, success)
         info = self._info()
         info["outcome"] = outcome.outcome
         info["sim_time"] = outcome.sim_time

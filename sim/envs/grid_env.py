@@ -7,6 +7,7 @@ from typing import Any
 import gymnasium as gym
 from gymnasium import spaces
 
+from sim.envs.checks import check_action, state_from_options
 from sim.maps import load_map
 from sim.render import render_grid
 from sim.world import OBSERVATION_SIZES, GridWorld, check_observation_model
@@ -85,18 +86,17 @@ class WheelchairGridEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        if options and options.get("state") is not None:
-            x, y, k = (int(v) for v in options["state"])
-            self._state = self.world.state_index(x, y, k)
+        state = state_from_options(options, self.world)
+        if state is not None:
+            self._state = self.world.state_index(*state)
         else:
             self._state = int(self.np_random.integers(self.world.n_states))
         return int(self._obs_table[self._state]), self._info()
 
     def step(self, action):
-        if not self.action_space.contains(action):
-            raise ValueError(f"action {action!r} is not in Discrete(3)")
+        action = check_action(action, self.action_space)
         success = self.np_random.random() < self.world.success_prob
-        self._state = self.world.step_outcome(self._state, int(action), success)
+        self._state = self.world.step_outcome(self._state, action, success)
         return int(self._obs_table[self._state]), 0.0, False, False, self._info()
 
     def render(self):
