@@ -33,9 +33,15 @@ COMMANDS = ["demo", "rollout", "map", "render", "learn", "inspect", "evaluate", 
             "results", "validate"]
 
 
+def one_line(text: str) -> str:
+    """A message on one line whatever the user typed: control characters (a newline in an
+    argument or a file name) shown escaped."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(text))
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # one line, exit 2, as argparse does, but shorter
-        self.exit(2, f"{self.prog}: error: {message}\n")
+        self.exit(2, f"{self.prog}: error: {one_line(message)}\n")
 
 
 class Terminated(BaseException):
@@ -94,7 +100,10 @@ def declared_paths(args: argparse.Namespace) -> tuple[list[tuple[str, Path]], li
 def main(argv: list[str] | None = None) -> int:
     from wheelchair_ppr.commands.common import check_paths
 
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    if argv is not None and any("\x00" in str(a) for a in argv):  # no shell passes one; Python may
+        parser.error("an argument holds a NUL character")
+    args = parser.parse_args(argv)
     try:
         with _terminate_as_exception(), deferred_writes():
             finish = getattr(args._module, "finish_arguments", None)
@@ -103,10 +112,11 @@ def main(argv: list[str] | None = None) -> int:
             check_paths(*declared_paths(args))
             return int(args._run(args) or 0)
     except UserInputError as exc:
-        print(f"wheelchair-ppr {args.command}: error: {exc}", file=sys.stderr)
+        print(f"wheelchair-ppr {args.command}: error: {one_line(exc)}", file=sys.stderr)
         return 2
     except (FileNotFoundError, IsADirectoryError, PermissionError, NotADirectoryError) as exc:
-        print(f"wheelchair-ppr {args.command}: error: {exc.filename}: {exc.strerror}", file=sys.stderr)
+        print(f"wheelchair-ppr {args.command}: error: {one_line(f'{exc.filename}: {exc.strerror}')}",
+              file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"wheelchair-ppr {args.command}: interrupted", file=sys.stderr)

@@ -151,7 +151,7 @@ def map_files(map_path: str | os.PathLike | None) -> list[Path]:
     from sim.maps import default_map_path, route_path_for
 
     path = default_map_path() if map_path is None else Path(map_path)
-    return [path, route_path_for(path)]
+    return [path, route_path_for(path)] if path.name else [path]  # "" or "/": no file, no route
 
 
 def _same_file(a: Path, b: Path) -> bool:
