@@ -216,7 +216,7 @@ def test_every_command_line_is_a_success_or_one_line(files, name):
         # the work must stay small on success: sizes above 3 are refused by the table of limits
         # anyway (tested in test_limits.py); here they are clamped to keep the suite fast
         for i, a in enumerate(argv[:-1]):
-            if a in CHEAP_STEPS and argv[i + 1].strip().isdigit() and int(argv[i + 1]) > 3:
+            if a in CHEAP_STEPS and argv[i + 1].strip().isdecimal() and int(argv[i + 1]) > 3:
                 argv[i + 1] = "3"
         try:
             with pytest.MonkeyPatch.context() as mp:
@@ -391,16 +391,20 @@ def env_case(env, opts, acts) -> None:
     try:
         _, info = env.reset(seed=0, options=opts)
     except UserInputError as exc:
+        event("reset refused")
         assert "\n" not in str(exc)
         state = opts.get("state") if isinstance(opts, dict) else None
         assert not isinstance(opts, dict) or state is not None
         return
+    event("reset")
     if isinstance(opts, dict) and isinstance(opts.get("state"), list):
+        event("reset at the state asked for")
         assert info["state"] == [int(v) for v in opts["state"]]
         assert all(type(v) is int or isinstance(v, np.integer) for v in opts["state"])
     for a in acts:
         try:
             env.step(a)
+            event("step")
             assert is_action(a), a
         except UserInputError as exc:
             assert not is_action(a) and "\n" not in str(exc)
