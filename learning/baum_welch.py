@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from learning.episodes import EpisodeSet
+from learning.episodes import EpisodeSet, check_episode_set
 from learning.errors import UserInputError
 from learning.forward_backward import Group, Stats, forward_backward, prepare_groups
 from learning.fsc import FSCModel, validate_parameters
@@ -196,6 +196,7 @@ class BaumWelch:
         )
 
     def fit(self, data: EpisodeSet) -> BaumWelch:
+        check_episode_set(data)
         self._check()
         n_obs, n_act = data.n_observations, data.n_actions
         groups = prepare_groups(data, self.merge_duplicates, self.n_states)

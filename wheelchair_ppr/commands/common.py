@@ -3,12 +3,85 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 from pathlib import Path
 
 from tqdm import tqdm
 
 from learning.errors import UserInputError
+
+#: The stated limits of the command line, checked when the arguments are parsed (the message
+#: gives the limit); the README's "Limits" section lists them. Option name -> (smallest,
+#: largest) accepted value, both included. The readers' own limits (file size, nesting depth,
+#: map size) live with the readers and are listed here too, in :data:`READER_LIMITS`.
+LIMITS: dict[str, tuple[float, float]] = {
+    "seed": (0, 2**63 - 1),  # any non-negative 64-bit seed
+    "steps": (1, 10_000_000),  # a rollout's, a test stream's or a lockstep run's primitives
+    "repetitions": (1, 100_000),  # route traversals of a pathfinding rollout
+    "trials": (1, 10_000),  # test trajectories of evaluate, trials per size of reproduce
+    "episode-length": (1, 10_000_000),
+    "max-steps": (0, 10_000_000),  # map: steps of the trajectory drawn
+    "max-length": (1, 64),  # PPR: longest history and test
+    "states": (1, 100),  # FSC controller states (the eta table is K x |A| x |O| x K)
+    "restarts": (1, 1_000),
+    "max-iter": (1, 1_000_000),
+    "tol": (0.0, 1e6),
+    "smoothing": (0.0, 1e6),
+    "width": (1, 4096),  # render: image pixels (PyBullet's software renderer)
+    "height": (1, 4096),
+    "jobs": (1, 256),
+    "cell-size": (1.0, 10.0),  # validate: metres per cell (the chair turns in a cell of 1 m)
+}
+#: The noise presets of the bullet world (sim.bullet.noise.PRESETS; a test keeps them equal).
+NOISE_PRESETS = ("ideal", "realistic")
+
+
+def reader_limits() -> dict[str, int]:
+    """The readers' limits, checked before a file is parsed."""
+    from learning.fileio import MAX_DEPTH, MAX_FILE_BYTES
+    from sim.maps import MAX_MAP_BYTES, MAX_MAP_SIDE
+
+    return {"file bytes": MAX_FILE_BYTES, "nesting depth": MAX_DEPTH, "map side": MAX_MAP_SIDE,
+            "map bytes": MAX_MAP_BYTES}
+
+
+def limited_int(name: str):
+    """An argument type: a whole number within ``LIMITS[name]``."""
+    low, high = LIMITS[name]
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(
+                f"expected a whole number from {low} to {high:,} (the limit of --{name}), got {value}"
+            )
+        return value
+
+    parse.__name__ = name
+    return parse
+
+
+def limited_float(name: str):
+    """An argument type: a finite number within ``LIMITS[name]``."""
+    low, high = LIMITS[name]
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        if not (math.isfinite(value) and low <= value <= high):
+            raise argparse.ArgumentTypeError(
+                f"expected a finite number from {low:g} to {high:g} (the limit of --{name}), got {text}"
+            )
+        return value
+
+    parse.__name__ = name
+    return parse
 
 
 def positive_int(text: str) -> int:
@@ -22,14 +95,8 @@ def positive_int(text: str) -> int:
 
 
 def non_negative_int(text: str) -> int:
-    """A seed or a count that may be 0."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {value}")
-    return value
+    """A seed: a whole number from 0 to 2**63 - 1."""
+    return limited_int("seed")(text)
 
 
 def probability(text: str) -> float:
@@ -38,19 +105,75 @@ def probability(text: str) -> float:
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text!r}") from None
     if not 0.0 <= value <= 1.0:
-        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {value}")
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text}")
     return value
 
 
 def output_path(text: str) -> Path:
-    """An output file whose folder exists (checked before any work is done)."""
+    """An output file whose folder exists and is writable (checked before any work is done)."""
     path = Path(text)
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
+        if _under_a_file(folder):
+            raise argparse.ArgumentTypeError(f"{text}: {_under_a_file(folder)} is a file, not a folder")
         raise argparse.ArgumentTypeError(f"{text}: folder {folder} does not exist")
     if path.is_dir():
         raise argparse.ArgumentTypeError(f"{text}: is a folder, not a file")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise argparse.ArgumentTypeError(f"{text}: folder {folder} is not writable")
     return path
+
+
+def output_folder(text: str) -> Path:
+    """An output folder: an existing folder, or one that can be made (no file in the way)."""
+    path = Path(text)
+    if path.exists() and not path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text}: is a file, not a folder")
+    blocker = _under_a_file(path)
+    if blocker:
+        raise argparse.ArgumentTypeError(f"{text}: {blocker} is a file, not a folder")
+    existing = next((p for p in (path, *path.parents) if p.exists()), Path("."))
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise argparse.ArgumentTypeError(f"{text}: folder {existing} is not writable")
+    return path
+
+
+def _under_a_file(path: Path) -> Path | None:
+    """The first of ``path``'s parents (or ``path`` itself) that is a file, if any."""
+    for p in reversed((path, *path.parents)):
+        if p.exists() and not p.is_dir():
+            return p
+    return None
+
+
+def map_files(map_path: str | os.PathLike | None) -> list[Path]:
+    """The files ``--map`` reads: the map and the route kept beside it."""
+    from sim.maps import default_map_path, route_path_for
+
+    path = default_map_path() if map_path is None else Path(map_path)
+    return [path, route_path_for(path)] if path.name else [path]  # "" or "/": no file, no route
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        if a.exists() and b.exists():
+            return os.path.samefile(a, b)
+        return a.resolve() == b.resolve()
+    except (OSError, RuntimeError):  # a symlink loop, a path too long: compare the text
+        return os.path.abspath(a) == os.path.abspath(b)
+
+
+def check_paths(inputs: list[tuple[str, Path]], outputs: list[tuple[str, Path]]) -> None:
+    """The one rule for outputs, applied before any work: an output is never one of the inputs,
+    nor another output of the same run. ``inputs`` and ``outputs`` are (option, path) pairs."""
+    for i, (name, out) in enumerate(outputs):
+        for in_name, src in inputs:
+            if _same_file(out, src):
+                raise UserInputError(f"{name} {out}: is the input {in_name} ({src}); it would be "
+                                     "overwritten, choose another output file")
+        for other_name, other in outputs[:i]:
+            if _same_file(out, other):
+                raise UserInputError(f"{name} {out}: is also {other_name}; give each output its own file")
 
 
 def add_map_argument(parser: argparse.ArgumentParser) -> None:
@@ -58,11 +181,16 @@ def add_map_argument(parser: argparse.ArgumentParser) -> None:
                         help="map file (default: the flat shipped with the package)")
 
 
-def load_world(map_path: str | os.PathLike | None, success_prob: float = 0.9):
-    from sim.maps import load_map
+def load_world(map_path: str | os.PathLike | None, success_prob: float = 0.9, with_route: bool = False):
+    """The grid world of ``--map``; with ``with_route``, ``(world, route)``, the waypoints and the
+    route checked before the world is built (a big map without waypoints fails at once)."""
+    from sim.maps import load_map, load_route
     from sim.world import GridWorld
 
-    return GridWorld(load_map(map_path), success_prob)
+    grid = load_map(map_path)
+    route = load_route(grid, grid.path) if with_route else None
+    world = GridWorld(grid, success_prob)
+    return (world, route) if with_route else world
 
 
 def progress_bar(total: int, desc: str, unit: str = "step"):

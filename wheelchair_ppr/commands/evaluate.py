@@ -11,21 +11,24 @@ from learning.metrics import evaluate
 from learning.models import load_model
 from wheelchair_ppr.commands.common import (
     add_map_argument,
+    limited_int,
     load_world,
     non_negative_int,
-    positive_int,
 )
 
 NAME = "evaluate"
 HELP = "RMSD and KL of a model against the true teacher on fresh test trajectories (docs/spec.md section 5)"
+#: The arguments naming files the command reads and writes (the rule for outputs, in cli.py).
+INPUTS = ("model", "map_path")
+OUTPUTS = ()
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("model", metavar="MODEL", help="ppr-model or fsc-model file")
     parser.add_argument("--task", choices=("obstacle", "obstacle-abnormal", "pathfinding"), required=True)
-    parser.add_argument("--trials", type=positive_int, default=20,
+    parser.add_argument("--trials", type=limited_int("trials"), default=20,
                         help="fresh test trajectories, averaged (default 20)")
-    parser.add_argument("--steps", type=positive_int, default=100,
+    parser.add_argument("--steps", type=limited_int("steps"), default=100,
                         help="length of an obstacle test stream (default 100, the protocol's)")
     parser.add_argument("--segment", help="pathfinding: score only this segment (e.g. E-F)")
     parser.add_argument("--seed", type=non_negative_int, default=10_000, help="seed of the test data (default 10000)")
@@ -34,9 +37,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     model = load_model(args.model)
-    world = load_world(args.map_path)
     if args.task == "pathfinding":
-        return _pathfinding(args, model, world)
+        return _pathfinding(args, model, *load_world(args.map_path, with_route=True))
+    world = load_world(args.map_path)
     from sim.rollout import obstacle_protocol
 
     if model.n_observations != 3 or model.n_actions != 3:
@@ -50,15 +53,13 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _pathfinding(args, model, world) -> int:
+def _pathfinding(args, model, world, route) -> int:
     from sim.floor import segment_models
-    from sim.maps import load_route
     from sim.rollout import pathfinding_observations, pathfinding_protocol
 
     if model.n_observations != len(pathfinding_observations()):
         raise UserInputError(f"{args.model}: a pathfinding model has {len(pathfinding_observations())} "
                              f"observations, this one {model.n_observations}")
-    route = load_route(world.map, world.map.path)
     floors = {m.name: m.filter for m in segment_models(world, route)}
     names = [args.segment] if args.segment else route.names()
     if args.segment and args.segment not in floors:

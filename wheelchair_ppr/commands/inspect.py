@@ -12,6 +12,9 @@ from learning.ppr import PPRModel
 
 NAME = "inspect"
 HELP = "print a model's core tests (or controller states), initial predictions and size"
+#: The arguments naming files the command reads and writes (the rule for outputs, in cli.py).
+INPUTS = ("model",)
+OUTPUTS = ()
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -7,18 +7,22 @@ import argparse
 from learning.episodes import write_episodes
 from learning.errors import UserInputError
 from wheelchair_ppr.commands.common import (
+    NOISE_PRESETS,
     add_map_argument,
+    limited_int,
     load_world,
     non_negative_int,
     output_path,
     parse_noise,
-    positive_int,
     probability,
     progress_bar,
 )
 
 NAME = "rollout"
 HELP = "roll a teacher out in the grid (or bullet) world and write a ppr-episodes file"
+#: The arguments naming files the command reads and writes (the rule for outputs, in cli.py).
+INPUTS = ("map_path",)
+OUTPUTS = ("out",)
 TASKS = ("obstacle", "obstacle-abnormal", "pathfinding")
 #: Above this many steps the visited states are left out of the file (they are for pictures).
 MAX_STATES_KEPT = 200_000
@@ -28,14 +32,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sim", choices=("grid", "bullet"), default="grid", help="which world (default grid)")
     parser.add_argument("--task", choices=TASKS, required=True)
     size = parser.add_mutually_exclusive_group(required=True)
-    size.add_argument("--steps", type=positive_int, help="stream length (obstacle tasks)")
-    size.add_argument("--repetitions", type=positive_int, help="route traversals (pathfinding)")
+    size.add_argument("--steps", type=limited_int("steps"), help="stream length (obstacle tasks)")
+    size.add_argument("--repetitions", type=limited_int("repetitions"), help="route traversals (pathfinding)")
     parser.add_argument("--seed", type=non_negative_int, default=0, help="seed of every random draw (default 0)")
     parser.add_argument("--out", type=output_path, required=True, metavar="FILE")
     parser.add_argument("--success-prob", type=probability, default=0.9)
-    parser.add_argument("--episode-length", type=positive_int, default=3,
+    parser.add_argument("--episode-length", type=limited_int("episode-length"), default=3,
                         help="reset point every N steps of the obstacle stream (default 3)")
-    parser.add_argument("--noise", default="ideal", help="bullet sensors: ideal or realistic")
+    parser.add_argument("--noise", choices=NOISE_PRESETS, default="ideal", help="bullet sensors: ideal or realistic")
     add_map_argument(parser)
 
 
@@ -58,15 +62,14 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _grid(args):
-    from sim.maps import load_route
     from sim.rollout import obstacle_protocol, pathfinding_protocol
 
-    world = load_world(args.map_path, args.success_prob)
     if args.task == "pathfinding":
-        route = load_route(world.map, world.map.path)
+        world, route = load_world(args.map_path, args.success_prob, with_route=True)
         with progress_bar(args.repetitions, "rollout", unit="route") as bar:
             rollout = pathfinding_protocol(args.repetitions, args.seed, world, route, progress=bar.update)
     else:
+        world = load_world(args.map_path, args.success_prob)
         with progress_bar(args.steps, "rollout") as bar:
             rollout = obstacle_protocol(args.steps, args.seed, args.task == "obstacle-abnormal", world,
                                         args.episode_length, progress=bar.update)
@@ -77,7 +80,9 @@ def _bullet(args):
     from sim.bullet.rollout import bullet_obstacle_protocol, bullet_pathfinding_protocol
 
     noise = parse_noise(args.noise)
-    world = load_world(args.map_path, args.success_prob)  # validates the map before any physics starts
+    # validates the map (and the route) before any physics starts
+    world = load_world(args.map_path, args.success_prob, with_route=args.task == "pathfinding")
+    world = world[0] if isinstance(world, tuple) else world
     common = {"map_path": args.map_path, "noise": noise, "success_prob": args.success_prob}
     if args.task == "pathfinding":
         with progress_bar(args.repetitions, "bullet rollout", unit="route") as bar:

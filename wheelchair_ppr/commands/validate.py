@@ -10,31 +10,41 @@ import numpy as np
 
 from learning.fileio import atomic_write_text
 from wheelchair_ppr.commands.common import (
+    NOISE_PRESETS,
     add_map_argument,
+    limited_float,
+    limited_int,
     load_world,
     non_negative_int,
     output_path,
     parse_noise,
-    positive_int,
     probability,
     progress_bar,
 )
 
 NAME = "validate"
 HELP = "drive the grid and bullet worlds with the same actions and fault draws; report where they differ"
+#: The arguments naming files the command reads and writes (the rule for outputs, in cli.py).
+INPUTS = ("map_path",)
+OUTPUTS = ("out", "plot")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--steps", type=positive_int, default=1000, help="primitives (default 1000)")
-    parser.add_argument("--noise", default="ideal", help="bullet sensors: ideal (default) or realistic")
+    parser.add_argument("--steps", type=limited_int("steps"), default=1000, help="primitives (default 1000)")
+    parser.add_argument("--noise", choices=NOISE_PRESETS, default="ideal", help="bullet sensors: ideal (default) or realistic")
     parser.add_argument("--seed", type=non_negative_int, default=0)
     parser.add_argument("--policy", choices=("random", "teacher"), default="random",
                         help="uniform random actions (default: every transition exercised) or the obstacle teacher")
     parser.add_argument("--success-prob", type=probability, default=0.9)
-    parser.add_argument("--cell-size", type=float, default=None, help="metres per cell (default: the bullet world's)")
+    parser.add_argument("--cell-size", type=limited_float("cell-size"), default=None, help="metres per cell (default: the bullet world's)")
     parser.add_argument("--out", type=output_path, required=True, metavar="REPORT.json")
     parser.add_argument("--plot", type=output_path, metavar="PNG", help="the picture (default: REPORT.png)")
     add_map_argument(parser)
+
+
+def finish_arguments(args: argparse.Namespace) -> None:
+    if args.plot is None:
+        args.plot = Path(args.out).with_suffix(".png")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -61,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
                 "cell_size": twin.cell_size, "time_step": twin.world.time_step})
     atomic_write_text(args.out, json.dumps(rep) + "\n")
     plot = args.plot or Path(args.out).with_suffix(".png")
-    draw_report(rep, plot)
+    draw_report(rep, plot)  # both files appear together when the run ends (cli.main)
     print(summary(rep))
     print(f"wrote {args.out} and {plot}")
     return 0
