@@ -16,9 +16,10 @@ from wheelchair_ppr import __version__
 
 DESCRIPTION = "Predictive Policy Representations on a grid world and a PyBullet wheelchair"
 
-#: The subcommands, in the order ``--help`` lists them (modules of :mod:`wheelchair_ppr.commands`).
+#: The subcommands, in the order ``--help`` lists them (modules of :mod:`wheelchair_ppr.commands`; a
+#: hyphen in a name is an underscore in the module's).
 COMMANDS = ["demo", "rollout", "map", "render", "learn", "inspect", "evaluate", "detect", "reproduce",
-            "results", "validate"]
+            "results", "validate", "drive", "compare-drives", "assist"]
 
 
 class _Parser(argparse.ArgumentParser):
@@ -31,7 +32,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"wheelchair-ppr {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for name in COMMANDS:
-        module = importlib.import_module(f"wheelchair_ppr.commands.{name}")
+        module = importlib.import_module(f"wheelchair_ppr.commands.{name.replace('-', '_')}")
         command = sub.add_parser(module.NAME, help=module.HELP, description=module.HELP)
         module.add_arguments(command)
         command.set_defaults(_run=module.run)

@@ -1,0 +1,4 @@
+NAME="assist"
+HELP="x"
+def add_arguments(p): pass
+def run(a): return 0
