@@ -99,6 +99,9 @@ class GridChair:
         self.world = world
         self.s = 0
 
+    def use_stream(self, rng: np.random.Generator, noise_rng: np.random.Generator | None = None) -> None:
+        pass  # the grid draws nothing of its own
+
     def place(self, s: int) -> None:
         self.s = int(s)
 
@@ -128,8 +131,10 @@ class BulletChair:
         self.twin = BulletTwin(world.map, noise=noise, success_prob=world.success_prob, **twin_options)
         self._noise_rng = noise_rng if noise_rng is not None else np.random.default_rng(0)
 
-    def use_stream(self, rng: np.random.Generator) -> None:
+    def use_stream(self, rng: np.random.Generator, noise_rng: np.random.Generator | None = None) -> None:
         # the actuator draw is passed to act(); the twin's own generator is never used for it
+        if noise_rng is not None:
+            self._noise_rng = noise_rng
         self.twin.set_generators(rng, self._noise_rng)
 
     def place(self, s: int) -> None:
@@ -151,16 +156,21 @@ class BulletChair:
         self.twin.close()
 
 
-def make_chair(sim: str, world: GridWorld, seed, noise="ideal"):
-    """The chair of ``sim`` and the run's generator: the grid protocols' stream from ``seed``; the
-    bullet's sensor noise from a child stream of it, as sim/bullet/rollout.py does."""
+def streams(seed) -> tuple[np.random.Generator, np.random.Generator]:
+    """The run's generator (the grid protocols' stream from ``seed``) and the bullet's sensor-noise
+    generator (a child stream of it, as sim/bullet/rollout.py does: noise never shifts the run)."""
     sequence = np.random.SeedSequence(seed)
-    rng = np.random.default_rng(sequence)
+    return np.random.default_rng(sequence), np.random.default_rng(sequence.spawn(1)[0])
+
+
+def make_chair(sim: str, world: GridWorld, seed, noise="ideal"):
+    """The chair of ``sim`` and the run's generator from ``seed`` (:func:`streams`)."""
+    rng, noise_rng = streams(seed)
     if sim == "grid":
         return GridChair(world), rng
     if sim != "bullet":
         raise UserInputError(f"unknown sim {sim!r}; choose grid or bullet")
-    chair = BulletChair(world, noise=noise, noise_rng=np.random.default_rng(sequence.spawn(1)[0]))
+    chair = BulletChair(world, noise=noise, noise_rng=noise_rng)
     chair.use_stream(rng)
     return chair, rng
 

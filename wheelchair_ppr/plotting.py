@@ -147,8 +147,8 @@ def reach_rate_bars(rates: dict, path, title: str) -> None:
 
 
 def assist_timeline(run, path, title: str, onset: int, end: int) -> None:
-    """One shared-control run: the belief in normal behaviour, who drives, the user's approaches
-    and bumps (a forward at ``near`` / into a blocked cell)."""
+    """One shared-control run: the belief in normal behaviour, who drives, the executed approaches
+    of the user and the bumps (a forward at ``near`` / into a blocked cell)."""
     import numpy as np
 
     fig, (ax, bx) = plt.subplots(2, 1, figsize=(8, 4.6), sharex=True, gridspec_kw={"height_ratios": [3, 1]})
@@ -164,7 +164,6 @@ def assist_timeline(run, path, title: str, onset: int, end: int) -> None:
     ax.legend(fontsize=7, loc="lower left")
     ax.set_title(title, fontsize=10)
     bx.step(steps, chair.astype(int), where="post", color="#d62728")
-    executed = np.asarray(run.executed)
     approach = np.nonzero(run.approaches & ~chair)[0]
     bx.plot(approach, np.full(len(approach), 0.5), "v", color="#ff7f0e", markersize=4, label="user's approach")
     bumps = np.nonzero(run.bumps)[0]
@@ -173,5 +172,4 @@ def assist_timeline(run, path, title: str, onset: int, end: int) -> None:
     bx.set_yticklabels(["user", "chair"])
     bx.set_xlabel("step")
     bx.legend(fontsize=7, loc="upper right", ncol=2)
-    del executed
     save_figure(fig, path)
