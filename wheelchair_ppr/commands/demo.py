@@ -4,7 +4,8 @@
 2. PPR learned from it, inspected;
 3. the learned model evaluated against the true teacher, beside the Baum-Welch baseline;
 4. a lockstep check of the bullet world against the ideal grid abstraction;
-5. the pictures: the map with the trajectory, the chair in the flat, the lockstep report.
+5. the pictures: the map with the trajectory, the chair in the flat, the lockstep report;
+6. the learned PPR drives the bullet chair for a short stream (closed-loop imitation), and its picture.
 """
 
 from __future__ import annotations
@@ -17,7 +18,8 @@ from pathlib import Path
 from wheelchair_ppr.commands.common import non_negative_int, positive_int
 
 NAME = "demo"
-HELP = "the main job: a bullet rollout, PPR and FSC learned from it, evaluation, lockstep check, pictures"
+HELP = ("the main job: a bullet rollout, PPR and FSC learned from it, evaluation, lockstep check, pictures, "
+        "and the learned model driving the chair")
 
 
 def step(title: str, argv: list[str]) -> None:
@@ -35,6 +37,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="demo-output", help="folder for the demo's files")
     parser.add_argument("--seed", type=non_negative_int, default=0)
     parser.add_argument("--steps", type=positive_int, default=600, help="primitives of the bullet rollout")
+    parser.add_argument("--drive-steps", type=positive_int, default=100,
+                        help="primitives of the closing drive by the learned model (default 100)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -62,6 +66,9 @@ def run(args: argparse.Namespace) -> int:
     step("5. pictures: the map with the trajectory",
          ["map", "--episodes", str(episodes), "--out", str(out / "map.png")])
     step("   the chair in the flat (PyBullet's software renderer)", ["render", "--seed", seed, "--out", str(out / "chair.png")])
+    step(f"6. the learned PPR drives the bullet chair: {args.drive_steps} primitives, reset points every 3",
+         ["drive", str(model), "--sim", "bullet", "--task", "obstacle", "--steps", str(args.drive_steps), "--seed", seed,
+          "--out", str(out / "drive-bullet.json"), "--picture", str(out / "drive-bullet.png")])
     print(f"\ndemo done in {time.perf_counter() - t0:.0f} s; files in {out}/: "
           + ", ".join(sorted(p.name for p in out.iterdir())))
     return 0
