@@ -103,7 +103,7 @@ def total_variation(p: np.ndarray, q: np.ndarray) -> float:
     p, q = np.asarray(p, dtype=float), np.asarray(q, dtype=float)
     p = p / p.sum() if p.sum() > 0 else p
     q = q / q.sum() if q.sum() > 0 else q
-    return 0.5 * float(np.abs(p - q).sum())
+    return min(0.5 * float(np.abs(p - q).sum()), 1.0)  # rounding must not put it above 1
 
 
 def compare_obstacle(a: dict, b: dict) -> dict:
