@@ -31,6 +31,8 @@ from wheelchair_ppr.experiments.driving import (
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--pictures", metavar="DIR", help="also draw the reach rates per segment and driver there "
+                        "(drive-reach.png, as in docs/img/)")
     parser.add_argument("--skip", nargs="*", default=[], choices=["obstacle", "pathfinding", "assist", "bullet"])
     args = parser.parse_args(argv)
     world = default_world()
@@ -64,6 +66,14 @@ def main(argv=None) -> None:
                   f"{100 * (p['reach_rate'] - f['reach_rate']):+8.0f} pt | {c['reach_rate']:11.2f} | {med:>10s} | "
                   f"{f['on_route_fraction']:.2f} / {p['on_route_fraction']:.2f}")
         print("   targets: ppr within 5 points of the floor on every segment; E-F >= 0.90")
+        if args.pictures:
+            from pathlib import Path
+
+            from wheelchair_ppr.plotting import reach_rate_bars
+
+            rates = {k: {name: per[k]["reach_rate"] for name, per in r.items()} for k in ("teacher", "floor", "ppr", "ppr-context")}
+            reach_rate_bars(rates, Path(args.pictures) / "drive-reach.png",
+                            f"reach rate per segment, 40 repetitions, {len(seeds)} x {runs} runs, 200-step limit")
     if "assist" not in args.skip:
         seeds = 40 if q else 200
         for takeover in ("drive", "stop"):
@@ -71,7 +81,7 @@ def main(argv=None) -> None:
             s = shared_control(world, seeds, takeover=takeover)
             print(f"\n3. shared control, --takeover {takeover}, {seeds} seeds, PPR models from 3000 steps each, rho 0.02"
                   f"  [{time.perf_counter() - t0:.0f} s]")
-            print(f"   median takeover delay {s['median_takeover_delay']:.0f} (target <= 6); abnormal user drove "
+            print(f"   median takeover delay {s['median_takeover_delay']:.1f} (target <= 6); abnormal user drove "
                   f"{s['mean_abnormal_steps_by_user']:.1f} of 50 steps")
             print(f"   bumps in the abnormal stretch: {s['bumps_abnormal']} assisted, {s['bumps_abnormal_unassisted']} "
                   f"unassisted; approaches {s['approaches_abnormal']} / {s['approaches_abnormal_unassisted']}")
@@ -80,7 +90,7 @@ def main(argv=None) -> None:
                   f" chair steps per run; unassisted, the detector alarms falsely in "
                   f"{s['runs_with_false_alarm_unassisted']:.0%} of runs")
         s = shared_control(world, seeds, takeover="drive", prior=(0.98, 0.02))
-        print(f"   with the detector's prior Pr(normal) 0.98 (--prior-normal 0.98), drive: delay {s['median_takeover_delay']:.0f}, "
+        print(f"   with the detector's prior Pr(normal) 0.98 (--prior-normal 0.98), drive: delay {s['median_takeover_delay']:.1f}, "
               f"false takeovers in {s['runs_with_false_takeover']:.0%} of runs "
               f"({s['false_takeovers_in_first_10_steps']} in the first 10 steps)")
     if "bullet" not in args.skip:

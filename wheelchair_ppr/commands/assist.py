@@ -75,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
     s = summarise(rows)
     print(f"shared control over {s['seeds']} runs ({args.sim}, --takeover {args.takeover}, rho {args.rho}, "
           f"prior Pr(normal) {args.prior_normal}); abnormal user from step {ONSET} to {END}")
-    print(f"  median takeover delay           {s['median_takeover_delay']:.0f} steps (never: {s['takeover_never']} runs)")
+    print(f"  median takeover delay           {s['median_takeover_delay']:.1f} steps (never: {s['takeover_never']} runs)")
     print(f"  steps driven by the abnormal user {s['mean_abnormal_steps_by_user']:.1f} of {END - ONSET} per run")
     print(f"  bumps in the abnormal stretch    {s['bumps_abnormal']} assisted, {s['bumps_abnormal_unassisted']} unassisted")
     print(f"  approaches in the abnormal stretch {s['approaches_abnormal']} assisted, "

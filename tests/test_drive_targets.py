@@ -1,0 +1,46 @@
+"""Issue 13's targets on fixed seeds (scripts/bench_drive.py prints the same figures; the measured
+table is in docs/driving.md)."""
+
+import pytest
+
+from learning.ppr_learn import PPRLearner
+from sim.rollout import obstacle_protocol
+from wheelchair_ppr.experiments.driving import bullet_agreement, obstacle_imitation, shared_control
+
+pytestmark = pytest.mark.slow
+
+
+def test_obstacle_imitation_is_as_close_as_the_sampling_noise(world):
+    r = obstacle_imitation(world, trials=5)
+    assert r["tm_action_tv"] - r["tt_action_tv"] <= 0.03
+    assert r["tm_occupancy_tv"] - r["tt_occupancy_tv"] <= 0.02
+    # Figure 2's teacher never drives forward at "ahead", and neither does the model learned from it
+    assert r["teacher_bumps"] == 0.0 and r["model_bumps"] == 0.0
+    # the informative hazard: forwards at "near"
+    assert abs(r["model_approaches"] - r["teacher_approaches"]) <= 0.1 * r["teacher_approaches"]
+
+
+@pytest.mark.parametrize("takeover", ["drive", "stop"])
+def test_shared_control(world, takeover):
+    s = shared_control(world, 200, takeover=takeover)
+    assert s["median_takeover_delay"] <= 6 and s["takeover_never"] <= 0.01 * s["seeds"]
+    assert s["bumps_abnormal"] <= 0.5 * s["bumps_abnormal_unassisted"]  # both 0: see docs/driving.md
+    assert s["mean_abnormal_steps_by_user"] <= 15
+    assert s["approaches_abnormal"] < s["approaches_abnormal_unassisted"]
+    # false takeovers are the detector's own false alarms: about as often as without assistance,
+    # a third of them in the first 10 steps from the prior of 1/2
+    assert abs(s["runs_with_false_takeover"] - s["runs_with_false_alarm_unassisted"]) <= 0.1
+    assert s["false_takeovers_in_first_10_steps"] >= 0.2 * s["false_takeovers_per_run"] * s["seeds"]
+
+
+def test_a_confident_prior_removes_the_early_false_takeovers(world):
+    s = shared_control(world, 200, prior=(0.98, 0.02))
+    assert s["false_takeovers_in_first_10_steps"] <= 0.05 * s["seeds"]
+    # measured 6.5: the early false takeovers it removes no longer count as detections at step 75
+    assert s["median_takeover_delay"] <= 8
+
+
+def test_bullet_drive_is_the_grid_drive_on_1000_steps(world):
+    model = PPRLearner().fit(obstacle_protocol(3000, 1, world=world).data).model_
+    r = bullet_agreement(world, model, 1000)
+    assert r["action_agreement"] == 1.0 and r["state_agreement"] == 1.0
