@@ -44,3 +44,29 @@ def test_bullet_drive_is_the_grid_drive_on_1000_steps(world):
     model = PPRLearner().fit(obstacle_protocol(3000, 1, world=world).data).model_
     r = bullet_agreement(world, model, 1000)
     assert r["action_agreement"] == 1.0 and r["state_agreement"] == 1.0
+
+
+@pytest.fixture(scope="module")
+def reach(world):
+    from wheelchair_ppr.experiments.driving import pathfinding_reach
+
+    return pathfinding_reach(world, 40, (101,), 100)
+
+
+def test_e_to_f_reach_rate(reach):
+    assert reach["E-F"]["ppr"]["reach_rate"] >= 0.9
+    assert abs(reach["E-F"]["ppr"]["reach_rate"] - reach["E-F"]["floor"]["reach_rate"]) <= 0.05
+
+
+@pytest.mark.parametrize("segment", ["A-B", "B-C", "C-D", "D-E"])
+def test_why_the_route_segments_miss(reach, segment):
+    """The target (within 5 points of the floor) is missed on the route segments; this pins why
+    (docs/driving.md): the teacher always arrives, but its demonstrations never leave the route,
+    so even the floor, the best prediction from the chair's view, rarely arrives once a drawn
+    action takes it off the route (reach at most 0.6); Algorithm 1's PPR predicts the teacher worse (RMSD 0.26-0.33 at 40
+    repetitions against the floor's, Figure 7), leaves the route sooner and arrives less often."""
+    per = reach[segment]
+    assert per["teacher"]["reach_rate"] == 1.0
+    assert per["floor"]["reach_rate"] <= 0.6  # measured 0.18 to 0.50
+    assert per["ppr"]["on_route_fraction"] < per["floor"]["on_route_fraction"]
+    assert per["ppr"]["reach_rate"] < per["floor"]["reach_rate"]
