@@ -23,6 +23,7 @@ from wheelchair_ppr.experiments.common import default_world
 from wheelchair_ppr.experiments.driving import (
     bullet_agreement,
     obstacle_imitation,
+    own_action_floor_reach,
     pathfinding_reach,
     shared_control,
 )
@@ -66,6 +67,9 @@ def main(argv=None) -> None:
                   f"{100 * (p['reach_rate'] - f['reach_rate']):+8.0f} pt | {c['reach_rate']:11.2f} | {med:>10s} | "
                   f"{f['on_route_fraction']:.2f} / {p['on_route_fraction']:.2f}")
         print("   targets: ppr within 5 points of the floor on every segment; E-F >= 0.90")
+        own = own_action_floor_reach(world, runs, tuple(range(len(seeds))))
+        print("   the floor taking its own actions as interventions (no Psi factor in its update): "
+              + ", ".join(f"{name} {rate:.2f}" for name, rate in own.items()))
         if args.pictures:
             from pathlib import Path
 

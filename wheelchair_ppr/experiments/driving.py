@@ -9,10 +9,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from learning.floor import LearnerViewFilter
 from learning.ppr_learn import PPRLearner
 from sim.assist import assist_trials, summarise
 from sim.drive import (
     GridChair,
+    ModelDriver,
     drive_obstacle,
     drive_segment,
     make_chair,
@@ -95,6 +97,33 @@ def pathfinding_reach(world: GridWorld, repetitions: int = 40, train_seeds=(101,
     return out
 
 
+class _OwnActionFloor(LearnerViewFilter):
+    """The floor filter that takes its own action as an intervention: after (o, a) the belief is
+    conditioned on o and moved by the world's transitions, without the teacher's Psi^L(a) factor
+    (which is evidence about the hidden state only when the teacher, who sees the state, chose a).
+    A measurement of what the self-conditioning of eq. 4-style updates costs a driver, not a
+    learner: a PPR has no such split."""
+
+    def update(self, observation: int, action: int) -> None:
+        self.belief = np.asarray(self._transposed[action] @ self._conditioned(observation)).ravel()
+
+
+def own_action_floor_reach(world: GridWorld, runs: int = 100, seeds=(0, 1, 2), drive_seed: int = 7) -> dict:
+    """Reach rate per route segment of :class:`_OwnActionFloor` (same runs as the floor's in
+    :func:`pathfinding_reach`)."""
+    route = load_route(world.map, world.map.path)
+    out = {}
+    for segment in route_segments(world, route):
+        f = segment.floor
+        floor = _OwnActionFloor(f.observations, f.actions, f.transitions, f.policy, f.observation, f.initial)
+        rates = []
+        for i in range(len(seeds)):
+            chair, rng = make_chair("grid", world, [drive_seed, i])
+            rates.append(np.mean(drive_segment(chair, ModelDriver(floor), segment, rng, runs).reached))
+        out[segment.name] = float(np.mean(rates))
+    return out
+
+
 def shared_control(world: GridWorld, seeds: int = 200, train_steps: int = 3000, takeover: str = "drive",
                    rho: float = 0.02, base_seed: int = 13, prior=(0.5, 0.5), models=None) -> dict:
     """PPR models of the normal and the abnormal user (``train_steps`` each), then ``seeds`` runs."""
@@ -121,4 +150,5 @@ def bullet_agreement(world: GridWorld, model, steps: int = 1000, seed: int = 0) 
             "first_difference": int(np.argmax((ga != ba) | (gs != bs))) if np.any((ga != ba) | (gs != bs)) else None}
 
 
-__all__ = ["obstacle_imitation", "pathfinding_reach", "shared_control", "bullet_agreement", "streams"]
+__all__ = ["obstacle_imitation", "pathfinding_reach", "own_action_floor_reach", "shared_control", "bullet_agreement",
+           "streams"]
