@@ -271,3 +271,20 @@ def test_bad_input_exits_2_with_one_line(tmp_path, model_files, capsys, argv, me
     err = capsys.readouterr().err.strip()
     assert message in err and "\n" not in err and "Traceback" not in err
     assert not (tmp_path / "x.json").exists()
+
+
+def test_bullet_assist_is_the_grid_assist(world):
+    from sim.drive import BulletChair
+
+    normal = ReactivePolicy(observation_names("obstacle"), ["forward", "left", "right"], OBSTACLE_NORMAL)
+    abnormal = ReactivePolicy(observation_names("obstacle"), ["forward", "left", "right"], OBSTACLE_ABNORMAL)
+    runs = []
+    for chair in (GridChair(world), BulletChair(world)):
+        try:
+            rng, noise_rng = streams([13, 4])
+            chair.use_stream(rng, noise_rng)
+            runs.append(assist_run(chair, normal, abnormal, rng, "drive", onset=10, end=25, length=40))
+        finally:
+            chair.close()
+    assert np.array_equal(runs[0].executed, runs[1].executed) and np.array_equal(runs[0].states, runs[1].states)
+    assert np.array_equal(runs[0].chair_drives, runs[1].chair_drives)
