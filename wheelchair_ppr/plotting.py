@@ -106,7 +106,8 @@ def drive_picture(grid, route, data, path, title: str) -> None:
         fig, axes = plt.subplots(1, 2, figsize=(12, 4.8))
         fig.subplots_adjust(wspace=0.45)
         draw_occupancy(axes[0], grid, data, "occupancy")
-        draw_map(axes[1], grid, None, _trajectory(data.meta["states"])[:301], "first 300 steps")
+        trajectory = _trajectory(data.meta["states"])[:301]
+        draw_map(axes[1], grid, None, trajectory, f"the first {len(trajectory) - 1} steps")
         fig.suptitle(title)
     save_figure(fig, path)
 
