@@ -50,6 +50,10 @@ def main(argv=None) -> None:
         print(f"   bumps per 100 steps: model {r['model_bumps']:.3f}, teacher {r['teacher_bumps']:.3f} (target within 10%)")
         print(f"   approaches per 100: model {r['model_approaches']:.2f}, teacher {r['teacher_approaches']:.2f}; "
               f"run length between turns: model {r['model_run_length']:.2f}, teacher {r['teacher_run_length']:.2f}")
+        r = obstacle_imitation(world, trials=2 if q else 5, steps=1000 if q else 5000, method="fsc")
+        print(f"   beside it, a 3-state FSC by Baum-Welch on the same data: action TV {r['tm_action_tv']:.4f}, "
+              f"occupancy TV {r['tm_occupancy_tv']:.4f}, bumps per 100 {r['model_bumps']:.3f}, "
+              f"approaches per 100 {r['model_approaches']:.2f}")
     if "pathfinding" not in args.skip:
         t0 = time.perf_counter()
         runs = 30 if q else 100

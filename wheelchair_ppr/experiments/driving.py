@@ -27,6 +27,7 @@ from sim.drive_stats import compare_obstacle, obstacle_stats
 from sim.maps import load_route
 from sim.rollout import obstacle_protocol, pathfinding_protocol
 from sim.world import GridWorld
+from wheelchair_ppr.experiments.common import obstacle_learners, seed_of
 from wheelchair_ppr.experiments.pathfinding import select
 
 
@@ -41,13 +42,15 @@ def _drive_data(world: GridWorld, kind: str, seed, steps: int, model=None, sim: 
 
 
 def obstacle_imitation(world: GridWorld, trials: int = 5, train_steps: int = 3000, steps: int = 5000,
-                       base_seed: int = 13) -> dict:
-    """Per trial k: PPR learned from ``train_steps`` of the protocol (seed (base, k, 0)); teacher A
-    drives with seed (base, k, 1); teacher B and the model drive with seed (base, k, 2) (the same
-    draws, so model-against-A and B-against-A differ by the driver only). Means over trials."""
+                       base_seed: int = 13, method: str = "ppr") -> dict:
+    """Per trial k: a model (``method`` of :func:`obstacle_learners`, PPR by default) learned from
+    ``train_steps`` of the protocol (seed (base, k, 0)); teacher A drives with seed (base, k, 1);
+    teacher B and the model drive with seed (base, k, 2) (the same draws, so model-against-A and
+    B-against-A differ by the driver only). Means over trials."""
     rows = []
     for k in range(trials):
-        model = PPRLearner().fit(obstacle_protocol(train_steps, np.random.default_rng([base_seed, k, 0]), world=world).data).model_
+        fit = obstacle_learners(seed_of(13, train_steps, k))[method]
+        model = fit(obstacle_protocol(train_steps, np.random.default_rng([base_seed, k, 0]), world=world).data)
         a = _drive_data(world, "teacher", [base_seed, k, 1], steps)
         b = _drive_data(world, "teacher", [base_seed, k, 2], steps)
         m = _drive_data(world, "model", [base_seed, k, 2], steps, model)
