@@ -261,6 +261,7 @@ def test_cli_assist(tmp_path, model_files, capsys):
     (["drive", "--driver", "teacher", "--task", "obstacle", "--noise", "realistic", "--out", "{out}"], "--sim bullet"),
     (["assist", "--normal", "{ef}", "--abnormal", "{normal}", "--seeds", "1"], "not the obstacle task's"),
     (["compare-drives", "{normal}", "{normal}"], "ppr-episodes"),
+    (["drive", "{normal}", "--task", "obstacle", "--out", "{normal}"], "is an input"),
 ])
 def test_bad_input_exits_2_with_one_line(tmp_path, model_files, capsys, argv, message):
     room = tmp_path / "room.txt"
@@ -271,6 +272,7 @@ def test_bad_input_exits_2_with_one_line(tmp_path, model_files, capsys, argv, me
     err = capsys.readouterr().err.strip()
     assert message in err and "\n" not in err and "Traceback" not in err
     assert not (tmp_path / "x.json").exists()
+    load_model(model_files / "normal.json")  # never overwritten
 
 
 def test_bullet_assist_is_the_grid_assist(world):

@@ -23,6 +23,7 @@ from wheelchair_ppr.commands.common import (
     positive_int,
     probability,
     progress_bar,
+    refuse_overwriting,
 )
 
 NAME = "assist"
@@ -52,6 +53,7 @@ def run(args: argparse.Namespace) -> int:
     from sim.drive import BulletChair, GridChair, check_model, streams
     from sim.world import observation_names
 
+    refuse_overwriting([args.normal, args.abnormal, args.map_path], [args.json, args.picture])
     normal, abnormal = load_model(args.normal), load_model(args.abnormal)
     for path, model in ((args.normal, normal), (args.abnormal, abnormal)):
         check_model(model, observation_names("obstacle"), "obstacle", path)

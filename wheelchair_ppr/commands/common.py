@@ -84,3 +84,13 @@ def parse_noise(text: str):
         return noise_model(text)
     except ValueError as exc:
         raise UserInputError(f"--noise: {exc}") from None
+
+
+def refuse_overwriting(inputs, outputs) -> None:
+    """An output path that names an input file is the user's mistake: inputs are never overwritten."""
+    from pathlib import Path
+
+    existing = {Path(p).resolve(): str(p) for p in inputs if p is not None and Path(p).exists()}
+    for out in outputs:
+        if out is not None and Path(out).resolve() in existing:
+            raise UserInputError(f"{out}: is an input of this command; write the output to another file")

@@ -15,7 +15,7 @@ import json
 from learning.episodes import read_episodes
 from learning.errors import UserInputError
 from learning.fileio import atomic_write_text
-from wheelchair_ppr.commands.common import load_world, output_path
+from wheelchair_ppr.commands.common import load_world, output_path, refuse_overwriting
 
 NAME = "compare-drives"
 HELP = "compare two drives (written by drive): action and occupancy total variation, bumps, reach rates"
@@ -59,6 +59,7 @@ def compare_files(path_a, path_b) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
+    refuse_overwriting([args.a, args.b], [args.json, args.picture])
     out = compare_files(args.a, args.b)
     a, b = out["a"], out["b"]
     print(f"A: {args.a} ({_who(a)}, {a['sim']}, seed {a['seed']})")

@@ -22,6 +22,7 @@ from wheelchair_ppr.commands.common import (
     parse_noise,
     positive_int,
     progress_bar,
+    refuse_overwriting,
 )
 
 NAME = "drive"
@@ -84,6 +85,7 @@ def run(args: argparse.Namespace) -> int:
 
     if (args.model is None) == (args.driver is None):
         raise UserInputError("give either a MODEL file or --driver teacher|floor")
+    refuse_overwriting([args.model, args.map_path], [args.out, args.summary, args.picture])
     if args.task == "obstacle":
         if args.runs is not None or args.segment is not None or args.max_steps is not None:
             raise UserInputError("--task obstacle takes --steps N; --runs, --segment and --max-steps are for pathfinding")
