@@ -36,7 +36,6 @@ from sim.rollout import HEADING_AHEAD_OFFSET, cut, pathfinding_observations, seg
 from sim.teachers import FSCTeacher, Teacher, draw, obstacle_teacher
 from sim.world import GridWorld, observation_names
 
-DRIVERS = ("teacher", "floor", "model")
 #: The protocol's step cap of a pathfinding run (the E -> F teacher's, section 6.3).
 MAX_STEPS = 200
 

@@ -290,3 +290,16 @@ def test_bullet_assist_is_the_grid_assist(world):
             chair.close()
     assert np.array_equal(runs[0].executed, runs[1].executed) and np.array_equal(runs[0].states, runs[1].states)
     assert np.array_equal(runs[0].chair_drives, runs[1].chair_drives)
+
+
+def test_bullet_pathfinding_drive_is_the_grid_drive(world, segments):
+    segment = segments[-1]  # E -> F: the corner teacher reads the chair's scan in the bullet world
+    drives = []
+    for sim in ("grid", "bullet"):
+        chair, rng = make_chair(sim, world, 8)
+        try:
+            drives.append(drive_segment(chair, segment_driver("teacher", segment, chair=chair), segment, rng, 2))
+        finally:
+            chair.close()
+    assert drives[0].reached == drives[1].reached == [True, True]
+    assert all(np.array_equal(a, b) for a, b in zip(drives[0].data.episodes, drives[1].data.episodes))
