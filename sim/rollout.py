@@ -15,8 +15,9 @@ import numpy as np
 
 from learning.episodes import EpisodeSet
 from sim.core import ACTION_NAMES
+from sim.loop import GridChair, TeacherDriver, drive_steps
 from sim.maps import Route, load_route
-from sim.teachers import FSCTeacher, RouteTeacher, Teacher, corner_teacher, draw, obstacle_teacher
+from sim.teachers import FSCTeacher, RouteTeacher, Teacher, corner_teacher, obstacle_teacher
 from sim.world import GridWorld, observation_names
 
 PROGRESS_CHUNK = 65536
@@ -83,31 +84,17 @@ def teacher_steps(
     world: GridWorld, teacher: Teacher, observation: np.ndarray, start: int, rng: np.random.Generator,
     max_steps: int, goal_cell: tuple[int, int] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Run any teacher from ``start`` for ``max_steps`` steps or until it reaches ``goal_cell``.
+    """Run any teacher from ``start`` for ``max_steps`` steps or until it reaches ``goal_cell``,
+    through the one step loop (:func:`sim.loop.drive_steps`).
 
     Returns observations, actions, true distributions and states (one more state than steps).
     """
+    chair = GridChair(world)
+    chair.place(start)
     goal = None if goal_cell is None else world.cell_index[goal_cell]
-    s = int(start)
-    teacher.start(s, rng)
-    obs, acts, dists, states = [], [], [], [s]
-    for _ in range(max_steps):
-        if goal is not None and s // 8 == goal:
-            break
-        p = np.array(teacher.distribution(s), dtype=float)
-        a = draw(p, rng.random())
-        obs.append(int(observation[s]))
-        acts.append(a)
-        dists.append(p)
-        s = world.step_outcome(s, a, rng.random() < world.success_prob)
-        states.append(s)
-        teacher.advance(a, s, rng)
-    return (
-        np.array(obs, dtype=np.int64),
-        np.array(acts, dtype=np.int64),
-        np.array(dists).reshape(-1, 3),
-        np.array(states, dtype=np.int64),
-    )
+    run = drive_steps(chair, TeacherDriver(teacher), lambda: int(observation[chair.s]), rng, max_steps,
+                      goal_cell=goal)
+    return run.observations, run.actions, run.distributions, run.states
 
 
 def cut(n: int, length: int) -> list[slice]:

@@ -17,6 +17,7 @@ from sim.bullet.noise import noise_model, noise_name
 from sim.bullet.twin import BulletTwin
 from sim.bullet.world import DEFAULT_CELL_SIZE, DEFAULT_TIME_STEP
 from sim.core import ACTION_NAMES
+from sim.loop import BulletChair, TeacherDriver, drive_steps
 from sim.maps import load_map, load_route
 from sim.rollout import (
     HEADING_AHEAD_OFFSET,
@@ -57,38 +58,20 @@ class SensedFSCTeacher(Teacher):
         self.z = self._pick(self.teacher.eta[self.z, action, self._observe()], rng)
 
 
-def _state_index(world: GridWorld, twin: BulletTwin) -> int:
-    x, y, k = twin.state()
-    if world.map.is_wall(x, y):
-        raise RuntimeError(f"the chair's pose {twin.pose()} is in wall cell ({x}, {y})")
-    return world.state_index(x, y, k)
-
-
 def _teacher_steps(twin: BulletTwin, world: GridWorld, teacher: Teacher, observe: Callable[[], int], s: int,
                    rng: np.random.Generator, max_steps: int, success_prob: float, goal: int | None = None,
                    progress: Callable[[int], None] | None = None):
-    """The bullet twin of :func:`sim.rollout.teacher_steps`: the teacher acts from state ``s`` for
-    ``max_steps`` primitives or until the chair is in cell ``goal``; the same draws (action by
-    inverse CDF, then the actuator) in the same order. Returns observations, actions, the
-    teacher's distributions and the states (one more than steps)."""
-    teacher.start(s, rng)
-    obs, acts, dists, states = [], [], [], [s]
-    for _ in range(max_steps):
-        if goal is not None and s // 8 == goal:
-            break
-        p = np.array(teacher.distribution(s), dtype=float)
-        a = draw(p, rng.random())
-        obs.append(observe())
-        acts.append(a)
-        dists.append(p)
-        twin.act(a, bool(rng.random() < success_prob))
-        s = _state_index(world, twin)
-        states.append(s)
-        teacher.advance(a, s, rng)
-        if progress is not None:
-            progress(1)
-    return (np.array(obs, dtype=np.int64), np.array(acts, dtype=np.int64), np.array(dists).reshape(-1, 3),
-            np.array(states, dtype=np.int64))
+    """The bullet twin of :func:`sim.rollout.teacher_steps`: the teacher acts from where the chair
+    stands (state ``s``) for ``max_steps`` primitives or until the chair is in cell ``goal``, through
+    the one step loop (:func:`sim.loop.drive_steps`: action by inverse CDF, then the actuator).
+    Returns observations, actions, the teacher's distributions and the states (one more than steps)."""
+    if success_prob != world.success_prob:
+        raise ValueError(f"success_prob {success_prob} differs from the world's {world.success_prob}")
+    chair = BulletChair(world, twin=twin)
+    if chair.state() != s:
+        raise ValueError(f"the chair stands at state {chair.state()}, not at the start state {s}")
+    run = drive_steps(chair, TeacherDriver(teacher), observe, rng, max_steps, goal_cell=goal, progress=progress)
+    return run.observations, run.actions, run.distributions, run.states
 
 
 def _meta(twin: BulletTwin, world: GridWorld) -> dict:
