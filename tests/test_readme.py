@@ -22,13 +22,14 @@ def code_blocks(text: str, language: str) -> list[str]:
     return re.findall(rf"```{language}\n(.*?)```", text, re.S)
 
 
-def test_api_snippet_runs(tmp_path):
-    (snippet,) = code_blocks(section("The Python API"), "python")
-    result = subprocess.run([sys.executable, "-c", snippet], cwd=tmp_path, capture_output=True, text=True,
-                            timeout=600)
+def test_api_snippets_run(tmp_path):
+    """The learning snippet, then the driving one on the model it saved."""
+    learn, drive = code_blocks(section("The Python API"), "python")
+    result = subprocess.run([sys.executable, "-c", learn + "\n" + drive + "\nprint('drove', info['state'])"],
+                            cwd=tmp_path, capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stderr
     lines = result.stdout.splitlines()
-    assert [line.split()[0] for line in lines] == ["PPR", "FSC"]
+    assert [line.split()[0] for line in lines] == ["PPR", "FSC", "drove"]
     assert "rmsd" in lines[0] and (tmp_path / "ppr.json").exists()
     from learning import PPRModel, load_model
 

@@ -31,6 +31,8 @@ LIMITS: dict[str, tuple[float, float]] = {
     "width": (1, 4096),  # render: image pixels (PyBullet's software renderer)
     "height": (1, 4096),
     "jobs": (1, 256),
+    "runs": (1, 100_000),  # drive: pathfinding runs per segment
+    "seeds": (1, 100_000),  # assist: runs, one seed each
     "cell-size": (1.0, 10.0),  # validate: metres per cell (the chair turns in a cell of 1 m)
 }
 #: The noise presets of the bullet world (sim.bullet.noise.PRESETS; a test keeps them equal).
