@@ -261,7 +261,7 @@ def test_cli_assist(tmp_path, model_files, capsys):
     (["drive", "--driver", "teacher", "--task", "obstacle", "--noise", "realistic", "--out", "{out}"], "--sim bullet"),
     (["assist", "--normal", "{ef}", "--abnormal", "{normal}", "--seeds", "1"], "not the obstacle task's"),
     (["compare-drives", "{normal}", "{normal}"], "ppr-episodes"),
-    (["drive", "{normal}", "--task", "obstacle", "--out", "{normal}"], "is an input"),
+    (["drive", "{normal}", "--task", "obstacle", "--out", "{normal}"], "would be overwritten"),
 ])
 def test_bad_input_exits_2_with_one_line(tmp_path, model_files, capsys, argv, message):
     room = tmp_path / "room.txt"

@@ -116,7 +116,7 @@ def option_value(files, action):
 def command_line(draw, files, name: str):
     parser = cli.build_parser()
     sub = parser._subparsers._group_actions[0].choices[name]
-    module = cli.importlib.import_module(f"wheelchair_ppr.commands.{name}")
+    module = cli.command_module(name)
     argv = [name]
     for action in sub._actions:
         if action.dest in ("help",) or action.default == "==SUPPRESS==":
@@ -171,7 +171,7 @@ def run_cli(argv: list[str]) -> tuple[int, str]:
     return code, err.getvalue()
 
 
-OUTPUT_FLAGS = {"--out", "--csv", "--plot"}
+OUTPUT_FLAGS = {"--out", "--csv", "--plot", "--summary", "--picture", "--json"}
 
 
 def written_here(files, argv) -> set[str]:

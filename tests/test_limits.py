@@ -12,7 +12,7 @@ README = (Path(__file__).resolve().parents[1] / "README.md").read_text()
 
 
 def test_the_readme_lists_every_limit():
-    section = README[README.index("### Limits"):]
+    section = README[README.index("## Limits"):]
     section = section[: section.index("\n## ") if "\n## " in section else None]
     for name, (_low, high) in LIMITS.items():
         assert f"--{name}" in section, name

@@ -65,12 +65,17 @@ def _terminate_as_exception():
         signal.signal(signal.SIGTERM, previous)
 
 
+def command_module(name: str):
+    """The module of a subcommand (a hyphen in the name is an underscore in the module's)."""
+    return importlib.import_module(f"wheelchair_ppr.commands.{name.replace('-', '_')}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="wheelchair-ppr", description=DESCRIPTION)
     parser.add_argument("--version", action="version", version=f"wheelchair-ppr {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for name in COMMANDS:
-        module = importlib.import_module(f"wheelchair_ppr.commands.{name.replace('-', '_')}")
+        module = command_module(name)
         command = sub.add_parser(module.NAME, help=module.HELP, description=module.HELP)
         module.add_arguments(command)
         command.set_defaults(_run=module.run, _module=module, _parser=command)
