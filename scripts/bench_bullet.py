@@ -1,24 +1,44 @@
-"""Bullet world throughput and robustness, one core: primitives per second and the real-time
-factor beside the grid world's steps per second in the same run, then the 10^4-primitive
-random-walk robustness check (issue 6). Target: 100 primitives per second at the default
-physics step (1/240 s); see docs/bullet.md for the figures.
+"""Bullet world throughput by physics profile, one core, then the vector env and the robustness
+walk (docs/bullet.md, "Physics profiles" and "Speed").
 
-    python scripts/bench_bullet.py [--primitives N] [--speed-primitives M] [--noise NAME]
+1. Every setting of the ``fast`` profile alone on top of ``accurate``, ``fast`` without each of
+   them, and ``fast`` itself: the same random primitives from the same seed for every row, timed
+   in CPU seconds of this process (the best of ``--rounds`` interleaved rounds: the machine is
+   shared), as primitives per second and as a ratio to ``accurate`` in the same run; each row
+   also says whether its discrete states after every primitive are the ``accurate`` row's.
+   Target: ``fast`` >= 4x ``accurate``.
+2. Two candidates that cannot pay, bounded by measurement: the cost of a control period with and
+   without the walls, and of a resting chair with and without sleeping.
+3. ``gymnasium.vector.AsyncVectorEnv`` over ``WheelchairBullet-v0`` with 1 and 2 environments
+   (wall clock, with the load average beside it). Target: 2 environments >= 1.7x one.
+4. The 10^4-primitive random-walk robustness check under ``--physics`` (the default profile).
+
+    python scripts/bench_bullet.py [--speed-primitives M] [--primitives N] [--physics NAME]
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import multiprocessing
 import os
 import sys
 import time
+from dataclasses import replace
 
+import numpy as np
+import pybullet as pb
+
+from sim.bullet.physics import PROFILES, physics_profile
 from sim.bullet.primitives import StopTolerance
 from sim.bullet.robustness import TILT_LIMIT, random_walk
 from sim.bullet.twin import BulletTwin
 from sim.rollout import obstacle_protocol
 from sim.world import GridWorld
+
+
+def load() -> str:
+    return f"load {os.getloadavg()[0]:.2f}" if hasattr(os, "getloadavg") else "load n/a"
 
 
 def grid_steps_per_second(steps: int) -> float:
@@ -31,46 +51,185 @@ def grid_steps_per_second(steps: int) -> float:
     return steps / best
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--primitives", type=int, default=10_000, help="robustness walk length")
-    parser.add_argument("--speed-primitives", type=int, default=2000, help="timed walk, no checks")
-    parser.add_argument("--noise", default="ideal")
-    parser.add_argument("--seed", type=int, default=0)
-    args = parser.parse_args(argv)
+def candidates() -> list[tuple[str, object]]:
+    """(label, profile): each of fast's settings alone on accurate, fast without each, fast."""
+    acc, fast = PROFILES["accurate"], PROFILES["fast"]
+    groups = {
+        "physics step 1/60 s": {"time_step": fast.time_step},
+        f"solver {fast.solver_iterations} iterations": {"solver_iterations": fast.solver_iterations},
+        "merged fixed links": {"merge_fixed_links": fast.merge_fixed_links},
+        "early stop": {k: getattr(fast, k) for k in ("stop_distance", "stop_heading", "stop_speed", "settle_periods")},
+    }
+    rows = [("accurate", acc), ("physics step 1/120 s", replace(acc, time_step=1 / 120))]
+    rows += [(f"+ {name}", replace(acc, **change)) for name, change in groups.items()]
+    rows += [(f"fast - {name}", replace(fast, **{k: getattr(acc, k) for k in change}))
+             for name, change in groups.items()]
+    rows.append(("fast", fast))
+    return rows
 
-    grid = grid_steps_per_second(200_000)
-    twin = BulletTwin(noise=args.noise, seed=args.seed)
-    world = twin.world
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    print(f"machine: {os.cpu_count()} cores, load average {load:.2f} (other processes slow the wall clock)")
-    print(f"physics step {world.time_step:.6f} s, {world.substeps} sub-steps per control period "
-          f"({1 / world.control_period:.0f} Hz control), cell {world.cell_size} m, noise {args.noise}")
-    print(f"grid world   : {grid:12,.0f} steps/s (obstacle stream)")
 
-    speed = random_walk(twin, args.speed_primitives, seed=args.seed, check=False)
-    print(f"bullet world : {speed.primitives_per_second:12,.1f} primitives/s, real-time factor "
-          f"{speed.real_time_factor:.0f}x, {speed.physics_steps / speed.seconds:,.0f} physics steps/s "
-          f"(wall clock; {speed.primitives} random primitives, "
-          f"{speed.sim_time / speed.primitives:.2f} simulated s each)")
-    print(f"  CPU time   : {speed.cpu_primitives_per_second:12,.1f} primitives/s, real-time factor "
-          f"{speed.cpu_real_time_factor:.0f}x, {speed.physics_steps / speed.cpu_seconds:,.0f} physics steps/s "
-          f"(this process alone; the wall clock counts other processes' load too)")
-    print(f"ratio        : the grid is {grid / speed.primitives_per_second:,.0f} times faster per step")
+def profile_table(primitives: int, rounds: int, seed: int, noise: str) -> None:
+    rows = candidates()
+    best = {label: math.inf for label, _ in rows}
+    reports = {}
+    for _ in range(rounds):  # interleaved, so a busy spell on the machine hits every row alike
+        for label, profile in rows:
+            twin = BulletTwin(noise=noise, seed=seed, physics=profile)
+            try:
+                rep = random_walk(twin, primitives, seed=seed)
+            finally:
+                twin.close()
+            if rep.cpu_seconds < best[label]:
+                best[label], reports[label] = rep.cpu_seconds, rep
+    reference = reports["accurate"]
+    print(f"profiles: {primitives} random primitives (seed {seed}, noise {noise}), best CPU time of {rounds} "
+          f"interleaved rounds, {load()}")
+    print(f"  {'setting':34s} {'prim/s':>7s} {'ratio':>6s} {'periods':>8s} {'steps/s':>8s} {'max pos':>8s} "
+          f"{'max head':>8s} {'tilt':>5s} {'fails':>5s}  states as accurate")
+    for label, _ in rows:
+        rep = reports[label]
+        pps = rep.primitives / best[label]
+        periods = rep.sim_time * 60.0 / rep.primitives
+        print(f"  {label:34s} {pps:7.1f} {pps * best['accurate'] / reference.primitives:5.2f}x {periods:8.1f} "
+              f"{rep.physics_steps / best[label]:8,.0f} {rep.max_position_error * 100:6.2f}cm "
+              f"{math.degrees(rep.max_heading_error):6.2f}deg {math.degrees(rep.max_tilt):5.2f} "
+              f"{len(rep.failures):5d}  {'yes' if rep.states == reference.states else 'NO'}")
 
-    report = random_walk(twin, args.primitives, seed=args.seed + 1)
+
+def period_cost(profile, walls: bool = True, rest: bool = False, sleeping: bool = False, periods: int = 2000) -> float:
+    """CPU microseconds per control period of a chair turning in place in the open (or, with
+    ``rest``, standing still), with the walls removed or sleeping enabled if asked."""
+    twin = BulletTwin(physics=profile)
+    try:
+        cid = twin.world.client
+        twin.place(14, 15, 0)
+        if not walls:
+            pb.removeBody(twin.world.walls, physicsClientId=cid)
+        if sleeping:
+            pb.changeDynamics(twin.chair.body, -1, activationState=pb.ACTIVATION_STATE_ENABLE_SLEEPING,
+                              physicsClientId=cid)
+        twin.chair.drive(0.0, 0.0 if rest else 0.5)
+        for _ in range(120):
+            twin.world.step()
+        t0 = time.process_time()
+        for _ in range(periods):
+            twin.world.step()
+        return (time.process_time() - t0) / periods * 1e6
+    finally:
+        twin.close()
+
+
+def bounds() -> None:
+    for name in ("accurate", "fast"):
+        p = PROFILES[name]
+        walls, open_ = period_cost(p), period_cost(p, walls=False)
+        rest, asleep = period_cost(p, rest=True), period_cost(p, rest=True, sleeping=True)
+        print(f"  {name:8s}: a control period costs {walls:5.1f} us with the walls, {open_:5.1f} us without them; "
+              f"at rest {rest:5.1f} us, {asleep:5.1f} us with sleeping enabled")
+
+
+def _env_steps(physics: str, n_envs: int, steps: int, seed: int, vector: bool) -> tuple[float, list[float]]:
+    """Wall seconds for ``steps`` steps of ``n_envs`` environments (``vector``: one
+    AsyncVectorEnv, else a plain env, n_envs must be 1), and each step's wall time."""
+    import gymnasium as gym
+
+    import sim  # noqa: F401  (registers the environments)
+
+    rng = np.random.default_rng(seed)
+    if vector:
+        env = gym.vector.AsyncVectorEnv([lambda: gym.make("WheelchairBullet-v0", physics=physics)] * n_envs)
+        env.reset(seed=seed)
+        act = lambda: rng.integers(3, size=n_envs)  # noqa: E731
+    else:
+        env = gym.make("WheelchairBullet-v0", physics=physics)
+        env.reset(seed=seed)
+        act = lambda: int(rng.integers(3))  # noqa: E731
+    times = []
+    try:
+        start = time.perf_counter()
+        for _ in range(steps):
+            t0 = time.perf_counter()
+            env.step(act())
+            times.append(time.perf_counter() - t0)
+        return time.perf_counter() - start, times
+    finally:
+        env.close()
+
+
+def _plain_rate(args) -> float:
+    physics, steps, seed = args
+    seconds, _ = _env_steps(physics, 1, steps, seed, vector=False)
+    return steps / seconds
+
+
+def vector_table(physics: str, steps: int, seed: int) -> None:
+    print(f"vector env: WheelchairBullet-v0(physics={physics!r}), {steps} steps per env, random actions, "
+          f"wall clock on {os.cpu_count()} cores shared with other work")
+    plain = _plain_rate((physics, steps, seed))
+    print(f"  plain env           : {plain:7.1f} steps/s  ({load()})")
+    one, times = _env_steps(physics, 1, steps, seed, vector=True)
+    one_rate = steps / one
+    print(f"  AsyncVectorEnv, 1 env : {one_rate:7.1f} steps/s  ({load()})")
+    two, _ = _env_steps(physics, 2, steps, seed, vector=True)
+    two_rate = 2 * steps / two
+    print(f"  AsyncVectorEnv, 2 envs: {two_rate:7.1f} steps/s  ({load()})  = {two_rate / one_rate:.2f}x one env "
+          f"(target 1.7x)")
+    # a vector step waits for the slower env: pairs of the 1-env step times bound the gain
+    t = np.array(times[: len(times) // 2 * 2]).reshape(-1, 2)
+    bound = 2.0 * t.mean() / t.max(axis=1).mean()
+    print(f"  bound of lockstep stepping with 2 free cores: 2 x mean step / mean of the slower of two = {bound:.2f}x "
+          f"(primitives differ: faults and refusals 0 s, turns ~1.2 s, forwards ~2.3-2.8 s simulated)")
+    with multiprocessing.get_context("fork").Pool(2) as pool:
+        rates = pool.map(_plain_rate, [(physics, steps, seed), (physics, steps, seed + 1)])
+    print(f"  2 plain envs in 2 processes, no lockstep: {sum(rates):7.1f} steps/s = {sum(rates) / plain:.2f}x one "
+          f"({load()}; what the cores give when no env waits for another)")
+
+
+def robustness(physics: str, primitives: int, seed: int, noise: str) -> bool:
+    twin = BulletTwin(noise=noise, seed=seed, physics=physics)
+    try:
+        report = random_walk(twin, primitives, seed=seed + 1)
+    finally:
+        twin.close()
     tol = StopTolerance()
-    print(f"robustness   : {report.primitives} primitives in {report.seconds:.1f} s "
-          f"({report.primitives_per_second:.1f}/s with checks), outcomes {report.outcomes}")
+    print(f"robustness ({physics}, noise {noise}): {report.primitives} primitives in {report.seconds:.1f} s "
+          f"({report.primitives_per_second:.1f}/s with checks, {load()}), outcomes {report.outcomes}")
     print(f"  max position error {report.max_position_error * 100:.2f} cm (tolerance {tol.position * 100:.0f} cm), "
           f"max heading error {math.degrees(report.max_heading_error):.2f} deg "
           f"(tolerance {math.degrees(tol.heading):.0f} deg), max tilt "
           f"{math.degrees(report.max_tilt):.2f} deg (limit {math.degrees(TILT_LIMIT):.0f} deg)")
     for i, what in report.failures[:10]:
         print(f"  FAIL at primitive {i}: {what}")
-    print("robustness   : " + ("PASS" if report.ok else f"FAIL ({len(report.failures)} broken invariants)"))
-    twin.close()
-    return 0 if report.ok else 1
+    print("robustness: " + ("PASS" if report.ok else f"FAIL ({len(report.failures)} broken invariants)"))
+    return report.ok
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--speed-primitives", type=int, default=400, help="primitives per profile row")
+    parser.add_argument("--rounds", type=int, default=2, help="interleaved timing rounds (the best counts)")
+    parser.add_argument("--vector-steps", type=int, default=300, help="steps per env of the vector env runs (0: skip)")
+    parser.add_argument("--primitives", type=int, default=10_000, help="robustness walk length (0: skip)")
+    parser.add_argument("--physics", default="fast", help="profile of the vector env and robustness runs")
+    parser.add_argument("--noise", default="ideal")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    try:
+        physics_profile(args.physics)
+    except ValueError as exc:
+        print(f"bench_bullet: {exc}", file=sys.stderr)
+        return 2
+
+    print(f"machine: {os.cpu_count()} cores, {load()} (other processes slow the wall clock)")
+    grid = grid_steps_per_second(200_000)
+    print(f"grid world: {grid:,.0f} steps/s (obstacle stream, wall clock)")
+    profile_table(args.speed_primitives, args.rounds, args.seed, args.noise)
+    print("settings that cannot pay, bounded:")
+    bounds()
+    if args.vector_steps:
+        vector_table(args.physics, args.vector_steps, args.seed)
+    ok = robustness(args.physics, args.primitives, args.seed, args.noise) if args.primitives else True
+    return 0 if ok else 1
 
 
 if __name__ == "__main__":

@@ -8,9 +8,11 @@ from learning.episodes import write_episodes
 from learning.errors import UserInputError
 from scripts.common import (
     add_map_argument,
+    add_physics_argument,
     load_world,
     output_path,
     parse_noise,
+    parse_physics,
     positive_int,
     probability,
     progress_bar,
@@ -35,6 +37,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--episode-length", type=positive_int, default=3,
                         help="reset point every N steps of the obstacle stream (default 3)")
     parser.add_argument("--noise", default="ideal", help="bullet sensors: ideal or realistic")
+    add_physics_argument(parser)
     add_map_argument(parser)
 
 
@@ -76,8 +79,9 @@ def _bullet(args):
     from sim.bullet.rollout import bullet_obstacle_protocol, bullet_pathfinding_protocol
 
     noise = parse_noise(args.noise)
+    physics = parse_physics(args.physics)
     world = load_world(args.map_path, args.success_prob)  # validates the map before any physics starts
-    common = {"map_path": args.map_path, "noise": noise, "success_prob": args.success_prob}
+    common = {"map_path": args.map_path, "noise": noise, "success_prob": args.success_prob, "physics": physics}
     if args.task == "pathfinding":
         with progress_bar(args.repetitions, "bullet rollout", unit="route") as bar:
             rollout = bullet_pathfinding_protocol(args.repetitions, args.seed, progress=bar.update, **common)

@@ -11,9 +11,11 @@ import numpy as np
 from learning.fileio import atomic_write_text
 from scripts.common import (
     add_map_argument,
+    add_physics_argument,
     load_world,
     output_path,
     parse_noise,
+    parse_physics,
     positive_int,
     probability,
     progress_bar,
@@ -33,22 +35,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--cell-size", type=float, default=None, help="metres per cell (default: the bullet world's)")
     parser.add_argument("--out", type=output_path, required=True, metavar="REPORT.json")
     parser.add_argument("--plot", type=output_path, metavar="PNG", help="the picture (default: REPORT.png)")
+    add_physics_argument(parser)
     add_map_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:
     from sim.bullet.noise import noise_name
+    from sim.bullet.physics import describe, physics_name
     from sim.bullet.twin import BulletTwin
     from sim.lockstep import report, run_lockstep
 
     noise = parse_noise(args.noise)
+    physics = parse_physics(args.physics)
     world = load_world(args.map_path, args.success_prob)
     kwargs = {} if args.cell_size is None else {"cell_size": args.cell_size}
     # the lockstep's actions and fault draws come from the seed itself; the bullet twin's own
     # actuator and noise streams from its children
     sequence = np.random.SeedSequence(args.seed)
     actuator, noise_stream = sequence.spawn(2)
-    twin = BulletTwin(world.map, noise=noise, success_prob=args.success_prob, **kwargs)
+    twin = BulletTwin(world.map, noise=noise, success_prob=args.success_prob, physics=physics, **kwargs)
     try:
         twin.set_generators(np.random.default_rng(actuator), np.random.default_rng(noise_stream))
         with progress_bar(args.steps, "lockstep", unit="primitive") as bar:
@@ -57,7 +62,8 @@ def run(args: argparse.Namespace) -> int:
         twin.close()
     rep = report(run_, noise_name(noise), world.map.path)
     rep.update({"seed": args.seed, "policy": args.policy, "success_prob": args.success_prob,
-                "cell_size": twin.cell_size, "time_step": twin.world.time_step})
+                "cell_size": twin.cell_size, "time_step": twin.world.time_step,
+                "physics": physics_name(physics), "physics_params": describe(physics)})
     atomic_write_text(args.out, json.dumps(rep) + "\n")
     plot = args.plot or Path(args.out).with_suffix(".png")
     draw_report(rep, plot)
@@ -69,7 +75,8 @@ def run(args: argparse.Namespace) -> int:
 def summary(rep: dict) -> str:
     obs = ", ".join(f"{m} {v:.2%}" for m, v in rep["observation_agreement"].items())
     worst = min((v["p_value"] for v in rep["transitions"].values()), default=1.0)
-    lines = [f"lockstep {rep['steps']} primitives, noise {rep['noise']}, map {rep['map']}",
+    lines = [f"lockstep {rep['steps']} primitives, noise {rep['noise']}, physics {rep['physics']}, "
+             f"map {rep['map']}",
              f"  state agreement {rep['state_agreement']:.2%}; observation agreement: {obs}",
              f"  disagreements: {len(rep['disagreements'])} steps; transition frequencies against the grid's: "
              f"smallest binomial p-value {worst:.3f}"]

@@ -73,3 +73,21 @@ def parse_noise(text: str):
         return noise_model(text)
     except ValueError as exc:
         raise UserInputError(f"--noise: {exc}") from None
+
+
+def add_physics_argument(parser: argparse.ArgumentParser) -> None:
+    from sim.bullet.physics import DEFAULT_PHYSICS, PROFILES
+
+    parser.add_argument("--physics", default=DEFAULT_PHYSICS, metavar="NAME",
+                        help=f"bullet physics profile: {' or '.join(PROFILES)} (default {DEFAULT_PHYSICS}; "
+                             "docs/bullet.md)")
+
+
+def parse_physics(text: str):
+    """``--physics``: a profile name of the bullet world; a bad name is the user's."""
+    from sim.bullet.physics import physics_profile
+
+    try:
+        return physics_profile(text)
+    except ValueError as exc:
+        raise UserInputError(f"--physics: {exc}") from None

@@ -28,29 +28,47 @@ def pose_error(twin, x, y, k):
     return math.hypot(px - cx, py - cy), abs(wrap(yaw - k * math.pi / 4))
 
 
-@pytest.mark.parametrize("k", range(8))
-def test_forward_reaches_the_next_cell_centre(twin, k):
+@pytest.fixture(scope="module", params=["accurate", "fast"])
+def profile_twin(request):
+    """A twin per physics profile: the reference and the default."""
+    t = BulletTwin(seed=0, physics=request.param)
+    yield t
+    t.close()
+
+
+def within_band(twin, d, h) -> bool:
+    """Within the profile's own stopping band (along the line it drives, the cross-track error
+    adds a few millimetres: 1 cm and 0.5 degree for accurate, 2 cm and 1.5 degrees for fast)."""
+    phys = twin.world.physics
+    return d < phys.stop_distance and h < phys.stop_heading
+
+
+def test_forward_reaches_the_next_cell_centre(profile_twin):
+    twin = profile_twin
     x, y = OPEN
-    twin.place(x, y, k)
-    out = twin.act(Action.FORWARD, success=True)
-    dx, dy = HEADING_STEPS[k]
-    assert out.outcome == "moved" and twin.state() == (x + dx, y + dy, k)
-    d, h = pose_error(twin, x + dx, y + dy, k)
-    assert d < 0.01 and h < math.radians(1.0)  # the controller's own band is 1 cm, 0.5 deg
-    # a realistic chair: 1.25 m (or 1.77 m) at <= 1.2 m/s and 1 m/s^2 takes 2.2 to 3 s
-    assert 2.2 <= out.sim_time <= 3.0
-    assert out.max_tilt < math.radians(2.0)
+    for k in range(8):
+        twin.place(x, y, k)
+        out = twin.act(Action.FORWARD, success=True)
+        dx, dy = HEADING_STEPS[k]
+        assert out.outcome == "moved" and twin.state() == (x + dx, y + dy, k)
+        d, h = pose_error(twin, x + dx, y + dy, k)
+        assert within_band(twin, d, h), (k, d, math.degrees(h))
+        # a realistic chair: 1.25 m (or 1.77 m) at <= 1.2 m/s and 1 m/s^2 takes 2.2 to 3 s (the
+        # fast profile stops up to 2 cm short or past, passing at < 0.1 m/s: 2.1 s)
+        assert 2.1 <= out.sim_time <= 3.0
+        assert out.max_tilt < math.radians(2.0)
 
 
 @pytest.mark.parametrize("action, dk", [(Action.LEFT, 1), (Action.RIGHT, -1)])
-def test_turns_by_45_degrees_in_place(twin, action, dk):
+def test_turns_by_45_degrees_in_place(profile_twin, action, dk):
+    twin = profile_twin
     x, y = OPEN
     for k in range(8):
         twin.place(x, y, k)
         out = twin.act(action, success=True)
         assert out.outcome == "moved" and twin.state() == (x, y, (k + dk) % 8)
         d, h = pose_error(twin, x, y, (k + dk) % 8)
-        assert d < 0.01 and h < math.radians(1.0)
+        assert within_band(twin, d, h), (k, d, math.degrees(h))
         assert 0.9 <= out.sim_time <= 1.6
 
 
@@ -135,13 +153,20 @@ def test_bad_action_and_bad_place(twin):
         twin.place(*OPEN, 8)
 
 
-def test_random_walk_robustness(twin):
-    report = random_walk(twin, 400, seed=11)
+@pytest.mark.parametrize("physics, primitives", [("fast", 400), ("accurate", 100)])
+def test_random_walk_robustness(physics, primitives):
+    """10^4 primitives: scripts/bench_bullet.py."""
+    twin = BulletTwin(seed=0, physics=physics)
+    try:
+        report = random_walk(twin, primitives, seed=11)
+    finally:
+        twin.close()
     assert report.ok, report.failures[:5]
     assert report.max_position_error < TOL.position and report.max_heading_error < TOL.heading
     assert report.max_tilt < TILT_LIMIT
     assert set(report.outcomes) <= {"moved", "fault", "refused"}
-    assert report.outcomes["moved"] > 250
+    assert report.outcomes["moved"] > 0.6 * primitives
+    assert len(report.states) == primitives
 
 
 def test_a_forward_the_scan_wrongly_clears_meets_the_wall_and_returns():

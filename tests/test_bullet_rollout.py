@@ -5,6 +5,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from scripts.cli import main
 from sim.bullet.rollout import bullet_obstacle_protocol, bullet_pathfinding_protocol
@@ -15,17 +16,19 @@ def same_episodes(a, b):
     return len(a) == len(b) and all(x.shape == y.shape and (x == y).all() for x, y in zip(a, b))
 
 
-def test_obstacle_rollout_equals_the_grid_one_under_ideal_noise():
+@pytest.mark.parametrize("physics, steps", [("fast", 90), ("accurate", 45)])
+def test_obstacle_rollout_equals_the_grid_one_under_ideal_noise(physics, steps):
     calls = []
-    bullet = bullet_obstacle_protocol(90, seed=4, abnormal=True, progress=calls.append)
-    grid = obstacle_protocol(90, 4, abnormal=True)
+    bullet = bullet_obstacle_protocol(steps, seed=4, abnormal=True, progress=calls.append, physics=physics)
+    grid = obstacle_protocol(steps, 4, abnormal=True)
     assert same_episodes(bullet.data.episodes, grid.data.episodes)
     assert same_episodes(bullet.states, grid.states)
     assert all(np.allclose(a, b) for a, b in zip(bullet.distributions, grid.distributions))
     assert bullet.data.observations == grid.data.observations and bullet.data.actions == grid.data.actions
     meta = bullet.data.meta
     assert meta["sim"] == "bullet" and meta["noise"] == "ideal" and meta["task"] == "obstacle-abnormal"
-    assert meta["sim_time"] > 0 and sum(calls) == 90
+    assert meta["sim_time"] > 0 and sum(calls) == steps
+    assert meta["physics"] == physics and meta["physics_params"]["time_step"] == meta["time_step"]
 
 
 def test_realistic_rollout_writes_the_same_format():
@@ -49,13 +52,17 @@ def test_render_command_writes_a_png(tmp_path):
     assert main(["render", "--out", str(tmp_path / "a.png"), "--seed", "3", "--width", "64", "--height", "48"]) == 0
 
 
-def test_render_command_user_mistakes_exit_2(tmp_path):
-    for args in (["--state", "0", "0", "0"], ["--state", "6", "14", "9"]):
-        result = subprocess.run([sys.executable, "-m", "scripts.cli", "render", "--out",
-                                 str(tmp_path / "x.png"), *args], capture_output=True, text=True, timeout=60)
-        assert result.returncode == 2
-        lines = [ln for ln in result.stderr.splitlines() if not ln.startswith("pybullet build time")]
-        assert len(lines) == 1 and "not a free cell" in lines[0]
-    result = subprocess.run([sys.executable, "-m", "scripts.cli", "render", "--out", str(tmp_path / "no" / "x.png")],
-                            capture_output=True, text=True, timeout=60)
+def test_render_command_user_mistakes_exit_2(tmp_path, capsys):
+    # one run in a fresh process (what a user sees, PyBullet's banner and all), the others in this one
+    result = subprocess.run([sys.executable, "-m", "scripts.cli", "render", "--out",
+                             str(tmp_path / "x.png"), "--state", "0", "0", "0"], capture_output=True, text=True,
+                            timeout=60)
     assert result.returncode == 2
+    lines = [ln for ln in result.stderr.splitlines() if not ln.startswith("pybullet build time")]
+    assert len(lines) == 1 and "not a free cell" in lines[0]
+    assert main(["render", "--out", str(tmp_path / "x.png"), "--state", "6", "14", "9"]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "not a free cell" in lines[0]
+    with pytest.raises(SystemExit) as stop:
+        main(["render", "--out", str(tmp_path / "no" / "x.png")])
+    assert stop.value.code == 2 and len(capsys.readouterr().err.strip().splitlines()) == 1

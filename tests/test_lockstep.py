@@ -1,4 +1,5 @@
-"""The bullet world, discretised, is the grid world (issue 7; 10^4 steps: scripts/bench_lockstep.py)."""
+"""The bullet world, discretised, is the grid world (issue 7; 10^4 steps: scripts/bench_lockstep.py),
+under the default ``fast`` physics profile and the ``accurate`` reference (issue 15)."""
 
 import json
 
@@ -12,9 +13,9 @@ from sim.maps import parse_map, random_map_text
 from sim.world import GridWorld
 
 
-def lockstep(text: str | None, steps: int, seed: int, noise="ideal") -> dict:
+def lockstep(text: str | None, steps: int, seed: int, noise="ideal", physics=None) -> dict:
     world = GridWorld(parse_map(text, "<test>") if text else None)
-    twin = BulletTwin(world.map, noise=noise, seed=seed)
+    twin = BulletTwin(world.map, noise=noise, seed=seed, physics=physics)
     try:
         run = run_lockstep(world, twin, steps, np.random.default_rng(seed))
     finally:
@@ -32,11 +33,14 @@ CORRIDORS = """
 """
 
 
-@pytest.mark.parametrize("text, seed", [(None, 0), (CORRIDORS, 1), (random_map_text(5), 2), (random_map_text(9), 3)])
-def test_ideal_lockstep_agrees(text, seed):
-    rep = lockstep(text.strip("\n") + "\n" if text else None, 250, seed)
-    assert rep["state_agreement"] >= 0.999
-    assert all(v >= 0.999 for v in rep["observation_agreement"].values())
+@pytest.mark.parametrize("text, seed, physics, steps", [
+    (None, 0, "fast", 250), (CORRIDORS, 1, "fast", 250), (random_map_text(5), 2, "fast", 250),
+    (random_map_text(9), 3, "fast", 250), (None, 5, "accurate", 120),
+])
+def test_ideal_lockstep_agrees(text, seed, physics, steps):
+    rep = lockstep(text.strip("\n") + "\n" if text else None, steps, seed, physics=physics)
+    assert rep["state_agreement"] == 1.0
+    assert all(v == 1.0 for v in rep["observation_agreement"].values())
     assert rep["disagreements"] == []
     for name, t in rep["transitions"].items():
         assert t["p_value"] > 0.001, name
@@ -56,9 +60,17 @@ def test_validate_command(tmp_path, capsys):
     assert main(["validate", "--steps", "60", "--seed", "3", "--out", str(out)]) == 0
     rep = json.loads(out.read_text())
     assert rep["steps"] == 60 and rep["noise"] == "ideal" and rep["map"].endswith("default_map.txt")
+    assert rep["physics"] == "fast" and rep["time_step"] == pytest.approx(1 / 60)
     assert set(rep["observation_agreement"]) == {"obstacle", "neighbors", "heading-ahead"}
     assert 0.0 <= rep["state_agreement"] <= 1.0 and isinstance(rep["disagreements"], list)
     assert len(rep["per_step"]["state_agrees"]) == 60
     assert (tmp_path / "report.png").read_bytes()[:4] == b"\x89PNG"
     assert "state agreement" in capsys.readouterr().out
     assert main(["validate", "--steps", "5", "--noise", "foggy", "--out", str(tmp_path / "r.json")]) == 2
+    capsys.readouterr()
+    assert main(["validate", "--steps", "5", "--physics", "quick", "--out", str(tmp_path / "r.json")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--physics" in err[0] and "accurate, fast" in err[0]
+    assert main(["validate", "--steps", "20", "--seed", "3", "--physics", "accurate", "--out", str(out)]) == 0
+    rep = json.loads(out.read_text())
+    assert rep["physics"] == "accurate" and rep["time_step"] == pytest.approx(1 / 240) and rep["state_agreement"] == 1.0

@@ -7,6 +7,7 @@ import math
 
 import pybullet as pb
 
+from sim.bullet import native_output_silenced
 from sim.bullet.world import BulletWorld
 from urdf import WHEELCHAIR_URDF
 
@@ -33,25 +34,52 @@ def roll_pitch_of(quaternion) -> tuple[float, float]:
     return roll, pitch
 
 
+def _rotate(quaternion, v) -> tuple[float, float, float]:
+    """The vector ``v`` rotated by the unit ``quaternion`` (x, y, z, w)."""
+    x, y, z, w = quaternion
+    vx, vy, vz = v
+    # v + 2 w (q x v) + 2 q x (q x v), q the vector part
+    cx, cy, cz = y * vz - z * vy, z * vx - x * vz, x * vy - y * vx
+    ddx, ddy, ddz = y * cz - z * cy, z * cx - x * cz, x * cy - y * cx
+    return vx + 2.0 * (w * cx + ddx), vy + 2.0 * (w * cy + ddy), vz + 2.0 * (w * cz + ddz)
+
+
 class Chair:
-    """The chair loaded from the package's URDF. Its base frame is the drive-axle centre, so the
-    base position PyBullet reports (the base's centre of mass, put there in the URDF) is the
-    point the chair turns about."""
+    """The chair loaded from the package's URDF. Its base frame is the drive-axle centre, the
+    point the chair turns about; every pose here is that frame's.
+
+    With the profile's ``merge_fixed_links`` the seat, back, casters and sensor mount are merged
+    into the chassis at load (PyBullet's ``URDF_MERGE_FIXED_LINKS``, its per-link messages
+    silenced): the engine integrates 3 links instead of 10. The merged base's centre of mass is
+    no longer at the axle centre (PyBullet reports the centre of mass as the base position), so
+    poses are converted through the base's inertial frame; and the merged base has one friction
+    for all its shapes, set to the casters' 0 (the chassis box meets only walls)."""
 
     def __init__(self, world: BulletWorld):
         self.world = world
         cid = world.client
         self.client = cid
-        self.body = pb.loadURDF(
-            str(WHEELCHAIR_URDF), [0.0, 0.0, WHEEL_RADIUS],
-            flags=pb.URDF_USE_INERTIA_FROM_FILE, physicsClientId=cid,
-        )
+        self.merged = bool(world.physics.merge_fixed_links)
+        flags = pb.URDF_USE_INERTIA_FROM_FILE
+        if self.merged:
+            with native_output_silenced():
+                self.body = pb.loadURDF(str(WHEELCHAIR_URDF), [0.0, 0.0, WHEEL_RADIUS],
+                                        flags=flags | pb.URDF_MERGE_FIXED_LINKS, physicsClientId=cid)
+            pb.changeDynamics(self.body, -1, lateralFriction=0.0, physicsClientId=cid)
+        else:
+            self.body = pb.loadURDF(str(WHEELCHAIR_URDF), [0.0, 0.0, WHEEL_RADIUS], flags=flags,
+                                    physicsClientId=cid)
         names = {
             pb.getJointInfo(self.body, j, physicsClientId=cid)[1].decode(): j
             for j in range(pb.getNumJoints(self.body, physicsClientId=cid))
         }
         self.wheels = [names["left_wheel_joint"], names["right_wheel_joint"]]
-        self.sensor_link = names["sensor_mast"]
+        # the base's inertial frame in its link frame: zero for the URDF's chassis, the merged
+        # centre of mass otherwise
+        info = pb.getDynamicsInfo(self.body, -1, physicsClientId=cid)
+        if max(abs(v) for v in info[4][:3]) > 1e-9:
+            raise RuntimeError("the chair's merged base has rotated principal axes; poses assume none")
+        self._com = tuple(float(v) for v in info[3])
         self._forces = [WHEEL_TORQUE_LIMIT, WHEEL_TORQUE_LIMIT]
         self.wheel_friction = NOMINAL_WHEEL_FRICTION
         self.stop()
@@ -61,15 +89,26 @@ class Chair:
         """Put the chair at rest at a pose, wheels on the floor."""
         cid = self.client
         quat = pb.getQuaternionFromEuler([0.0, 0.0, yaw], physicsClientId=cid)
-        pb.resetBasePositionAndOrientation(self.body, [x_m, y_m, WHEEL_RADIUS], quat, physicsClientId=cid)
+        ox, oy, oz = _rotate(quat, self._com)  # PyBullet places the centre of mass
+        pb.resetBasePositionAndOrientation(self.body, [x_m + ox, y_m + oy, WHEEL_RADIUS + oz], quat,
+                                           physicsClientId=cid)
         pb.resetBaseVelocity(self.body, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], physicsClientId=cid)
         for j in self.wheels:
             pb.resetJointState(self.body, j, 0.0, 0.0, physicsClientId=cid)
         self.stop()
 
     def base_state(self) -> tuple[tuple[float, float, float], tuple[float, float, float, float]]:
-        """Position and orientation quaternion of the base (one PyBullet call)."""
-        return pb.getBasePositionAndOrientation(self.body, physicsClientId=self.client)
+        """Position and orientation quaternion of the base frame (the drive-axle centre)."""
+        state = pb.getBasePositionAndOrientation(self.body, physicsClientId=self.client)
+        if not self.merged:  # the URDF's chassis has its centre of mass at the axle centre
+            return state
+        (px, py, pz), quat = state
+        x, y, z, w = quat
+        cx, cy, cz = self._com
+        # px - R(quat) c, written out: this runs once per control period
+        tx, ty, tz = 2.0 * (y * cz - z * cy), 2.0 * (z * cx - x * cz), 2.0 * (x * cy - y * cx)
+        return ((px - cx - w * tx - y * tz + z * ty, py - cy - w * ty - z * tx + x * tz,
+                 pz - cz - w * tz - x * ty + y * tx), quat)
 
     def pose(self) -> tuple[float, float, float]:
         """``(x_m, y_m, yaw_rad)`` of the turning centre."""
@@ -78,11 +117,11 @@ class Chair:
 
     def sensor_pose(self) -> tuple[float, float, float]:
         """``(x_m, y_m, yaw_rad)`` of the sensor mount: over the turning centre, but 1.3 m up a
-        mast, so the chair's slight pitch on its casters moves it by millimetres."""
-        state = pb.getLinkState(self.body, self.sensor_link, computeForwardKinematics=1,
-                                physicsClientId=self.client)
-        pos, quat = state[4], state[5]
-        return pos[0], pos[1], yaw_of(quat)
+        mast (a fixed joint), so the chair's slight pitch on its casters moves it by millimetres.
+        The mount's position is the base frame's plus the body's z axis times the mast height."""
+        (px, py, _), (x, y, z, w) = self.base_state()
+        return (px + 2.0 * (x * z + w * y) * SENSOR_HEIGHT, py + 2.0 * (y * z - w * x) * SENSOR_HEIGHT,
+                yaw_of((x, y, z, w)))
 
     def roll_pitch(self) -> tuple[float, float]:
         return roll_pitch_of(self.base_state()[1])

@@ -3,9 +3,10 @@
 ``forward`` drives to the centre of the next cell along the heading, ``left``/``right`` turn in
 place by 45 degrees. Both control the body speed and yaw rate from the pose at 60 Hz, within the
 acceleration and speed limits of a powered chair, and command the wheels as velocity targets
-under the motors' torque limit. A primitive ends when the chair is at rest within the stopping
-tolerance, or at its time-out. Whether a primitive runs at all (actuator fault, refusal) is
-decided by the caller (:class:`sim.bullet.twin.BulletTwin`).
+under the motors' torque limit. A primitive ends when the chair is at (almost) rest within the
+stopping band of the world's physics profile (:mod:`sim.bullet.physics`), or at its time-out.
+Whether a primitive runs at all (actuator fault, refusal) is decided by the caller
+(:class:`sim.bullet.twin.BulletTwin`).
 """
 
 from __future__ import annotations
@@ -29,8 +30,9 @@ class MotionLimits:
 
 @dataclass(frozen=True)
 class StopTolerance:
-    """Where a primitive may stop: the controller's own stopping band is 1 cm and 0.5 degree; the
-    documented guarantee after any primitive is this looser band (it includes settling)."""
+    """Where a primitive may stop: the controller's own stopping band is the physics profile's
+    (1 cm and 0.5 degree for ``accurate``, 2 cm and 1.5 degrees for ``fast``); the documented
+    guarantee after any primitive, in every profile, is this looser band (it includes settling)."""
 
     position: float = 0.03  # m from the cell centre
     heading: float = math.radians(2.0)  # rad from k * pi/4
@@ -39,8 +41,6 @@ class StopTolerance:
 #: A primitive gives up after this long (s): about 3x the nominal duration.
 FORWARD_TIMEOUT = 8.0
 TURN_TIMEOUT = 4.0
-#: Control periods at rest (zero wheel command) that end every primitive.
-SETTLE_PERIODS = 2
 #: A drive that gains less than STALL_DISTANCE toward its target in STALL_TIME is stuck (it
 #: pushes against something its sensing missed) and gives up before its time-out.
 STALL_TIME = 1.0
@@ -52,9 +52,6 @@ _K_YAW = 4.0  # 1/s, yaw rate per radian of heading error
 _K_CROSS = 4.0  # 1/m^2 (x speed), yaw rate per metre of cross-track error
 _K_HOLD = 2.0  # 1/s, position hold while turning
 _BRAKE_SHARE = 0.8  # braking profile uses 80% of the limit, so the ramped command can follow it
-_DONE_DISTANCE = 0.01  # m
-_DONE_YAW = math.radians(0.5)
-_DONE_SPEED = 0.03  # m/s and rad/s
 
 
 def wrap(angle: float) -> float:
@@ -108,7 +105,7 @@ class MotionController:
         whose end pose may be off its line (a collision turns the chair)."""
         px, py, heading = self.chair.pose()
         results = []
-        if math.hypot(x - px, y - py) > _DONE_DISTANCE:
+        if math.hypot(x - px, y - py) > self.world.physics.stop_distance:
             bearing = math.atan2(y - py, x - px)
             if abs(wrap(bearing - heading)) > math.pi / 2:
                 bearing = wrap(bearing + math.pi)  # back up: the smaller turn
@@ -126,18 +123,22 @@ class MotionController:
 
     def _run(self, tx: float, ty: float, target_yaw: float, translate: bool, timeout: float) -> MotionResult:
         lim, chair, world = self.limits, self.chair, self.world
+        phys = world.physics
+        done_distance, done_yaw, done_speed = phys.stop_distance, phys.stop_heading, phys.stop_speed
         dt = world.control_period
         dv, dw = lim.max_accel * dt, lim.max_yaw_accel * dt
         ux, uy = math.cos(target_yaw), math.sin(target_yaw)
         v = omega = 0.0
+        sent = (0.0, 0.0)  # the wheel command in force: every primitive ends with stop()
         max_periods = int(math.ceil(timeout / dt))
         reached = False
         periods = 0
         max_q = 0.0  # largest qx^2 + qy^2 of the orientation quaternion
         stall_periods = max(1, int(round(STALL_TIME / dt)))
         best, best_at = math.inf, 0  # the smallest remaining distance so far, and when
+        read, drive, step = chair.base_state, chair.drive, world.step  # the loop's calls, bound once
         while periods < max_periods:
-            pos, quat = chair.base_state()
+            pos, quat = read()
             yaw = yaw_of(quat)
             q = quat[0] * quat[0] + quat[1] * quat[1]
             if q > max_q:
@@ -147,8 +148,8 @@ class MotionController:
             if translate:
                 along = ex * ux + ey * uy
                 cross = ux * ey - uy * ex
-                if (abs(along) < _DONE_DISTANCE and abs(yaw_err) < _DONE_YAW
-                        and abs(v) < _DONE_SPEED and abs(omega) < _DONE_SPEED):
+                if (abs(along) < done_distance and abs(yaw_err) < done_yaw
+                        and abs(v) < done_speed and abs(omega) < done_speed):
                     reached = True
                     break
                 remaining = math.hypot(ex, ey)
@@ -161,7 +162,7 @@ class MotionController:
                 w_target = _K_YAW * yaw_err + _K_CROSS * v * cross
                 w_target = max(-lim.max_yaw_rate, min(lim.max_yaw_rate, w_target))
             else:
-                if abs(yaw_err) < _DONE_YAW and abs(omega) < _DONE_SPEED:
+                if abs(yaw_err) < done_yaw and abs(omega) < done_speed:
                     reached = True
                     break
                 along = ex * math.cos(yaw) + ey * math.sin(yaw)
@@ -169,13 +170,15 @@ class MotionController:
                 w_target = _profile(yaw_err, lim.max_yaw_rate, lim.max_yaw_accel, _K_ALONG)
             v = _ramp(v, v_target, dv)
             omega = _ramp(omega, w_target, dw)
-            chair.drive(v, omega)
-            world.step()
+            if v != sent[0] or omega != sent[1]:  # an unchanged command need not be sent again
+                drive(v, omega)
+                sent = (v, omega)
+            step()
             periods += 1
         chair.stop()
-        for _ in range(SETTLE_PERIODS):
+        for _ in range(phys.settle_periods):
             world.step()
-        periods += SETTLE_PERIODS
+        periods += phys.settle_periods
         # the angle between the body's and the world's vertical: it bounds |roll| and |pitch|
         max_tilt = 2.0 * math.asin(min(1.0, math.sqrt(max_q)))
         return MotionResult(reached, periods * dt, periods, max_tilt)

@@ -34,6 +34,7 @@ class WalkReport:
     max_tilt: float = 0.0  # rad
     outcomes: dict = field(default_factory=dict)
     failures: list = field(default_factory=list)  # (primitive, what) of every broken invariant
+    states: list = field(default_factory=list)  # the discrete state after every checked primitive
 
     @property
     def ok(self) -> bool:
@@ -81,6 +82,7 @@ def random_walk(
             report.failures.append((i, "NaN pose"))
             break
         cx, cy, k = twin.state()
+        report.states.append((cx, cy, k))
         if twin.map.is_wall(cx, cy):
             report.failures.append((i, f"in wall cell ({cx}, {cy})"))
         centre = twin.world.cell_centre(cx, cy)

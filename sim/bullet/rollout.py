@@ -14,8 +14,9 @@ import numpy as np
 
 from learning.episodes import EpisodeSet
 from sim.bullet.noise import noise_model, noise_name
+from sim.bullet.physics import PhysicsProfile, describe, physics_name
 from sim.bullet.twin import BulletTwin
-from sim.bullet.world import DEFAULT_CELL_SIZE, DEFAULT_TIME_STEP
+from sim.bullet.world import DEFAULT_CELL_SIZE
 from sim.core import ACTION_NAMES
 from sim.maps import load_map, load_route
 from sim.rollout import (
@@ -94,17 +95,18 @@ def _teacher_steps(twin: BulletTwin, world: GridWorld, teacher: Teacher, observe
 def _meta(twin: BulletTwin, world: GridWorld) -> dict:
     return {"sim": "bullet", "map": world.map.path, "success_prob": world.success_prob,
             "noise": noise_name(twin.noise), "noise_params": twin.noise.as_dict(),
-            "cell_size": twin.cell_size, "time_step": twin.world.time_step}
+            "cell_size": twin.cell_size, "time_step": twin.world.time_step,
+            "physics": physics_name(twin.world.physics), "physics_params": describe(twin.world.physics)}
 
 
-def _twin_and_world(map_path, noise, success_prob, cell_size, time_step, seed):
+def _twin_and_world(map_path, noise, success_prob, cell_size, time_step, seed, physics):
     grid_map = load_map(map_path)
     world = GridWorld(grid_map, success_prob)
     sequence = np.random.SeedSequence(seed)
     rng = np.random.default_rng(sequence)  # the grid protocols' stream
     noise_rng = np.random.default_rng(sequence.spawn(1)[0])
     twin = BulletTwin(grid_map, cell_size=cell_size, time_step=time_step, noise=noise_model(noise),
-                      success_prob=success_prob)
+                      success_prob=success_prob, physics=physics)
     twin.set_generators(rng, noise_rng)
     return twin, world, rng
 
@@ -112,18 +114,20 @@ def _twin_and_world(map_path, noise, success_prob, cell_size, time_step, seed):
 def bullet_obstacle_protocol(
     steps: int, seed: int | None = None, abnormal: bool = False, map_path=None,
     noise: str | dict = "ideal", success_prob: float = 0.9, cell_size: float = DEFAULT_CELL_SIZE,
-    time_step: float = DEFAULT_TIME_STEP, episode_length: int = 3,
+    time_step: float | None = None, episode_length: int = 3,
     progress: Callable[[int], None] | None = None, teacher_sees: str = "sensed",
+    physics: str | PhysicsProfile | None = None,
 ) -> Rollout:
     """Figures 3 to 5 in the bullet world: one stream of ``steps`` primitives from a uniformly
     random free state, cut into episodes of ``episode_length``. The observation recorded is the
     scan's ``obstacle`` reading. Figure 2's teacher acts on that reading (``teacher_sees="sensed"``,
     a user who drives by what the chair shows) or on the true observation of the chair's discrete
     state (``"true"``, a user who sees the room with their own eyes while the chair's sensors are
-    noisy); with ideal sensors the two are the same."""
+    noisy); with ideal sensors the two are the same. ``physics`` names the physics profile (None:
+    the default); ``time_step``, when given, replaces its physics step."""
     if teacher_sees not in ("sensed", "true"):
         raise ValueError(f"teacher_sees must be 'sensed' or 'true', got {teacher_sees!r}")
-    twin, world, rng = _twin_and_world(map_path, noise, success_prob, cell_size, time_step, seed)
+    twin, world, rng = _twin_and_world(map_path, noise, success_prob, cell_size, time_step, seed, physics)
     try:
         base = obstacle_teacher(world, abnormal)
         teacher = SensedFSCTeacher(base, twin) if teacher_sees == "sensed" else base
@@ -146,11 +150,13 @@ def bullet_obstacle_protocol(
 def bullet_pathfinding_protocol(
     repetitions: int, seed: int | None = None, map_path=None, noise: str | dict = "ideal",
     success_prob: float = 0.9, cell_size: float = DEFAULT_CELL_SIZE,
-    time_step: float = DEFAULT_TIME_STEP, progress: Callable[[int], None] | None = None,
+    time_step: float | None = None, progress: Callable[[int], None] | None = None,
+    physics: str | PhysicsProfile | None = None,
 ) -> Rollout:
     """Figure 7 in the bullet world: the route teacher sees the exact state read from the pose;
-    the learner (and the E -> F teacher) see the scan's ``neighbors`` / ``heading-ahead``."""
-    twin, world, rng = _twin_and_world(map_path, noise, success_prob, cell_size, time_step, seed)
+    the learner (and the E -> F teacher) see the scan's ``neighbors`` / ``heading-ahead``.
+    ``physics`` and ``time_step`` as for :func:`bullet_obstacle_protocol`."""
+    twin, world, rng = _twin_and_world(map_path, noise, success_prob, cell_size, time_step, seed, physics)
     try:
         route = load_route(world.map, world.map.path)
         segments = []

@@ -17,9 +17,10 @@ import numpy as np
 
 from sim.bullet.chair import Chair
 from sim.bullet.noise import NoiseModel, noise_model
+from sim.bullet.physics import PhysicsProfile
 from sim.bullet.primitives import MotionController, MotionLimits
 from sim.bullet.sensors import RangeScanner, Reading
-from sim.bullet.world import DEFAULT_CELL_SIZE, DEFAULT_TIME_STEP, BulletWorld
+from sim.bullet.world import DEFAULT_CELL_SIZE, BulletWorld
 from sim.core import HEADING_STEPS, N_HEADINGS, Action, turn
 from sim.maps import GridMap, load_map
 
@@ -40,25 +41,28 @@ class PrimitiveOutcome:
 
 class BulletTwin:
     """A chair in a flat built from ``grid_map``; ``seed`` seeds the actuator-fault and noise
-    draws unless :meth:`set_generators` supplies generators."""
+    draws unless :meth:`set_generators` supplies generators. ``physics`` is a profile of
+    :mod:`sim.bullet.physics` (None: the default, ``fast``); ``time_step``, when given, replaces
+    its physics step."""
 
     def __init__(
         self,
         grid_map: GridMap | None = None,
         cell_size: float = DEFAULT_CELL_SIZE,
-        time_step: float = DEFAULT_TIME_STEP,
+        time_step: float | None = None,
         noise: str | dict | NoiseModel | None = "ideal",
         success_prob: float = 0.9,
         limits: MotionLimits | None = None,
         gui: bool = False,
         seed: int | None = None,
+        physics: str | PhysicsProfile | None = None,
     ):
         if not 0.0 <= success_prob <= 1.0:
             raise ValueError(f"success_prob must be in [0, 1], got {success_prob}")
         self.map = grid_map if grid_map is not None else load_map()
         self.noise = noise_model(noise)
         self.success_prob = float(success_prob)
-        self.world = BulletWorld(self.map, cell_size, time_step, gui=gui)
+        self.world = BulletWorld(self.map, cell_size, time_step, gui=gui, physics=physics)
         self.chair = Chair(self.world)
         self.controller = MotionController(self.world, self.chair, limits)
         self.scanner = RangeScanner(self.world)

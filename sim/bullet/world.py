@@ -1,9 +1,10 @@
 """The physics world: a PyBullet client with the floor and the map's walls (docs/bullet.md).
 
 Every PyBullet call passes ``physicsClientId``: several worlds may live in one process. The
-physics runs at a fixed ``time_step`` (default 1/240 s); one call to :meth:`BulletWorld.step`
-advances one control period of ``substeps`` physics steps inside the engine (its own
-sub-stepping), so Python is called once per control period, not once per physics step.
+physics runs at the fixed step of its profile (:mod:`sim.bullet.physics`: 1/60 s for ``fast``,
+the default, 1/240 s for ``accurate``); one call to :meth:`BulletWorld.step` advances one control
+period of ``substeps`` physics steps inside the engine (its own sub-stepping), so Python is
+called once per control period, not once per physics step.
 """
 
 from __future__ import annotations
@@ -11,19 +12,15 @@ from __future__ import annotations
 import numpy as np
 import pybullet as pb
 
+from sim.bullet.physics import CONTROL_PERIOD, PhysicsProfile, with_time_step
 from sim.maps import GridMap
 
 #: Default cell size (m): the chair's turning circle (1.00 m) plus 12.5 cm on each side.
 DEFAULT_CELL_SIZE = 1.25
-DEFAULT_TIME_STEP = 1.0 / 240.0
-#: The controllers run at about 60 Hz whatever the physics step: 4 x 1/240 s by default.
-CONTROL_PERIOD = 1.0 / 60.0
 WALL_HEIGHT = 2.0
 #: Set-back of a wall face from the cell edge where it faces a free cell (in cells: 2.5 cm)
 WALL_INSET = 0.02
 GRAVITY = 9.81
-#: Enough for a wheeled robot on a flat floor; PyBullet's default of 50 costs 3x the time.
-SOLVER_ITERATIONS = 10
 #: PyBullet's limit on the shapes of one compound collision shape.
 MAX_COMPOUND_SHAPES = 16
 
@@ -67,20 +64,23 @@ def wall_boxes(walls: np.ndarray) -> list[tuple[float, float, float, float]]:
 class BulletWorld:
     """A PyBullet client holding the floor and the walls of ``grid_map``, ``cell_size`` metres per
     cell; the centre of cell ``(x, y)`` is ``((x + 0.5) * cell_size, (y + 0.5) * cell_size)``.
-    ``substeps`` physics steps make one control period (default: the nearest to 1/60 s)."""
+    ``physics`` is a profile of :mod:`sim.bullet.physics` (a name, a profile, or None for the
+    default); ``time_step``, when given, replaces the profile's physics step. ``substeps`` physics
+    steps make one control period (default: the nearest to 1/60 s)."""
 
     def __init__(
         self,
         grid_map: GridMap,
         cell_size: float = DEFAULT_CELL_SIZE,
-        time_step: float = DEFAULT_TIME_STEP,
+        time_step: float | None = None,
         substeps: int | None = None,
         gui: bool = False,
+        physics: str | PhysicsProfile | None = None,
     ):
         if cell_size < 1.0:
             raise ValueError(f"cell_size must be at least 1.0 m (the chair turns in a cell), got {cell_size}")
-        if not 0.0 < time_step <= 0.01:
-            raise ValueError(f"time_step must be in (0, 0.01] s, got {time_step}")
+        self.physics = with_time_step(physics, time_step)
+        time_step = self.physics.time_step
         if substeps is None:
             substeps = max(1, round(CONTROL_PERIOD / time_step))
         if substeps < 1:
@@ -98,7 +98,8 @@ class BulletWorld:
         pb.setPhysicsEngineParameter(
             fixedTimeStep=self.control_period,
             numSubSteps=self.substeps,
-            numSolverIterations=SOLVER_ITERATIONS,
+            numSolverIterations=self.physics.solver_iterations,
+            enableConeFriction=int(self.physics.cone_friction),
             deterministicOverlappingPairs=1,
             physicsClientId=cid,
         )

@@ -8,8 +8,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from sim.bullet.physics import PhysicsProfile
 from sim.bullet.twin import BulletTwin
-from sim.bullet.world import DEFAULT_CELL_SIZE, DEFAULT_TIME_STEP
+from sim.bullet.world import DEFAULT_CELL_SIZE
 from sim.maps import load_map
 from sim.world import OBSERVATION_SIZES, GridWorld, check_observation_model
 
@@ -60,8 +61,10 @@ class WheelchairBulletEnv(gym.Env):
 
     `map_path` (None: the default map), `observation_model`, `success_prob`, `render_mode`
     (`"rgb_array"`: the chair in the flat, software-rendered), `noise` (`"ideal"`,
-    `"realistic"` or a dict of parameters of `sim.bullet.noise.NoiseModel`), `time_step`
-    (physics step, default 1/240 s), `cell_size` (m, default 1.25).
+    `"realistic"` or a dict of parameters of `sim.bullet.noise.NoiseModel`), `physics`
+    (`"fast"`, the default, or `"accurate"`, the reference; a profile of `sim.bullet.physics`),
+    `time_step` (replaces the profile's physics step: 1/60 s for `fast`, 1/240 s for
+    `accurate`), `cell_size` (m, default 1.25).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
@@ -73,8 +76,9 @@ class WheelchairBulletEnv(gym.Env):
         success_prob: float = 0.9,
         render_mode: str | None = None,
         noise: str | dict | None = "ideal",
-        time_step: float = DEFAULT_TIME_STEP,
+        time_step: float | None = None,
         cell_size: float = DEFAULT_CELL_SIZE,
+        physics: str | PhysicsProfile | None = None,
     ):
         self.observation_model = check_observation_model(observation_model)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -82,7 +86,7 @@ class WheelchairBulletEnv(gym.Env):
         grid_map = load_map(map_path)
         self.world = GridWorld(grid_map, success_prob)  # state indexing for the uniform start
         self.twin = BulletTwin(grid_map, cell_size=cell_size, time_step=time_step, noise=noise,
-                               success_prob=success_prob)
+                               success_prob=success_prob, physics=physics)
         self.render_mode = render_mode
         self.action_space = spaces.Discrete(3)
         self.observation_space = spaces.Discrete(OBSERVATION_SIZES[observation_model])
