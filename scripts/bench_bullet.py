@@ -7,11 +7,11 @@ walk (docs/bullet.md, "Physics profiles" and "Speed").
    shared), as primitives per second and as a ratio to ``accurate`` in the same run; each row
    also says whether its discrete states after every primitive are the ``accurate`` row's.
    Target: ``fast`` >= 4x ``accurate``.
-2. Two candidates that cannot pay, bounded by measurement: the cost of a control period with and
-   without the walls, and of a resting chair with and without sleeping.
-3. ``gymnasium.vector.AsyncVectorEnv`` over ``WheelchairBullet-v0`` with 1 and 2 environments
+   Rows marked "not kept" are candidates measured and left out; "bound" is the walls taken out of
+   collision altogether, a bound on what any simpler wall shape could save.
+2. ``gymnasium.vector.AsyncVectorEnv`` over ``WheelchairBullet-v0`` with 1 and 2 environments
    (wall clock, with the load average beside it). Target: 2 environments >= 1.7x one.
-4. The 10^4-primitive random-walk robustness check under ``--physics`` (the default profile).
+3. The 10^4-primitive random-walk robustness check under ``--physics`` (the default profile).
 
     python scripts/bench_bullet.py [--speed-primitives M] [--primitives N] [--physics NAME]
 """
@@ -51,31 +51,55 @@ def grid_steps_per_second(steps: int) -> float:
     return steps / best
 
 
-def candidates() -> list[tuple[str, object]]:
-    """(label, profile): each of fast's settings alone on accurate, fast without each, fast."""
+#: fast's settings in groups, each measured alone on accurate and left out of fast
+GROUPS = {
+    "physics step 1/60 s": ("time_step",),
+    "merged fixed links": ("merge_fixed_links",),
+    "touching contacts only": ("contact_processing_threshold",),
+    "early stop": ("stop_distance", "stop_heading", "stop_speed", "settle_periods"),
+}
+
+
+def walls_out_of_collision(twin: BulletTwin) -> None:
+    """The walls collide with nothing (the scanner's rays still see them): a bound on what any
+    simpler wall shape could save."""
+    cid, walls = twin.world.client, twin.world.walls
+    for link in range(-1, pb.getNumJoints(walls, physicsClientId=cid)):
+        pb.setCollisionFilterGroupMask(walls, link, 2, 0, physicsClientId=cid)
+
+
+def chair_may_sleep(twin: BulletTwin) -> None:
+    cid = twin.world.client
+    pb.changeDynamics(twin.chair.body, -1, activationState=pb.ACTIVATION_STATE_ENABLE_SLEEPING, physicsClientId=cid)
+
+
+def candidates() -> list[tuple[str, object, object]]:
+    """(label, profile, set-up): accurate, each of fast's settings alone on it, fast without each,
+    fast, and the candidates measured but not kept."""
     acc, fast = PROFILES["accurate"], PROFILES["fast"]
-    groups = {
-        "physics step 1/60 s": {"time_step": fast.time_step},
-        f"solver {fast.solver_iterations} iterations": {"solver_iterations": fast.solver_iterations},
-        "merged fixed links": {"merge_fixed_links": fast.merge_fixed_links},
-        "early stop": {k: getattr(fast, k) for k in ("stop_distance", "stop_heading", "stop_speed", "settle_periods")},
-    }
-    rows = [("accurate", acc), ("physics step 1/120 s", replace(acc, time_step=1 / 120))]
-    rows += [(f"+ {name}", replace(acc, **change)) for name, change in groups.items()]
-    rows += [(f"fast - {name}", replace(fast, **{k: getattr(acc, k) for k in change}))
-             for name, change in groups.items()]
-    rows.append(("fast", fast))
+    rows = [("accurate", acc, None), ("+ physics step 1/120 s", replace(acc, time_step=1 / 120), None)]
+    rows += [(f"+ {name}", replace(acc, **{k: getattr(fast, k) for k in keys}), None) for name, keys in GROUPS.items()]
+    rows += [(f"fast - {name}", replace(fast, **{k: getattr(acc, k) for k in keys}), None)
+             for name, keys in GROUPS.items()]
+    rows.append(("fast", fast, None))
+    rows += [("not kept: + solver 5 iterations", replace(acc, solver_iterations=5), None),
+             ("not kept: fast, solver 5 iterations", replace(fast, solver_iterations=5), None),
+             ("not kept: fast, pyramid friction", replace(fast, cone_friction=False), None),
+             ("bound: fast, walls out of collision", fast, walls_out_of_collision),
+             ("not kept: fast, sleeping chair", fast, chair_may_sleep)]
     return rows
 
 
 def profile_table(primitives: int, rounds: int, seed: int, noise: str) -> None:
     rows = candidates()
-    best = {label: math.inf for label, _ in rows}
+    best = {label: math.inf for label, _, _ in rows}
     reports = {}
     for _ in range(rounds):  # interleaved, so a busy spell on the machine hits every row alike
-        for label, profile in rows:
+        for label, profile, setup in rows:
             twin = BulletTwin(noise=noise, seed=seed, physics=profile)
             try:
+                if setup is not None:
+                    setup(twin)
                 rep = random_walk(twin, primitives, seed=seed)
             finally:
                 twin.close()
@@ -84,48 +108,18 @@ def profile_table(primitives: int, rounds: int, seed: int, noise: str) -> None:
     reference = reports["accurate"]
     print(f"profiles: {primitives} random primitives (seed {seed}, noise {noise}), best CPU time of {rounds} "
           f"interleaved rounds, {load()}")
-    print(f"  {'setting':34s} {'prim/s':>7s} {'ratio':>6s} {'periods':>8s} {'steps/s':>8s} {'max pos':>8s} "
+    print(f"  {'setting':38s} {'prim/s':>7s} {'ratio':>6s} {'periods':>8s} {'steps/s':>8s} {'max pos':>8s} "
           f"{'max head':>8s} {'tilt':>5s} {'fails':>5s}  states as accurate")
-    for label, _ in rows:
+    for label, _, _ in rows:
         rep = reports[label]
         pps = rep.primitives / best[label]
         periods = rep.sim_time * 60.0 / rep.primitives
-        print(f"  {label:34s} {pps:7.1f} {pps * best['accurate'] / reference.primitives:5.2f}x {periods:8.1f} "
+        print(f"  {label:38s} {pps:7.1f} {pps * best['accurate'] / reference.primitives:5.2f}x {periods:8.1f} "
               f"{rep.physics_steps / best[label]:8,.0f} {rep.max_position_error * 100:6.2f}cm "
               f"{math.degrees(rep.max_heading_error):6.2f}deg {math.degrees(rep.max_tilt):5.2f} "
               f"{len(rep.failures):5d}  {'yes' if rep.states == reference.states else 'NO'}")
-
-
-def period_cost(profile, walls: bool = True, rest: bool = False, sleeping: bool = False, periods: int = 2000) -> float:
-    """CPU microseconds per control period of a chair turning in place in the open (or, with
-    ``rest``, standing still), with the walls removed or sleeping enabled if asked."""
-    twin = BulletTwin(physics=profile)
-    try:
-        cid = twin.world.client
-        twin.place(14, 15, 0)
-        if not walls:
-            pb.removeBody(twin.world.walls, physicsClientId=cid)
-        if sleeping:
-            pb.changeDynamics(twin.chair.body, -1, activationState=pb.ACTIVATION_STATE_ENABLE_SLEEPING,
-                              physicsClientId=cid)
-        twin.chair.drive(0.0, 0.0 if rest else 0.5)
-        for _ in range(120):
-            twin.world.step()
-        t0 = time.process_time()
-        for _ in range(periods):
-            twin.world.step()
-        return (time.process_time() - t0) / periods * 1e6
-    finally:
-        twin.close()
-
-
-def bounds() -> None:
-    for name in ("accurate", "fast"):
-        p = PROFILES[name]
-        walls, open_ = period_cost(p), period_cost(p, walls=False)
-        rest, asleep = period_cost(p, rest=True), period_cost(p, rest=True, sleeping=True)
-        print(f"  {name:8s}: a control period costs {walls:5.1f} us with the walls, {open_:5.1f} us without them; "
-              f"at rest {rest:5.1f} us, {asleep:5.1f} us with sleeping enabled")
+    print("  (periods: control periods of 1/60 s per primitive; steps/s: physics steps per CPU second; max pos, "
+          "max head, tilt: the largest errors after a primitive and tilt during one, tolerance 3 cm, 2 deg, 10 deg)")
 
 
 def _env_steps(physics: str, n_envs: int, steps: int, seed: int, vector: bool) -> tuple[float, list[float]]:
@@ -224,8 +218,6 @@ def main(argv: list[str] | None = None) -> int:
     grid = grid_steps_per_second(200_000)
     print(f"grid world: {grid:,.0f} steps/s (obstacle stream, wall clock)")
     profile_table(args.speed_primitives, args.rounds, args.seed, args.noise)
-    print("settings that cannot pay, bounded:")
-    bounds()
     if args.vector_steps:
         vector_table(args.physics, args.vector_steps, args.seed)
     ok = robustness(args.physics, args.primitives, args.seed, args.noise) if args.primitives else True

@@ -74,6 +74,10 @@ class Chair:
             for j in range(pb.getNumJoints(self.body, physicsClientId=cid))
         }
         self.wheels = [names["left_wheel_joint"], names["right_wheel_joint"]]
+        threshold = world.physics.contact_processing_threshold
+        if threshold is not None:  # a contact's threshold is the smaller of its two bodies'
+            for link in range(-1, pb.getNumJoints(self.body, physicsClientId=cid)):
+                pb.changeDynamics(self.body, link, contactProcessingThreshold=threshold, physicsClientId=cid)
         # the base's inertial frame in its link frame: zero for the URDF's chassis, the merged
         # centre of mass otherwise
         info = pb.getDynamicsInfo(self.body, -1, physicsClientId=cid)

@@ -2,8 +2,9 @@
 
 A profile is every setting that trades simulation work for fidelity: the physics step (the
 control period stays 1/60 s whatever the step), the constraint solver's iterations and friction
-model, whether the chair's fixed links are merged into its base at load, and where a primitive
-may stop (every profile keeps the documented guarantee of 3 cm and 2 degrees). Two
+model, whether the chair's fixed links are merged into its base at load, which contacts the
+solver sees, and where a primitive may stop (every profile keeps the documented guarantee of
+3 cm and 2 degrees). Two
 presets: ``accurate`` (the reference: the settings the world was built and validated with) and
 ``fast`` (the default: about four times the primitives per core, with the grid abstraction still
 exact; ``scripts/bench_bullet.py`` measures both in one run).
@@ -31,6 +32,11 @@ class PhysicsProfile:
     #: load the chair with its fixed links (seat, back, casters, sensor mount) merged into the
     #: chassis: 3 links instead of 10 for the engine to integrate
     merge_fixed_links: bool = False
+    #: contacts of the chair farther apart than this (m) are left out of the solver (None:
+    #: PyBullet's default, every contact the collision detection keeps, which holds the
+    #: speculative contacts of the casters hovering 2-4 mm over the floor); 0 solves only
+    #: touching or penetrating contacts
+    contact_processing_threshold: float | None = None
     #: a primitive stops once within this distance (m) of its target along its line ...
     stop_distance: float = 0.01
     #: ... and this heading error (rad) ...
@@ -48,6 +54,9 @@ class PhysicsProfile:
             raise ValueError(f"physics solver_iterations must be a positive whole number, got {self.solver_iterations}")
         if int(self.settle_periods) != self.settle_periods or self.settle_periods < 0:
             raise ValueError(f"physics settle_periods must be a whole number >= 0, got {self.settle_periods}")
+        if self.contact_processing_threshold is not None and not self.contact_processing_threshold >= 0.0:
+            raise ValueError(f"physics contact_processing_threshold must be >= 0 or None, "
+                             f"got {self.contact_processing_threshold}")
         for name in ("stop_distance", "stop_heading", "stop_speed"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"physics {name} must be > 0, got {getattr(self, name)}")
@@ -57,7 +66,7 @@ PROFILES = {
     "accurate": PhysicsProfile(),
     # each setting measured alone and together by scripts/bench_bullet.py (docs/bullet.md)
     "fast": PhysicsProfile(
-        time_step=1.0 / 60.0, solver_iterations=8, cone_friction=False, merge_fixed_links=True,
+        time_step=1.0 / 60.0, merge_fixed_links=True, contact_processing_threshold=0.0,
         stop_distance=0.02, stop_heading=math.radians(1.5), stop_speed=0.1, settle_periods=0,
     ),
 }
