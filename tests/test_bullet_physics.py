@@ -52,8 +52,9 @@ def test_each_profile_builds_its_world(name, steps, substeps, joints):
         assert world.physics == PROFILES[name] and world.time_step == pytest.approx(steps)
         assert world.substeps == substeps and world.control_period == pytest.approx(1 / 60)
         assert pb.getNumJoints(chair.body, physicsClientId=world.client) == joints
-        # the merged base has one friction for its shapes: the casters' (0), not the default 0.5
-        assert pb.getDynamicsInfo(chair.body, -1, physicsClientId=world.client)[1] == (0.0 if chair.merged else 0.5)
+        # the merged base has one friction for its shapes: the chassis's, as walls meet it unmerged
+        assert pb.getDynamicsInfo(chair.body, -1, physicsClientId=world.client)[1] == 0.5
+        assert chair.merged == (name == "fast")
     finally:
         env.close()
     # time_step replaces the profile's step and keeps the rest

@@ -52,8 +52,10 @@ class Chair:
     into the chassis at load (PyBullet's ``URDF_MERGE_FIXED_LINKS``, its per-link messages
     silenced): the engine integrates 3 links instead of 10. The merged base's centre of mass is
     no longer at the axle centre (PyBullet reports the centre of mass as the base position), so
-    poses are converted through the base's inertial frame; and the merged base has one friction
-    for all its shapes, set to the casters' 0 (the chassis box meets only walls)."""
+    poses are converted through the base's inertial frame. The merged base has one friction for
+    all its shapes: the chassis's (PyBullet's default, 0.5), so a wall meets the same chassis as
+    in the unmerged chair; the casters, frictionless ball transfers in the URDF, get it too
+    (docs/bullet.md measures what that changes)."""
 
     def __init__(self, world: BulletWorld):
         self.world = world
@@ -65,7 +67,6 @@ class Chair:
             with native_output_silenced():
                 self.body = pb.loadURDF(str(WHEELCHAIR_URDF), [0.0, 0.0, WHEEL_RADIUS],
                                         flags=flags | pb.URDF_MERGE_FIXED_LINKS, physicsClientId=cid)
-            pb.changeDynamics(self.body, -1, lateralFriction=0.0, physicsClientId=cid)
         else:
             self.body = pb.loadURDF(str(WHEELCHAIR_URDF), [0.0, 0.0, WHEEL_RADIUS], flags=flags,
                                     physicsClientId=cid)
