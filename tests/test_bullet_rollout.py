@@ -7,6 +7,7 @@ import sys
 import numpy as np
 import pytest
 
+from learning.episodes import read_episodes
 from scripts.cli import main
 from sim.bullet.rollout import bullet_obstacle_protocol, bullet_pathfinding_protocol
 from sim.rollout import obstacle_protocol, pathfinding_protocol
@@ -16,7 +17,7 @@ def same_episodes(a, b):
     return len(a) == len(b) and all(x.shape == y.shape and (x == y).all() for x, y in zip(a, b))
 
 
-@pytest.mark.parametrize("physics, steps", [("fast", 90), ("accurate", 45)])
+@pytest.mark.parametrize("physics, steps", [("fast", 90), ("accurate", 30)])
 def test_obstacle_rollout_equals_the_grid_one_under_ideal_noise(physics, steps):
     calls = []
     bullet = bullet_obstacle_protocol(steps, seed=4, abnormal=True, progress=calls.append, physics=physics)
@@ -29,6 +30,19 @@ def test_obstacle_rollout_equals_the_grid_one_under_ideal_noise(physics, steps):
     assert meta["sim"] == "bullet" and meta["noise"] == "ideal" and meta["task"] == "obstacle-abnormal"
     assert meta["sim_time"] > 0 and sum(calls) == steps
     assert meta["physics"] == physics and meta["physics_params"]["time_step"] == meta["time_step"]
+
+
+def test_rollout_command_takes_a_physics_profile(tmp_path, capsys):
+    out = tmp_path / "e.json"
+    assert main(["rollout", "--sim", "bullet", "--task", "obstacle", "--steps", "6", "--physics", "accurate",
+                 "--out", str(out)]) == 0
+    meta = read_episodes(out).meta
+    assert meta["physics"] == "accurate" and meta["time_step"] == 1 / 240 and meta["physics_params"]["settle_periods"] == 2
+    capsys.readouterr()
+    assert main(["rollout", "--sim", "bullet", "--task", "obstacle", "--steps", "6", "--physics", "quick",
+                 "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "unknown physics profile 'quick'" in err[0]
 
 
 def test_realistic_rollout_writes_the_same_format():

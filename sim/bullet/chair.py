@@ -108,12 +108,8 @@ class Chair:
         if not self.merged:  # the URDF's chassis has its centre of mass at the axle centre
             return state
         (px, py, pz), quat = state
-        x, y, z, w = quat
-        cx, cy, cz = self._com
-        # px - R(quat) c, written out: this runs once per control period
-        tx, ty, tz = 2.0 * (y * cz - z * cy), 2.0 * (z * cx - x * cz), 2.0 * (x * cy - y * cx)
-        return ((px - cx - w * tx - y * tz + z * ty, py - cy - w * ty - z * tx + x * tz,
-                 pz - cz - w * tz - x * ty + y * tx), quat)
+        ox, oy, oz = _rotate(quat, self._com)
+        return (px - ox, py - oy, pz - oz), quat
 
     def pose(self) -> tuple[float, float, float]:
         """``(x_m, y_m, yaw_rad)`` of the turning centre."""
