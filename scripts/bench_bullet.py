@@ -200,7 +200,7 @@ def robustness(physics: str, primitives: int, seed: int, noise: str) -> bool:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--speed-primitives", type=int, default=400, help="primitives per profile row")
+    parser.add_argument("--speed-primitives", type=int, default=400, help="primitives per profile row (0: skip)")
     parser.add_argument("--rounds", type=int, default=2, help="interleaved timing rounds (the best counts)")
     parser.add_argument("--vector-steps", type=int, default=300, help="steps per env of the vector env runs (0: skip)")
     parser.add_argument("--primitives", type=int, default=10_000, help="robustness walk length (0: skip)")
@@ -217,7 +217,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"machine: {os.cpu_count()} cores, {load()} (other processes slow the wall clock)")
     grid = grid_steps_per_second(200_000)
     print(f"grid world: {grid:,.0f} steps/s (obstacle stream, wall clock)")
-    profile_table(args.speed_primitives, args.rounds, args.seed, args.noise)
+    if args.speed_primitives:
+        profile_table(args.speed_primitives, args.rounds, args.seed, args.noise)
     if args.vector_steps:
         vector_table(args.physics, args.vector_steps, args.seed)
     ok = robustness(args.physics, args.primitives, args.seed, args.noise) if args.primitives else True

@@ -1,4 +1,6 @@
-"""The same seed gives the same continuous trajectory, bit for bit, in two fresh processes."""
+"""The same seed gives the same continuous trajectory, bit for bit, in two fresh processes; and a
+fresh process prints nothing of PyBullet's (its banner at import, the default profile's merged
+chair's per-link messages at load)."""
 
 import subprocess
 import sys
@@ -22,7 +24,9 @@ def trajectories() -> dict:
     """(seed, noise) -> the trajectory as text, from a fresh process."""
     out = subprocess.run([sys.executable, "-c", SCRIPT], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
-    lines = [ln.split(" ", 2) for ln in out.stdout.strip().splitlines() if ln[:1].isdigit()]
+    assert out.stderr == ""  # no banner, no "merge ... into chassis!" lines
+    lines = [ln.split(" ", 2) for ln in out.stdout.strip().splitlines()]
+    assert all(seed.isdigit() for seed, _, _ in lines), out.stdout[:300]
     return {(int(seed), noise): rows for seed, noise, rows in lines}
 
 

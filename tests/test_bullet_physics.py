@@ -1,12 +1,9 @@
 """Physics profiles (issue 15): names and errors, what each setting does to the world and the chair,
-profiles that do not leak into each other, the merged chair's poses, and the vector env."""
+profiles that do not leak into each other, the merged chair's poses, and the vector env (that the
+merged chair loads silently: tests/test_bullet_determinism.py)."""
 
 import math
-import os
-import subprocess
-import sys
 from dataclasses import replace
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -130,22 +127,6 @@ def test_profiles_do_not_leak_into_each_other():
     finally:
         fast.close()
     assert _trajectory("fast") != alone
-
-
-MERGE_SCRIPT = """
-from sim.bullet.twin import BulletTwin
-twin = BulletTwin(physics="fast")
-twin.place(14, 15, 0)
-print("OUTCOME", twin.act(0, success=True).outcome)
-"""
-
-
-def test_merged_chair_loads_silently(tmp_path):
-    """URDF_MERGE_FIXED_LINKS makes PyBullet print a line per merged link; the chair silences it."""
-    out = subprocess.run([sys.executable, "-c", MERGE_SCRIPT], cwd=tmp_path, capture_output=True, text=True,
-                         timeout=60, env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])})
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.strip().splitlines() == ["OUTCOME moved"] and out.stderr == ""
 
 
 def test_async_vector_env():

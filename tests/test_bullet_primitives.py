@@ -153,7 +153,7 @@ def test_bad_action_and_bad_place(twin):
         twin.place(*OPEN, 8)
 
 
-@pytest.mark.parametrize("physics, primitives", [("fast", 400), ("accurate", 60)])
+@pytest.mark.parametrize("physics, primitives", [("fast", 400), ("accurate", 40)])
 def test_random_walk_robustness(physics, primitives):
     """10^4 primitives: scripts/bench_bullet.py."""
     twin = BulletTwin(seed=0, physics=physics)

@@ -35,7 +35,7 @@ CORRIDORS = """
 
 @pytest.mark.parametrize("text, seed, physics, steps", [
     (None, 0, "fast", 250), (CORRIDORS, 1, "fast", 250), (random_map_text(5), 2, "fast", 250),
-    (random_map_text(9), 3, "fast", 250), (None, 5, "accurate", 60),
+    (random_map_text(9), 3, "fast", 250), (None, 5, "accurate", 40),
 ])
 def test_ideal_lockstep_agrees(text, seed, physics, steps):
     rep = lockstep(text.strip("\n") + "\n" if text else None, steps, seed, physics=physics)

@@ -6,8 +6,8 @@ model, whether the chair's fixed links are merged into its base at load, which c
 solver sees, and where a primitive may stop (every profile keeps the documented guarantee of
 3 cm and 2 degrees). Two
 presets: ``accurate`` (the reference: the settings the world was built and validated with) and
-``fast`` (the default: about four times the primitives per core, with the grid abstraction still
-exact; ``scripts/bench_bullet.py`` measures both in one run).
+``fast`` (the default: 4.7 times the primitives per core in the measurement of docs/bullet.md,
+with the grid abstraction still exact; ``scripts/bench_bullet.py`` measures both in one run).
 """
 
 from __future__ import annotations
