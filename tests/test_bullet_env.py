@@ -12,18 +12,23 @@ from gymnasium.utils.env_checker import check_env
 import sim  # noqa: F401
 
 
-@pytest.mark.parametrize("model, size", [("obstacle", 3), ("neighbors", 256), ("heading-ahead", 16)])
-def test_check_env_without_warnings(model, size):
-    env = gym.make("WheelchairBullet-v0", observation_model=model, render_mode="rgb_array")
+@pytest.mark.parametrize("model, size, render", [("obstacle", 3, True), ("neighbors", 256, False),
+                                                 ("heading-ahead", 16, False)])
+def test_check_env_without_warnings(model, size, render):
+    """Every observation model; the picture (the same for every model) with one of them."""
+    env = gym.make("WheelchairBullet-v0", observation_model=model, render_mode="rgb_array" if render else None)
     try:
         assert env.observation_space == gym.spaces.Discrete(size)
         assert env.action_space == gym.spaces.Discrete(3)
         with warnings.catch_warnings():
             warnings.simplefilter("error")
-            check_env(env.unwrapped, skip_render_check=False)
+            check_env(env.unwrapped, skip_render_check=not render)
         env.reset(seed=0)
         image = env.render()
-        assert image.shape == (360, 480, 3) and image.dtype == np.uint8 and image.std() > 10
+        if render:
+            assert image.shape == (360, 480, 3) and image.dtype == np.uint8 and image.std() > 10
+        else:
+            assert image is None
     finally:
         env.close()
 

@@ -4,10 +4,10 @@ A profile is every setting that trades simulation work for fidelity: the physics
 control period stays 1/60 s whatever the step), the constraint solver's iterations and friction
 model, whether the chair's fixed links are merged into its base at load, which contacts the
 solver sees, and where a primitive may stop (every profile keeps the documented guarantee of
-3 cm and 2 degrees). Two
-presets: ``accurate`` (the reference: the settings the world was built and validated with) and
-``fast`` (the default: 4.7 times the primitives per core in the measurement of docs/bullet.md,
-with the grid abstraction still exact; ``scripts/bench_bullet.py`` measures both in one run).
+3 cm and 2 degrees). Two presets: ``accurate`` (the reference: the settings the world was built
+and validated with) and ``fast`` (the default: 4.7 times the primitives per core in the
+measurement of docs/bullet.md, with the grid abstraction still exact;
+``scripts/bench_bullet.py`` measures both in one run).
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ class PhysicsProfile:
     time_step: float = 1.0 / 240.0
     #: the constraint solver's iterations per physics step (PyBullet's default is 50)
     solver_iterations: int = 10
-    #: Coulomb friction as a cone (PyBullet's default) or as its pyramid approximation (cheaper)
+    #: Coulomb friction as a cone (PyBullet's default) or as its pyramid approximation
     cone_friction: bool = True
     #: load the chair with its fixed links (seat, back, casters, sensor mount) merged into the
     #: chassis: 3 links instead of 10 for the engine to integrate
