@@ -214,3 +214,18 @@ def parse_noise(text: str):
         return noise_model(text)
     except ValueError as exc:
         raise UserInputError(f"--noise: {exc}") from None
+
+
+def add_physics_argument(parser: argparse.ArgumentParser) -> None:
+    """``--physics NAME``: the bullet physics profile (docs/bullet.md), a choice checked at parse time."""
+    from sim.bullet.physics import DEFAULT_PHYSICS, PROFILES
+
+    parser.add_argument("--physics", choices=tuple(PROFILES), default=DEFAULT_PHYSICS,
+                        help=f"bullet physics profile (default {DEFAULT_PHYSICS}; docs/bullet.md)")
+
+
+def parse_physics(name: str):
+    """The profile of a ``--physics`` name (already one of the choices)."""
+    from sim.bullet.physics import physics_profile
+
+    return physics_profile(name)

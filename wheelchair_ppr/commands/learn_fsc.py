@@ -1,6 +1,6 @@
 """The ``fsc`` method of ``wheelchair-ppr learn``: Baum-Welch on a K-state controller.
 
-``scripts/cmd_learn.py`` calls :func:`add_fsc_arguments` on its parser and, for ``--method fsc``,
+``wheelchair_ppr/commands/learn.py`` calls :func:`add_fsc_arguments` on its parser and, for ``--method fsc``,
 :func:`fit_fsc` with the parsed arguments (``args.seed`` included) and the episodes read.
 """
 

@@ -9,11 +9,13 @@ from learning.errors import UserInputError
 from wheelchair_ppr.commands.common import (
     NOISE_PRESETS,
     add_map_argument,
+    add_physics_argument,
     limited_int,
     load_world,
     non_negative_int,
     output_path,
     parse_noise,
+    parse_physics,
     probability,
     progress_bar,
 )
@@ -40,6 +42,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--episode-length", type=limited_int("episode-length"), default=3,
                         help="reset point every N steps of the obstacle stream (default 3)")
     parser.add_argument("--noise", choices=NOISE_PRESETS, default="ideal", help="bullet sensors: ideal or realistic")
+    add_physics_argument(parser)
     add_map_argument(parser)
 
 
@@ -80,10 +83,11 @@ def _bullet(args):
     from sim.bullet.rollout import bullet_obstacle_protocol, bullet_pathfinding_protocol
 
     noise = parse_noise(args.noise)
+    physics = parse_physics(args.physics)
     # validates the map (and the route) before any physics starts
     world = load_world(args.map_path, args.success_prob, with_route=args.task == "pathfinding")
     world = world[0] if isinstance(world, tuple) else world
-    common = {"map_path": args.map_path, "noise": noise, "success_prob": args.success_prob}
+    common = {"map_path": args.map_path, "noise": noise, "success_prob": args.success_prob, "physics": physics}
     if args.task == "pathfinding":
         with progress_bar(args.repetitions, "bullet rollout", unit="route") as bar:
             rollout = bullet_pathfinding_protocol(args.repetitions, args.seed, progress=bar.update, **common)
