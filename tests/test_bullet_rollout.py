@@ -39,10 +39,12 @@ def test_rollout_command_takes_a_physics_profile(tmp_path, capsys):
     meta = read_episodes(out).meta
     assert meta["physics"] == "accurate" and meta["time_step"] == 1 / 240 and meta["physics_params"]["settle_periods"] == 2
     capsys.readouterr()
-    assert main(["rollout", "--sim", "bullet", "--task", "obstacle", "--steps", "6", "--physics", "quick",
-                 "--out", str(out)]) == 2
+    with pytest.raises(SystemExit) as refused:  # an unknown profile is refused as the arguments are parsed
+        main(["rollout", "--sim", "bullet", "--task", "obstacle", "--steps", "6", "--physics", "quick",
+              "--out", str(out)])
+    assert refused.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "unknown physics profile 'quick'" in err[0]
+    assert len(err) == 1 and "--physics: invalid choice: 'quick'" in err[0]
 
 
 def test_realistic_rollout_writes_the_same_format():

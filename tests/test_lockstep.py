@@ -69,6 +69,7 @@ def test_validate_command(tmp_path, capsys):
     with pytest.raises(SystemExit) as refused:  # an unknown preset is refused as the arguments are parsed
         main(["validate", "--steps", "5", "--noise", "foggy", "--out", str(tmp_path / "r.json")])
     assert refused.value.code == 2
+    capsys.readouterr()
     with pytest.raises(SystemExit) as refused:
         main(["validate", "--steps", "5", "--physics", "quick", "--out", str(tmp_path / "r.json")])
     assert refused.value.code == 2
