@@ -437,3 +437,21 @@ def test_grid_env_steps_or_refuses(grid_env, opts, acts):
 @given(options, st.lists(actions, max_size=2))
 def test_bullet_env_steps_or_refuses(bullet_env, opts, acts):
     env_case(bullet_env, opts, acts)
+
+
+cells = st.sampled_from(["3", "4", "5", "6", "7", "sim", "ppr", "fsc", "oracle", "rmsd", "kl", "error", "0", "1",
+                         "-1", "1.5", "nan", "inf", "x", "", "100000000000000000000", '"a,b"'])
+
+
+@given(st.lists(st.lists(cells, min_size=6, max_size=8), max_size=6), st.booleans(), st.sampled_from(["3", "5", "7", "sim"]))
+def test_results_reads_figure_csvs_or_refuses_in_one_line(tmp_path_factory, rows, header, figure):
+    folder = tmp_path_factory.mktemp("results")
+    from wheelchair_ppr.commands.reproduce import COLUMNS
+
+    text = (",".join(COLUMNS) + "\n" if header else "") + "".join(",".join(r) + "\n" for r in rows)
+    (folder / f"figure{figure}.csv").write_text(text)
+    code, err = run_cli(["results", str(folder)])
+    note(f"{text!r} -> {code} {err!r}")
+    assert "Traceback" not in err
+    assert (code == 0 and err == "") or (code == 2 and len(err.strip().splitlines()) == 1), err
+    assert (folder / f"figure{figure}.csv").read_text() == text

@@ -61,4 +61,6 @@ def test_validate_command(tmp_path, capsys):
     assert len(rep["per_step"]["state_agrees"]) == 60
     assert (tmp_path / "report.png").read_bytes()[:4] == b"\x89PNG"
     assert "state agreement" in capsys.readouterr().out
-    assert main(["validate", "--steps", "5", "--noise", "foggy", "--out", str(tmp_path / "r.json")]) == 2
+    with pytest.raises(SystemExit) as info:  # a choice of the parser: refused before any work
+        main(["validate", "--steps", "5", "--noise", "foggy", "--out", str(tmp_path / "r.json")])
+    assert info.value.code == 2 and "invalid choice: 'foggy'" in capsys.readouterr().err

@@ -11,7 +11,8 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
-from learning.fileio import atomic_write_text
+from learning.errors import UserInputError
+from learning.fileio import MAX_FILE_BYTES, atomic_write_text
 from wheelchair_ppr.commands.common import LIMITS, limited_int, output_folder, progress_bar
 from wheelchair_ppr.experiments import FIGURES, PAPER_FIGURES
 
@@ -60,9 +61,30 @@ def write_csv(path: Path, rows: list[dict]) -> None:
 
 
 def read_csv(path: Path) -> list[dict]:
-    with open(path, newline="", encoding="utf-8") as handle:
-        return [{**r, "figure": int(r["figure"]) if r["figure"].isdigit() else r["figure"], "size": int(r["size"]), "trial": int(r["trial"]),
-                 "seed": int(r["seed"]), "value": float(r["value"])} for r in csv.DictReader(handle)]
+    """A figure CSV written by :func:`write_csv`; a malformed one is a :class:`UserInputError`
+    naming the file, the line and the column."""
+    if path.stat().st_size > MAX_FILE_BYTES:
+        raise UserInputError(f"{path}: more than the limit of {MAX_FILE_BYTES:,} bytes")
+    rows = []
+    try:
+        with open(path, newline="", encoding="utf-8") as handle:
+            reader = csv.DictReader(handle)
+            if reader.fieldnames is None or set(COLUMNS) - set(reader.fieldnames):
+                raise UserInputError(f"{path}:1: expected the columns {', '.join(COLUMNS)}")
+            for r in reader:
+                where = f"{path}:{reader.line_num}"
+                try:
+                    rows.append({**r, "figure": int(r["figure"]) if r["figure"].isdigit() else r["figure"],
+                                 "size": int(r["size"]), "trial": int(r["trial"]), "seed": int(r["seed"]),
+                                 "value": float(r["value"])})
+                except (TypeError, ValueError):
+                    raise UserInputError(f"{where}: size, trial and seed must be whole numbers and "
+                                         "value a number") from None
+    except UnicodeDecodeError:
+        raise UserInputError(f"{path}: not UTF-8 text") from None
+    except csv.Error as exc:
+        raise UserInputError(f"{path}: not CSV ({exc})") from None
+    return rows
 
 
 def wanted_figures(choice: str) -> list[str]:
