@@ -97,19 +97,46 @@ NUMBERS = ["-1", "0", "1", "2", "3", "0.5", "1.5", "nan", "inf", "-inf", "1e3", 
            "100000000000000000000", "x", "", " 2", "0x10", "٣"]
 
 
-def option_value(files, action):
+#: The file each input argument expects (drawn half of the time, so that many runs succeed).
+RIGHT_INPUT = {"episodes": ["E"], "model": ["P", "F"], "normal": ["P", "F"], "abnormal": ["P"],
+               "map_path": ["room"], "folder": ["out"]}
+GOOD_NUMBERS = ["1", "2", "3", "0.5", "0", "1.5"]
+
+
+def sane_value(files, action):
+    """A value the option accepts (most command lines drawn this way succeed)."""
+    dest, kind = action.dest, getattr(action.type, "__name__", "")
+    if action.choices:
+        return st.sampled_from(list(action.choices))
+    if kind in ("output_path", "output_folder") or dest in getattr(action, "_outputs", ()):
+        return st.just(str(files["out"] / f"{dest}.out"))
+    if kind in ("probability", "_epsilon", "tol", "smoothing"):
+        return st.sampled_from(["0.5", "0.9"])
+    if kind == "cell-size":
+        return st.sampled_from(["1.25", "2"])
+    if action.type is not None and kind != "Path":
+        return st.sampled_from(["1", "2", "3"])
+    if dest == "segment":
+        return st.sampled_from(["A-B", "E-F"])
+    return st.sampled_from([str(files[k]) for k in RIGHT_INPUT.get(dest, ["E"])])
+
+
+def option_value(files, action, sane=False):
     """A strategy for one value of an argparse action, mostly sensible, often not."""
+    if sane:
+        return sane_value(files, action)
     noise = st.text(max_size=4)
     if action.choices:
-        return st.one_of(st.sampled_from(list(action.choices)), noise)
+        return st.one_of(st.sampled_from(list(action.choices)), st.sampled_from(list(action.choices)), noise)
     dest, kind = action.dest, getattr(action.type, "__name__", "")
     if kind in ("output_path", "output_folder") or dest in getattr(action, "_outputs", ()):
-        return path_pool(files, outputs=True)
+        return st.one_of(st.just(str(files["out"] / "a.out")), path_pool(files, outputs=True))
     if action.type is not None and kind not in ("Path",):
-        return st.one_of(st.sampled_from(NUMBERS), noise)
+        return st.one_of(st.sampled_from(GOOD_NUMBERS), st.sampled_from(NUMBERS), noise)
     if dest in ("segment",):
         return st.sampled_from(["A-B", "E-F", "Z-Z", ""])
-    return path_pool(files, outputs=False)  # a positional or option naming a file
+    right = st.sampled_from([str(files[k]) for k in RIGHT_INPUT.get(dest, ["E"])])
+    return st.one_of(right, path_pool(files, outputs=False))  # a positional or option naming a file
 
 
 @st.composite
@@ -118,25 +145,28 @@ def command_line(draw, files, name: str):
     sub = parser._subparsers._group_actions[0].choices[name]
     module = cli.importlib.import_module(f"wheelchair_ppr.commands.{name}")
     argv = [name]
+    sane = draw(st.booleans())  # every value acceptable (a success, mostly), or anything goes
     for action in sub._actions:
         if action.dest in ("help",) or action.default == "==SUPPRESS==":
             continue
         if action.dest in getattr(module, "OUTPUTS", ()):
             action._outputs = (action.dest,)
         if not action.option_strings:  # positional: almost always given
-            if draw(st.integers(0, 9)):
-                argv.append(draw(option_value(files, action)))
+            if sane or draw(st.integers(0, 9)):
+                argv.append(draw(option_value(files, action, sane)))
             continue
-        if not (action.required and draw(st.integers(0, 9))) and not draw(st.booleans()):
+        if action.required and (sane or draw(st.integers(0, 9))):
+            pass
+        elif not draw(st.integers(0, 3 if sane else 1)) == 0:
             continue
         flag = draw(st.sampled_from(action.option_strings))
         if action.nargs == 0:
             argv.append(flag)
         elif isinstance(action.nargs, int):
-            argv += [flag, *(draw(st.sampled_from(NUMBERS)) for _ in range(action.nargs))]
+            argv += [flag, *(draw(st.sampled_from(["1", "1", "0"] if sane else NUMBERS)) for _ in range(action.nargs))]
         else:
-            argv += [flag, draw(option_value(files, action))]
-    if not draw(st.integers(0, 9)):
+            argv += [flag, draw(option_value(files, action, sane))]
+    if not sane and not draw(st.integers(0, 9)):
         argv.insert(draw(st.integers(1, len(argv))), draw(st.text(max_size=6)))
     return argv
 
@@ -207,26 +237,22 @@ CHEAP_STEPS = {"--steps", "--repetitions", "--trials", "--states", "--restarts",
 
 
 @pytest.mark.parametrize("name", cli.COMMANDS)
-def test_every_command_line_is_a_success_or_one_line(files, name):
+@given(data=st.data())
+def test_every_command_line_is_a_success_or_one_line(files, name, data):
     before = snapshot(files["root"])
-
-    @given(st.data())
-    def fuzz(data):
-        argv = data.draw(command_line(files, name))
-        # the work must stay small on success: sizes above 3 are refused by the table of limits
-        # anyway (tested in test_limits.py); here they are clamped to keep the suite fast
-        for i, a in enumerate(argv[:-1]):
-            if a in CHEAP_STEPS and argv[i + 1].strip().isdecimal() and int(argv[i + 1]) > 3:
-                argv[i + 1] = "3"
-        try:
-            with pytest.MonkeyPatch.context() as mp:
-                stubbed(mp)
-                code, err = run_cli(argv)
-            check_outcome(files, before, argv, code, err)
-        finally:
-            clean_outputs(files, before)
-
-    fuzz()
+    argv = data.draw(command_line(files, name))
+    # the work must stay small on success: sizes above 3 are refused by the table of limits
+    # anyway (tested in test_limits.py); here they are clamped to keep the suite fast
+    for i, a in enumerate(argv[:-1]):
+        if a in CHEAP_STEPS and argv[i + 1].strip().isdecimal() and int(argv[i + 1]) > 3:
+            argv[i + 1] = "3"
+    try:
+        with pytest.MonkeyPatch.context() as mp:
+            stubbed(mp)
+            code, err = run_cli(argv)
+        check_outcome(files, before, argv, code, err)
+    finally:
+        clean_outputs(files, before)
 
 
 # --------------------------------------------------------------------------- every reader
@@ -283,31 +309,26 @@ READERS = {
 
 @pytest.mark.parametrize("reader", sorted(READERS))
 @pytest.mark.parametrize("source", ["E", "P", "F"])
-def test_every_reader_reads_or_refuses_in_one_line(files, tmp_path_factory, reader, source):
-    folder = tmp_path_factory.mktemp(f"read-{reader}-{source}")
-    original = files[source].read_bytes()
+@given(data=st.data())
+def test_every_reader_reads_or_refuses_in_one_line(files, reader, source, data):
+    original = files["originals"][files[source].name]
     obj = json.loads(original)
-
-    @given(st.data())
-    def fuzz(data):
-        how = data.draw(st.sampled_from(["mutate", "bytes", "random"]))
-        if how == "mutate":
-            raw = json.dumps(mutate(obj, data.draw)).encode()
-        elif how == "bytes":
-            raw = damaged_bytes(original, data.draw)
-        else:
-            raw = json.dumps(data.draw(json_values)).encode()
-        path = folder / "input.json"
-        path.write_bytes(raw)
-        try:
-            READERS[reader](path)
-            event("read")
-        except UserInputError as exc:
-            event("refused")
-            assert "\n" not in str(exc) and str(path) in str(exc), str(exc)
-        assert path.read_bytes() == raw
-
-    fuzz()
+    how = data.draw(st.sampled_from(["mutate", "bytes", "random"]))
+    if how == "mutate":
+        raw = json.dumps(mutate(obj, data.draw)).encode()
+    elif how == "bytes":
+        raw = damaged_bytes(original, data.draw)
+    else:
+        raw = json.dumps(data.draw(json_values)).encode()
+    path = files["out"] / "input.json"
+    path.write_bytes(raw)
+    try:
+        READERS[reader](path)
+        event("read")
+    except UserInputError as exc:
+        event("refused")
+        assert "\n" not in str(exc) and str(path) in str(exc), str(exc)
+    assert path.read_bytes() == raw
 
 
 @given(st.data())
