@@ -114,9 +114,13 @@ def run(args: argparse.Namespace) -> int:
                 os.environ.setdefault(var, "1")
             context = multiprocessing.get_context("spawn")
             with ProcessPoolExecutor(max_workers=args.jobs, mp_context=context) as pool:
-                for future in as_completed([pool.submit(_run, t) for t in tasks]):
-                    rows.extend(future.result())
-                    bar.update(1)
+                try:
+                    for future in as_completed([pool.submit(_run, t) for t in tasks]):
+                        rows.extend(future.result())
+                        bar.update(1)
+                except BaseException:  # Ctrl-C or SIGTERM: drop the trials not yet started
+                    pool.shutdown(wait=False, cancel_futures=True)
+                    raise
     for key in wanted:
         mine = [r for r in rows if str(r["figure"]) == key]
         csv_path, png_path = out / f"figure{key}.csv", out / f"figure{key}.png"
