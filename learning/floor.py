@@ -113,28 +113,49 @@ def arrival(chain: sparse.csr_matrix, initial: np.ndarray, absorbing: np.ndarray
 
 class LearnerViewFilter(PolicyModel):
     """The Bayes filter over C^L's joint states, as a :class:`PolicyModel` (so the same metrics
-    apply). ``transitions[a]`` (J, J) is eta^L, ``policy`` (J, |A|) Psi^L, ``observation`` (J,) the
-    learner's id per joint state, ``initial`` (J,) the distribution at a reset."""
+    apply). ``transitions[a]`` (J, J) is eta^L, ``policy`` (J, |A|) Psi^L, ``initial`` (J,) the
+    distribution at a reset, and ``observation`` what the learner sees of a joint state: its id
+    (J,) when the learner's observation is a function of the state, or the matrix (J, |O^L|) of
+    Pr(o^L | j) when it is drawn afresh at every step (a noisy sensor)."""
 
     def __init__(self, observations: list[str], actions: list[str], transitions, policy, observation, initial):
         self.observations = list(observations)
         self.actions = list(actions)
         self.transitions = list(transitions)
         self.policy = np.asarray(policy, dtype=float)
-        self.observation = np.asarray(observation, dtype=np.int64)
+        observation = np.asarray(observation)
+        if observation.ndim == 1:
+            self.observation = observation.astype(np.int64)
+        elif observation.ndim == 2 and observation.shape == (len(self.policy), len(self.observations)):
+            self.observation = observation.astype(float)
+        else:
+            raise ValueError(f"observation must be (J,) ids or a (J, |O^L|) = ({len(self.policy)}, "
+                             f"{len(self.observations)}) matrix of Pr(o | j), got shape {observation.shape}")
         self.initial = np.asarray(initial, dtype=float)
         self._transposed = [t.T for t in self.transitions]  # b' = T^T b, as a sparse product
         self.reset()
+
+    @property
+    def stochastic(self) -> bool:
+        """The learner's observation is a distribution per joint state."""
+        return self.observation.ndim == 2
+
+    def _likelihood(self, observation: int) -> np.ndarray:
+        """Pr(o^L = observation | j) for every joint state."""
+        if self.stochastic:
+            return self.observation[:, observation]
+        return (self.observation == observation).astype(float)
 
     def reset(self) -> None:
         self.belief = self.initial.copy()
 
     def _conditioned(self, observation: int) -> np.ndarray:
-        b = np.where(self.observation == observation, self.belief, 0.0)
+        likelihood = self._likelihood(observation)
+        b = self.belief * likelihood
         total = b.sum()
         # an observation the model deems impossible: fall back on the states that show it
         if total <= 0:
-            b = (self.observation == observation).astype(float)
+            b = likelihood
             total = b.sum()
             if total <= 0:
                 return self.belief
@@ -154,3 +175,24 @@ class LearnerViewFilter(PolicyModel):
     def to_json(self) -> dict:
         """The floor has no file format: it is rebuilt from the world's exact model each time."""
         raise TypeError("the learner-view floor is not saved; rebuild it with sim.floor.segment_models")
+
+
+def stream_predictions(filt: LearnerViewFilter, chain: sparse.csr_matrix, start: np.ndarray, episodes) -> np.ndarray:
+    """The floor's predictions ``(L, |A|)`` along consecutive episodes cut from one stream: each
+    episode starts from the joint distribution the stream has reached there, ``start`` advanced
+    by ``chain`` (the joint chain, :meth:`JointModel.chain`) one step per step before it."""
+    mass = np.asarray(start, dtype=float).copy()
+    chain_t = sparse.csr_matrix(chain).T.tocsr()
+    parts = []
+    initial = filt.initial
+    try:
+        for episode in episodes:
+            episode = np.asarray(episode, dtype=np.int64).reshape(-1, 2)
+            filt.initial = mass / mass.sum()
+            parts.append(filt.predict_episode(episode))
+            for _ in range(len(episode)):
+                mass = chain_t @ mass
+    finally:
+        filt.initial = initial
+    return np.concatenate(parts) if parts else np.zeros((0, filt.n_actions))
+

@@ -4,6 +4,10 @@
 sees) and :mod:`learning.floor` builds C^L and its filter from them. A segment's reset
 distribution is exact: A with the route's start heading; each later segment starts where the last
 one arrived, computed by absorbing the previous segment's chain in its goal cell.
+
+With a calibrated sensor model (:mod:`sim.sensor_model`) the obstacle task has a floor too
+(:func:`sensor_floor`): the teacher acts on the true observation, the learner sees the chair's
+noisy reading.
 """
 
 from __future__ import annotations
@@ -11,13 +15,22 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import sparse
 
-from learning.floor import JointModel, LearnerViewFilter, arrival, joint_model, reachable
-from sim.core import ACTION_NAMES, N_HEADINGS
+from learning.floor import (
+    JointModel,
+    LearnerViewFilter,
+    arrival,
+    joint_model,
+    reachable,
+    stream_predictions,
+)
+from learning.metrics import kl_of, rmsd_of
+from sim.core import ACTION_NAMES, N_HEADINGS, Action
 from sim.maps import Route
 from sim.rollout import pathfinding_observations, segment_teachers
-from sim.teachers import FSCTeacher, RouteTeacher
-from sim.world import GridWorld
+from sim.teachers import FSCTeacher, RouteTeacher, obstacle_teacher
+from sim.world import GridWorld, observation_names
 
 
 @dataclass
@@ -77,3 +90,66 @@ def segment_models(world: GridWorld, route: Route, tol: float = 1e-12) -> list[S
         start = np.bincount(joint.world_of, weights=arrived, minlength=world.n_states)
         start /= start.sum()
     return out
+
+
+@dataclass
+class SensorFloor:
+    """C^L of the obstacle task under a calibrated sensor: the floor of any learner of the noisy
+    stream (:func:`sim.rollout.sensed_stream`).
+
+    The chair keeps its reading while it stands still and refuses a forward its reading blocks,
+    so the reading is part of the hidden state: joint states ``h = s * |O| + o`` (world state s,
+    current reading o), whose learner observation is ``o`` itself. After action a the chair
+    stands still with probability ``1 - p`` (a fault) or when a = forward and o blocks it
+    (a refusal), keeping (s, o); otherwise it moves to s' = next(s, a) and reads o' ~ Pr(o' | s').
+    The teacher's Psi^L is its policy at the true observation of s.
+    """
+
+    filter: LearnerViewFilter
+    chain: sparse.csr_matrix
+    start: np.ndarray  # the joint distribution at a stream's first step
+
+    def predictions(self, episodes) -> np.ndarray:
+        return stream_predictions(self.filter, self.chain, self.start, episodes)
+
+    def evaluate(self, episodes, distributions) -> dict:
+        """RMSD and KL of the floor along consecutive episodes of one stream (as
+        :func:`learning.metrics.evaluate` scores a model)."""
+        predicted = self.predictions(episodes)
+        true = np.concatenate([d for d, e in zip(distributions, episodes) if len(e)])
+        return {"rmsd": rmsd_of(predicted, true), "kl": kl_of(predicted, true), "steps": int(len(true))}
+
+
+def sensor_floor(world: GridWorld, sensor, abnormal: bool = False) -> SensorFloor:
+    """The learner-view floor of the obstacle task with the learner reading through ``sensor``
+    (a :class:`~sim.sensor_model.SensorModel` or its file) and the teacher seeing the truth."""
+    from sim.sensor_model import load_sensor, sensed_ahead
+
+    sensor = load_sensor(sensor, world)
+    reading = sensor.distribution("obstacle")  # (S, O)
+    n, n_obs = reading.shape
+    blocks = sensed_ahead("obstacle", n)
+    p = world.success_prob
+    teacher = obstacle_teacher(world, abnormal)
+    h = np.arange(n * n_obs)
+    s_of, o_of = h // n_obs, h % n_obs
+    transitions = []
+    for a in range(world.n_actions):
+        refused = blocks[s_of, o_of] if a == Action.FORWARD else np.zeros(len(h), dtype=bool)
+        move = np.where(refused, 0.0, p)
+        rows, cols, vals = [h], [h], [1.0 - move]
+        s_next = world.next_state[s_of, a]
+        for o2 in range(n_obs):
+            pr = move * reading[s_next, o2]
+            keep = pr > 0
+            rows.append(h[keep])
+            cols.append(s_next[keep] * n_obs + o2)
+            vals.append(pr[keep])
+        transitions.append(sparse.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                                             shape=(len(h), len(h))))
+    psi_l = teacher.psi[world.observations["obstacle"][s_of]]
+    start = (reading / n).ravel()  # a uniformly random free state, read once
+    filt = LearnerViewFilter(observation_names("obstacle"), list(ACTION_NAMES), transitions, psi_l, o_of, start)
+    chain = JointModel(transitions, psi_l, o_of, s_of, 1).chain()
+    return SensorFloor(filt, chain, start)
+

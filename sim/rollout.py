@@ -79,6 +79,64 @@ def reactive_stream(
     return np.array(obs, dtype=np.int64), np.array(acts, dtype=np.int64), np.array(states, dtype=np.int64)
 
 
+def sensed_stream(
+    world: GridWorld, table: np.ndarray, teacher_observation: np.ndarray, sampler, steps: int,
+    rng: np.random.Generator, noise_rng: np.random.Generator, start: int | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`reactive_stream` with the chair's noisy reading: the teacher acts on the true
+    ``teacher_observation`` of the state, the learner's observation is drawn from the calibrated
+    distribution of the state (``sampler``, a :class:`sim.sensor_model.ObservationSampler`) as
+    the bullet twin reads it: a reading is kept while the chair stands still (an actuator fault,
+    or a ``forward`` refused because the reading blocks it) and drawn anew after every primitive
+    that ran. ``rng`` draws exactly what :func:`reactive_stream` draws (so a sensor model of ideal
+    sensors gives its stream); the readings' uniforms come from ``noise_rng``. Returns the
+    learner's observations, the teacher's observations, actions and states (``steps + 1``)."""
+    s = int(rng.integers(world.n_states)) if start is None else int(start)
+    cum = np.cumsum(table, axis=1)
+    c0 = cum[:, 0].tolist()
+    c1 = cum[:, 1].tolist()
+    true_of = np.asarray(teacher_observation).tolist()
+    nxt = world.next_state.tolist()
+    lists = sampler.lists
+    blocks = sampler.ahead.tolist()
+    p = world.success_prob
+    obs = [0] * steps
+    true = [0] * steps
+    acts = [0] * steps
+    states = [0] * (steps + 1)
+    o = -1
+    for begin in range(0, steps, PROGRESS_CHUNK):
+        end = min(begin + PROGRESS_CHUNK, steps)
+        uniforms = rng.random(2 * (end - begin)).tolist()
+        readings = noise_rng.random(end - begin).tolist()
+        j = 0
+        for i in range(begin, end):
+            if o < 0:  # a new reading, by inverse CDF of the state's calibrated distribution
+                ids, cdf = lists[s]
+                u = readings[i - begin]
+                k = 0
+                while cdf[k] <= u and k < len(cdf) - 1:
+                    k += 1
+                o = ids[k]
+            t = true_of[s]
+            ua = uniforms[j]
+            a = 0 if ua < c0[t] else (1 if ua < c1[t] else 2)
+            obs[i] = o
+            true[i] = t
+            acts[i] = a
+            states[i] = s
+            if uniforms[j + 1] < p and not (a == 0 and blocks[s][o]):
+                s = nxt[s][a]
+                o = -1
+            j += 2
+        if progress is not None:
+            progress(end - begin)
+    states[steps] = s
+    return (np.array(obs, dtype=np.int64), np.array(true, dtype=np.int64), np.array(acts, dtype=np.int64),
+            np.array(states, dtype=np.int64))
+
+
 def teacher_steps(
     world: GridWorld, teacher: Teacher, observation: np.ndarray, start: int, rng: np.random.Generator,
     max_steps: int, goal_cell: tuple[int, int] | None = None,
@@ -118,26 +176,45 @@ def cut(n: int, length: int) -> list[slice]:
 def obstacle_protocol(
     steps: int, seed: int | np.random.Generator | None = None, abnormal: bool = False,
     world: GridWorld | None = None, episode_length: int = 3,
-    progress: Callable[[int], None] | None = None,
+    progress: Callable[[int], None] | None = None, sensor=None,
 ) -> Rollout:
     """Figures 3 to 5: one stream of ``steps`` steps from a uniformly random free state, cut into
-    episodes of ``episode_length`` steps (the world itself goes on)."""
+    episodes of ``episode_length`` steps (the world itself goes on).
+
+    With ``sensor`` (a :class:`sim.sensor_model.SensorModel` or its file) the episodes record the
+    chair's noisy ``obstacle`` reading drawn from the calibrated model while the teacher acts on
+    the true observation (the bullet experiments' ``teacher_sees="true"``; :func:`sensed_stream`);
+    the readings' draws come from the seed's first child stream, as in the bullet world."""
     world = world if world is not None else GridWorld()
     rng = np.random.default_rng(seed)
     teacher = obstacle_teacher(world, abnormal)
-    obs, acts, states = reactive_stream(world, teacher.psi, world.observations["obstacle"], steps, rng,
-                                         progress=progress)
-    true = teacher.psi[obs]
+    meta = {"task": "obstacle-abnormal" if abnormal else "obstacle", "steps": steps,
+            "episode_length": episode_length, "sim": "grid", "map": world.map.path,
+            "success_prob": world.success_prob}
+    info = {}
+    if sensor is None:
+        obs, acts, states = reactive_stream(world, teacher.psi, world.observations["obstacle"], steps, rng,
+                                             progress=progress)
+        true = teacher.psi[obs]
+    else:
+        from sim.sensor_model import ObservationSampler, load_sensor
+
+        sensor = load_sensor(sensor, world)
+        noise_rng = np.random.default_rng(rng.bit_generator.seed_seq.spawn(1)[0])
+        obs, seen, acts, states = sensed_stream(world, teacher.psi, world.observations["obstacle"],
+                                                ObservationSampler(sensor, "obstacle"), steps, rng, noise_rng,
+                                                progress=progress)
+        true = teacher.psi[seen]
+        meta.update({"noise": sensor.noise_name, "noise_params": dict(sensor.noise), "teacher_sees": "true",
+                     "sensor_samples": sensor.samples})
+        info["teacher_observations"] = seen
     pieces = cut(steps, episode_length)
     data = EpisodeSet(
         observation_names("obstacle"), list(ACTION_NAMES),
-        [np.stack([obs[sl], acts[sl]], axis=1) for sl in pieces],
-        meta={"task": "obstacle-abnormal" if abnormal else "obstacle", "steps": steps,
-              "episode_length": episode_length, "sim": "grid", "map": world.map.path,
-              "success_prob": world.success_prob},
+        [np.stack([obs[sl], acts[sl]], axis=1) for sl in pieces], meta=meta,
     )
     return Rollout(
-        data, [true[sl] for sl in pieces], [states[sl.start: sl.stop + 1] for sl in pieces]
+        data, [true[sl] for sl in pieces], [states[sl.start: sl.stop + 1] for sl in pieces], info=info
     )
 
 
@@ -201,5 +278,5 @@ def pathfinding_protocol(
 
 __all__ = [
     "FSCTeacher", "Rollout", "obstacle_protocol", "pathfinding_protocol", "reactive_stream",
-    "teacher_steps", "segment_teachers", "pathfinding_observations", "HEADING_AHEAD_OFFSET",
+    "sensed_stream", "teacher_steps", "segment_teachers", "pathfinding_observations", "HEADING_AHEAD_OFFSET",
 ]

@@ -17,7 +17,7 @@ from wheelchair_ppr import __version__
 DESCRIPTION = "Predictive Policy Representations on a grid world and a PyBullet wheelchair"
 
 #: The subcommands, in the order ``--help`` lists them (modules of :mod:`wheelchair_ppr.commands`).
-COMMANDS = ["demo", "rollout", "map", "render", "learn", "inspect", "evaluate", "detect", "reproduce",
+COMMANDS = ["demo", "rollout", "map", "render", "learn", "inspect", "evaluate", "detect", "reproduce", "calibrate",
             "results", "validate"]
 
 

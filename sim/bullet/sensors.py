@@ -35,6 +35,11 @@ HEADING_ANGLE = math.pi / 4
 BEAM_RESOLUTION = math.radians(0.25)
 #: Cells either side of the chair's cell in the evidence window (the observations need 2).
 WINDOW = 2
+#: Rays per ``rayTestBatch`` call: PyBullet 3.2 answers one ray fewer than asked at its documented
+#: maximum (MAX_RAY_INTERSECTION_BATCH_SIZE, 16384), so batches stay well below it.
+RAY_BATCH = 8192
+#: Scans processed together by :meth:`RangeScanner.read_batch` (their arrays stay in the cache).
+SCAN_CHUNK = 64
 
 
 @dataclass(frozen=True)
@@ -95,57 +100,99 @@ class RangeScanner:
     def corner_beams(self, x: float, y: float, yaw_read: float) -> np.ndarray:
         """Chair-frame angles of the lidar beams nearest the 4 corners of the cell under
         ``(x, y)``, chosen with the heading the chair believes (``yaw_read``)."""
+        return self.corner_beams_batch(np.array([[x, y]]), np.array([yaw_read]))[0]
+
+    def corner_beams_batch(self, xy: np.ndarray, yaw_read: np.ndarray) -> np.ndarray:
+        """:meth:`corner_beams` of ``B`` positions ``xy`` (B, 2) at once: (B, 4)."""
         cs = self.world.cell_size
-        cx, cy = math.floor(x / cs), math.floor(y / cs)
-        out = []
-        for i in (0, 1):
-            for j in (0, 1):
-                a = math.atan2((cy + j) * cs - y, (cx + i) * cs - x) - yaw_read
-                out.append(round(a / BEAM_RESOLUTION) * BEAM_RESOLUTION)
-        return np.array(out)
+        x, y = xy[:, 0], xy[:, 1]
+        cx, cy = np.floor(x / cs), np.floor(y / cs)
+        out = np.empty((len(xy), 4))
+        for c, (i, j) in enumerate(((0, 0), (0, 1), (1, 0), (1, 1))):
+            a = np.arctan2((cy + j) * cs - y, (cx + i) * cs - x) - yaw_read
+            out[:, c] = np.round(a / BEAM_RESOLUTION) * BEAM_RESOLUTION
+        return out
 
     def cast(self, x: float, y: float, yaw: float, beams: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Ranges (m) and whether each beam returned, for a chair at ``(x, y, yaw)``; ``beams``
         are chair-frame angles (default: the ring)."""
-        angles = yaw + (self.offsets if beams is None else beams)
+        beams = self.offsets if beams is None else np.asarray(beams, dtype=float)
+        ranges, hit = self.cast_batch(np.array([[x, y, yaw]]), beams[None, :])
+        return ranges[0], hit[0]
+
+    def cast_batch(self, poses: np.ndarray, beams: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`cast` of ``B`` poses (B, 3) with their beams (B, n), in as few ``rayTestBatch``
+        calls as PyBullet's batch limit allows: ranges and hits, (B, n)."""
+        poses = np.asarray(poses, dtype=float)
+        angles = poses[:, 2:3] + beams
         r, z = self.max_range, self.height
-        starts = [[x, y, z]] * len(angles)
-        ends = [[x + r * math.cos(a), y + r * math.sin(a), z] for a in angles.tolist()]
-        results = pb.rayTestBatch(starts, ends, physicsClientId=self.world.client)
-        # at the mount's height there is nothing but walls to hit (the chair has no collision
-        # shape up there); PyBullet reports the walls' maximal-coordinate links as body -1
-        fractions = np.array([res[2] for res in results])
-        hit = fractions < 1.0
-        ranges = fractions * r
-        return ranges, hit
+        n = angles.size
+        starts = np.empty((n, 3))
+        starts[:, 0] = np.repeat(poses[:, 0], beams.shape[1])
+        starts[:, 1] = np.repeat(poses[:, 1], beams.shape[1])
+        starts[:, 2] = z
+        ends = starts.copy()
+        flat = angles.ravel()
+        ends[:, 0] += r * np.cos(flat)
+        ends[:, 1] += r * np.sin(flat)
+        fractions = np.empty(n)
+        for i in range(0, n, RAY_BATCH):
+            results = pb.rayTestBatch(starts[i:i + RAY_BATCH].tolist(), ends[i:i + RAY_BATCH].tolist(),
+                                      physicsClientId=self.world.client)
+            if len(results) != min(RAY_BATCH, n - i):
+                raise RuntimeError(f"rayTestBatch answered {len(results)} of {min(RAY_BATCH, n - i)} rays")
+            # at the mount's height there is nothing but walls to hit (the chair has no collision
+            # shape up there); PyBullet reports the walls' maximal-coordinate links as body -1
+            fractions[i:i + len(results)] = [res[2] for res in results]
+        fractions = fractions.reshape(angles.shape)
+        return fractions * r, fractions < 1.0
 
     def read(
         self, x: float, y: float, yaw: float, noise: NoiseModel | None = None,
         rng: np.random.Generator | None = None,
     ) -> Reading:
         """Scan from the pose and discretise; ``noise`` (with ``rng``) perturbs the scan."""
+        heading, neighbors, ahead, near = self.read_batch(np.array([[x, y, yaw]]), noise, rng)
+        return Reading(heading=int(heading[0]), neighbors=int(neighbors[0]), ahead=bool(ahead[0]),
+                       near=bool(near[0]))
+
+    def read_batch(
+        self, poses: np.ndarray, noise: NoiseModel | None = None, rng: np.random.Generator | None = None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`read` of ``B`` poses (B, 3), each scan with its own noise draws (one pose draws
+        exactly what :meth:`read` draws; the draws come per chunk of :data:`SCAN_CHUNK` poses): the
+        readings' ``heading``, ``neighbors``, ``ahead`` and ``near`` as arrays of B."""
+        poses = np.asarray(poses, dtype=float).reshape(-1, 3)
+        parts = [self._read_chunk(poses[i:i + SCAN_CHUNK], noise, rng) for i in range(0, len(poses), SCAN_CHUNK)]
+        if not parts:
+            return tuple(np.zeros(0, dtype=t) for t in (np.int64, np.int64, bool, bool))
+        return tuple(np.concatenate(col) for col in zip(*parts))
+
+    def _read_chunk(self, poses: np.ndarray, noise: NoiseModel | None, rng: np.random.Generator | None):
+        b = len(poses)
         noisy = noise is not None and not noise.is_ideal
         if noisy and rng is None:
             raise ValueError("a noisy scan needs a random generator")
-        yaw_read = yaw
+        yaw_read = poses[:, 2].copy()
         if noisy and noise.heading_sigma > 0.0:
-            yaw_read = yaw + noise.heading_sigma * float(rng.standard_normal())
-        beams = np.concatenate([self.offsets, self.corner_beams(x, y, yaw_read)])
-        n = len(beams)
-        ranges, hit = self.cast(x, y, yaw, beams)
-        valid = np.ones(n, dtype=bool)
+            yaw_read = yaw_read + noise.heading_sigma * rng.standard_normal(b)
+        beams = np.concatenate([np.broadcast_to(self.offsets, (b, self.n_rays)),
+                                self.corner_beams_batch(poses[:, :2], yaw_read)], axis=1)
+        shape = beams.shape
+        ranges, hit = self.cast_batch(poses, beams)
+        valid = np.ones(shape, dtype=bool)
         if noisy:
             if noise.pass_through > 0.0:
-                lost = hit & (rng.random(n) < noise.pass_through)
+                lost = hit & (rng.random(shape) < noise.pass_through)
                 hit[lost] = False
                 ranges[lost] = self.max_range
             if noise.dropout > 0.0:
-                valid &= rng.random(n) >= noise.dropout
+                valid &= rng.random(shape) >= noise.dropout
             if noise.range_sigma > 0.0:
-                ranges = ranges + noise.range_sigma * rng.standard_normal(n)
-        free = self.free_cells(x, y, yaw_read, ranges, hit, valid, beams)
-        heading = int(round(yaw_read / HEADING_ANGLE)) % N_HEADINGS
-        return discretise(free, heading)
+                ranges = ranges + noise.range_sigma * rng.standard_normal(shape)
+        free = self.free_cells_batch(poses[:, :2], yaw_read, ranges, hit, valid, beams)
+        heading = np.round(yaw_read / HEADING_ANGLE).astype(np.int64) % N_HEADINGS
+        return discretise_batch(free, heading)
 
     def free_cells(
         self, x: float, y: float, yaw: float, ranges: np.ndarray, hit: np.ndarray, valid: np.ndarray,
@@ -153,43 +200,66 @@ class RangeScanner:
     ) -> np.ndarray:
         """``free[WINDOW + dy, WINDOW + dx]``: the scan proves cell (cx + dx, cy + dy) free.
         ``yaw`` is the heading the chair reads the scan with."""
+        return self.free_cells_batch(np.array([[x, y]]), np.array([yaw]), np.asarray(ranges)[None],
+                                     np.asarray(hit)[None], np.asarray(valid)[None], np.asarray(beams)[None])[0]
+
+    def free_cells_batch(
+        self, xy: np.ndarray, yaw: np.ndarray, ranges: np.ndarray, hit: np.ndarray, valid: np.ndarray,
+        beams: np.ndarray,
+    ) -> np.ndarray:
+        """:meth:`free_cells` of ``B`` scans: (B, 5, 5)."""
         cs = self.world.cell_size
+        b, n = ranges.shape
         reach = np.where(hit, ranges - self.free_margin, self.max_range)
         reach[~valid] = 0.0
-        angles = yaw + beams
-        use = self.samples[None, :] < reach[:, None]
-        gx = ((x + np.cos(angles)[:, None] * self.samples[None, :]) / cs)[use]
-        gy = ((y + np.sin(angles)[:, None] * self.samples[None, :]) / cs)[use]
+        angles = yaw[:, None] + beams  # (B, n)
+        scan, beam, sample = np.nonzero(self.samples[None, None, :] < reach[:, :, None])
+        d = self.samples[sample]
+        gx = (xy[scan, 0] + np.cos(angles)[scan, beam] * d) / cs
+        gy = (xy[scan, 1] + np.sin(angles)[scan, beam] * d) / cs
         fx, fy = np.floor(gx), np.floor(gy)
         e = self.cell_margin
         inner = (gx - fx > e) & (gx - fx < 1 - e) & (gy - fy > e) & (gy - fy < 1 - e)
-        cx, cy = math.floor(x / cs), math.floor(y / cs)
-        dx = fx[inner].astype(np.int64) - cx + WINDOW
-        dy = fy[inner].astype(np.int64) - cy + WINDOW
+        scan = scan[inner]
+        cx, cy = np.floor(xy[:, 0] / cs), np.floor(xy[:, 1] / cs)
+        dx = (fx[inner] - cx[scan]).astype(np.int64) + WINDOW
+        dy = (fy[inner] - cy[scan]).astype(np.int64) + WINDOW
         size = 2 * WINDOW + 1
         keep = (dx >= 0) & (dx < size) & (dy >= 0) & (dy < size)
-        free = np.zeros((size, size), dtype=bool)
-        free[dy[keep], dx[keep]] = True
+        free = np.zeros((b, size, size), dtype=bool)
+        free[scan[keep], dy[keep], dx[keep]] = True
         return free
 
 
 def discretise(free: np.ndarray, heading: int) -> Reading:
     """The observations from the evidence window: a cell is a wall unless proven free."""
+    h, neighbors, ahead, near = discretise_batch(np.asarray(free)[None], np.array([heading]))
+    return Reading(heading=int(h[0]), neighbors=int(neighbors[0]), ahead=bool(ahead[0]), near=bool(near[0]))
 
-    def wall(dx: int, dy: int) -> bool:
-        return not free[WINDOW + dy, WINDOW + dx]
 
-    def blocked(ox: int, oy: int, k: int) -> bool:
+def discretise_batch(free: np.ndarray, heading: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`discretise` of ``B`` windows (B, 5, 5) read with ``heading`` (B,): the arrays
+    ``heading``, ``neighbors``, ``ahead`` (forward blocked: the target cell is a wall, or a
+    diagonal move cuts a wall corner) and ``near`` (not ahead, and forward would be blocked from
+    the next cell)."""
+    heading = np.asarray(heading, dtype=np.int64)
+
+    def wall(dx: int, dy: int) -> np.ndarray:
+        return ~free[:, WINDOW + dy, WINDOW + dx]
+
+    def blocked(ox: int, oy: int, k: int) -> np.ndarray:
         dx, dy = (int(v) for v in HEADING_STEPS[k])
-        if wall(ox + dx, oy + dy):
-            return True
-        return bool(dx and dy and (wall(ox + dx, oy) or wall(ox, oy + dy)))
+        out = wall(ox + dx, oy + dy)
+        if dx and dy:
+            out = out | wall(ox + dx, oy) | wall(ox, oy + dy)
+        return out
 
-    neighbors = 0
+    neighbors = np.zeros(len(free), dtype=np.int64)
     for k, (dx, dy) in enumerate(HEADING_STEPS):
-        if wall(int(dx), int(dy)):
-            neighbors |= 1 << k
-    ahead = blocked(0, 0, heading)
-    dx, dy = (int(v) for v in HEADING_STEPS[heading])
-    near = (not ahead) and blocked(dx, dy, heading)
-    return Reading(heading=heading, neighbors=neighbors, ahead=ahead, near=near)
+        neighbors |= wall(int(dx), int(dy)).astype(np.int64) << k
+    rows = np.arange(len(free))
+    ahead_k = np.stack([blocked(0, 0, k) for k in range(N_HEADINGS)], axis=1)
+    near_k = np.stack([blocked(int(HEADING_STEPS[k][0]), int(HEADING_STEPS[k][1]), k) for k in range(N_HEADINGS)], axis=1)
+    ahead = ahead_k[rows, heading]
+    near = ~ahead & near_k[rows, heading]
+    return heading, neighbors, ahead, near

@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 from gymnasium import spaces
 
 from sim.maps import load_map
@@ -58,7 +59,12 @@ class WheelchairGridEnv(gym.Env):
     ## Arguments
 
     `map_path` (None: the default map), `observation_model`, `success_prob`, `render_mode`
-    (`"rgb_array"`: a picture of the map and the chair).
+    (`"rgb_array"`: a picture of the map and the chair), `sensor` (None: the ideal tables; a
+    `sensor-model` file or `SensorModel` from `wheelchair-ppr calibrate`: the observation is the
+    chair's noisy reading, drawn from the calibrated distribution of the state as the bullet
+    chair reads it: kept while the chair stands still, and a `forward` the reading blocks does
+    nothing; `info["true_observation"]` then holds the ideal observation). See
+    docs/sensor-model.md.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
@@ -69,6 +75,7 @@ class WheelchairGridEnv(gym.Env):
         observation_model: str = "obstacle",
         success_prob: float = 0.9,
         render_mode: str | None = None,
+        sensor=None,
     ):
         self.observation_model = check_observation_model(observation_model)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -79,9 +86,26 @@ class WheelchairGridEnv(gym.Env):
         self.observation_space = spaces.Discrete(OBSERVATION_SIZES[observation_model])
         self._obs_table = self.world.observations[observation_model]
         self._state = 0
+        self._sampler = None
+        if sensor is not None:
+            from sim.sensor_model import ObservationSampler, load_sensor
+
+            self._sampler = ObservationSampler(load_sensor(sensor, self.world), observation_model)
+        self._reading = 0
 
     def _info(self) -> dict[str, Any]:
-        return {"state": list(self.world.state_tuple(self._state))}
+        info = {"state": list(self.world.state_tuple(self._state))}
+        if self._sampler is not None:
+            info["true_observation"] = int(self._obs_table[self._state])
+        return info
+
+    def _observe(self, moved: bool) -> int:
+        """The ideal observation, or the sensor's reading (drawn anew when the chair moved)."""
+        if self._sampler is None:
+            return int(self._obs_table[self._state])
+        if moved:
+            self._reading = int(self._sampler.draw_many(np.array([self._state]), np.array([self.np_random.random()]))[0])
+        return self._reading
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -90,14 +114,16 @@ class WheelchairGridEnv(gym.Env):
             self._state = self.world.state_index(x, y, k)
         else:
             self._state = int(self.np_random.integers(self.world.n_states))
-        return int(self._obs_table[self._state]), self._info()
+        return self._observe(True), self._info()
 
     def step(self, action):
         if not self.action_space.contains(action):
             raise ValueError(f"action {action!r} is not in Discrete(3)")
         success = self.np_random.random() < self.world.success_prob
+        if self._sampler is not None and int(action) == 0 and self._sampler.ahead[self._state, self._reading]:
+            success = False  # the chair refuses a forward its reading blocks
         self._state = self.world.step_outcome(self._state, int(action), success)
-        return int(self._obs_table[self._state]), 0.0, False, False, self._info()
+        return self._observe(success), 0.0, False, False, self._info()
 
     def render(self):
         if self.render_mode == "rgb_array":

@@ -76,11 +76,30 @@ def require(condition: bool, message: str) -> None:
         raise UserInputError(message)
 
 
-def parse_noise(text: str):
-    """``--noise``: a preset name of the bullet world's noise model; a bad name is the user's."""
+def parse_noise(text):
+    """``--noise``: a preset name of the bullet world's noise model, and/or ``KEY=VALUE`` terms
+    that change its parameters (``realistic dropout=0.1``, ``range_sigma=0.05``: from ideal);
+    one string, or the list of an ``nargs="+"`` option. A bad name or value is the user's."""
     from sim.bullet.noise import noise_model
 
+    terms = text.replace(",", " ").split() if isinstance(text, str) else [t for part in text for t in part.replace(",", " ").split()]
+    if not terms:
+        raise UserInputError("--noise: expected a preset name or KEY=VALUE terms")
+    spec: dict = {}
+    for i, term in enumerate(terms):
+        if "=" not in term:
+            if i != 0:
+                raise UserInputError(f"--noise: the preset name ({term!r}) must come first, before KEY=VALUE terms")
+            spec["preset"] = term
+            continue
+        key, _, value = term.partition("=")
+        try:
+            spec[key] = float(value)
+        except ValueError:
+            raise UserInputError(f"--noise: {key} must be a number, got {value!r}") from None
     try:
-        return noise_model(text)
+        if list(spec) == ["preset"]:
+            return noise_model(spec["preset"])
+        return noise_model(spec)
     except ValueError as exc:
         raise UserInputError(f"--noise: {exc}") from None

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 
 import numpy as np
 
@@ -29,6 +30,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="length of an obstacle test stream (default 100, the protocol's)")
     parser.add_argument("--segment", help="pathfinding: score only this segment (e.g. E-F)")
     parser.add_argument("--seed", type=non_negative_int, default=10_000, help="seed of the test data (default 10000)")
+    parser.add_argument("--sensor", metavar="SENSOR.json",
+                        help="obstacle tasks: test streams read through this calibrated sensor model, scored "
+                             "beside their floor (the learner-view controller of the noisy reading)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object instead of a line")
     add_map_argument(parser)
 
 
@@ -36,17 +41,29 @@ def run(args: argparse.Namespace) -> int:
     model = load_model(args.model)
     world = load_world(args.map_path)
     if args.task == "pathfinding":
+        if args.sensor is not None:
+            raise UserInputError("--sensor is for the obstacle tasks")
         return _pathfinding(args, model, world)
     from sim.rollout import obstacle_protocol
 
     if model.n_observations != 3 or model.n_actions != 3:
         raise UserInputError(f"{args.model}: an obstacle model has 3 observations and 3 actions, "
                              f"this one {model.n_observations} and {model.n_actions}")
-    scores = []
+    abnormal = args.task == "obstacle-abnormal"
+    sensor = floor = None
+    if args.sensor is not None:
+        from sim.floor import sensor_floor
+        from sim.sensor_model import read_sensor_model
+
+        sensor = read_sensor_model(args.sensor, world)
+        floor = sensor_floor(world, sensor, abnormal)
+    scores, floors = [], []
     for trial in range(args.trials):
-        test = obstacle_protocol(args.steps, args.seed + trial, args.task == "obstacle-abnormal", world)
+        test = obstacle_protocol(args.steps, args.seed + trial, abnormal, world, sensor=sensor)
         scores.append(evaluate(model, test.data.episodes, test.distributions))
-    _report(args.task, scores)
+        if floor is not None:
+            floors.append(floor.evaluate(test.data.episodes, test.distributions))
+    _report(args.task, scores, floors or None, as_json=args.json)
     return 0
 
 
@@ -70,17 +87,37 @@ def _pathfinding(args, model, world) -> int:
             if name in per:
                 per[name][0].append(evaluate(model, [e], [d]))
                 per[name][1].append(evaluate(floors[name], [e], [d]))
+    out = {}
     for name in names:
-        _report(f"pathfinding {name}", per[name][0], per[name][1])
+        out[name] = _report(f"pathfinding {name}", per[name][0], per[name][1], as_json=args.json, echo=not args.json)
+    if args.json:
+        print(json.dumps({"task": "pathfinding", "segments": out}))
     return 0
 
 
-def _report(label: str, scores: list[dict], floor: list[dict] | None = None) -> None:
-    r = np.array([s["rmsd"] for s in scores])
-    k = np.array([s["kl"] for s in scores])
-    se = lambda x: x.std(ddof=1) / np.sqrt(len(x)) if len(x) > 1 else 0.0  # noqa: E731
-    line = f"{label}: RMSD {r.mean():.4f} +- {se(r):.4f}  KL {k.mean():.4f} +- {se(k):.4f}  ({len(r)} trials)"
+def _summary(scores: list[dict], key: str) -> tuple[float, float]:
+    x = np.array([s[key] for s in scores])
+    return float(x.mean()), float(x.std(ddof=1) / np.sqrt(len(x))) if len(x) > 1 else 0.0
+
+
+def _report(label: str, scores: list[dict], floor: list[dict] | None = None, as_json: bool = False,
+            echo: bool = True) -> dict:
+    """Print (and return) the means over trials with their standard errors; with a floor, its
+    RMSD and the model's gap to it (the mean of the per-trial differences, on the same streams)."""
+    r, r_se = _summary(scores, "rmsd")
+    k, k_se = _summary(scores, "kl")
+    out = {"task": label, "trials": len(scores), "steps": int(sum(s["steps"] for s in scores) // len(scores)),
+           "rmsd": r, "rmsd_se": r_se, "kl": k, "kl_se": k_se}
+    line = f"{label}: RMSD {r:.4f} +- {r_se:.4f}  KL {k:.4f} +- {k_se:.4f}  ({len(scores)} trials)"
     if floor:
-        f = np.array([s["rmsd"] for s in floor])
-        line += f"  floor RMSD {f.mean():.4f}"
-    print(line)
+        f, f_se = _summary(floor, "rmsd")
+        fk, _ = _summary(floor, "kl")
+        gap = [{"gap": s["rmsd"] - fl["rmsd"]} for s, fl in zip(scores, floor)]
+        g, g_se = _summary(gap, "gap")
+        out.update({"floor": f, "floor_se": f_se, "floor_kl": fk, "gap": g, "gap_se": g_se})
+        line += f"  floor RMSD {f:.4f}  gap {g:+.4f} +- {g_se:.4f}"
+    if as_json and echo:
+        print(json.dumps(out))
+    elif echo:
+        print(line)
+    return out

@@ -36,6 +36,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--episode-length", type=positive_int, default=3,
                         help="reset point every N steps of the obstacle stream (default 3)")
     parser.add_argument("--noise", default="ideal", help="bullet sensors: ideal or realistic")
+    parser.add_argument("--sensor", metavar="SENSOR.json",
+                        help="grid, obstacle tasks: the learner reads through this calibrated sensor model "
+                             "(wheelchair-ppr calibrate) while the teacher sees the truth")
     add_map_argument(parser)
 
 
@@ -44,6 +47,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserInputError("--task pathfinding takes --repetitions R, not --steps")
     if args.task != "pathfinding" and args.steps is None:
         raise UserInputError(f"--task {args.task} takes --steps N, not --repetitions")
+    if args.sensor is not None and (args.sim != "grid" or args.task == "pathfinding"):
+        raise UserInputError("--sensor is for --sim grid with the obstacle tasks (the bullet world reads its own scan)")
     if args.sim == "bullet":
         rollout, world = _bullet(args)
     else:
@@ -62,6 +67,11 @@ def _grid(args):
     from sim.rollout import obstacle_protocol, pathfinding_protocol
 
     world = load_world(args.map_path, args.success_prob)
+    sensor = None
+    if args.sensor is not None:
+        from sim.sensor_model import read_sensor_model
+
+        sensor = read_sensor_model(args.sensor, world)
     if args.task == "pathfinding":
         route = load_route(world.map, world.map.path)
         with progress_bar(args.repetitions, "rollout", unit="route") as bar:
@@ -69,7 +79,7 @@ def _grid(args):
     else:
         with progress_bar(args.steps, "rollout") as bar:
             rollout = obstacle_protocol(args.steps, args.seed, args.task == "obstacle-abnormal", world,
-                                        args.episode_length, progress=bar.update)
+                                        args.episode_length, progress=bar.update, sensor=sensor)
     return rollout, world
 
 
