@@ -44,6 +44,53 @@ def _bullet(args) -> None:
     print(f"wrote {args.out}")
 
 
+def _compare(args) -> None:
+    from sim.floor import sensor_floor
+    from sim.rollout import obstacle_protocol
+    from sim.sensor_model import read_sensor_model
+    from sim.world import GridWorld
+    from wheelchair_ppr.experiments.physics import seed_of
+
+    world = GridWorld()
+    sensor = read_sensor_model(args.sensor, world)
+    run = np.load(args.run)
+    obs, states = run["obs"], run["states"]
+    model = sensor.distribution("obstacle")
+    visits = np.bincount(states, minlength=world.n_states)
+    freq = np.zeros_like(model)
+    np.add.at(freq, (states, obs), 1.0)
+    seen = visits > 0
+    freq[seen] /= visits[seen, None]
+    tv = 0.5 * np.abs(freq - model).sum(axis=1)
+    often = visits >= args.min_visits
+    worst = int(np.argmax(np.where(often, tv, -1)))
+    print(f"bullet run: {len(obs)} primitives (seed {int(run['seed'])}), {int(seen.sum())} states visited, "
+          f"{int(often.sum())} at least {args.min_visits} times")
+    print(f"TV(bullet frequencies, sensor model) on those: worst {tv[worst]:.4f} (state {worst}, "
+          f"{world.state_tuple(worst)}, {int(visits[worst])} visits), mean {tv[often].mean():.4f}; target worst <= 0.05")
+    print(f"agreement with the ideal id: bullet {np.mean(obs == world.observations['obstacle'][states]):.4f}, "
+          f"sensor model along the same states {model[states, world.observations['obstacle'][states]].mean():.4f}")
+    size = int(run["size"])
+    bullet = run["rmsd"]
+    grid, floors = [], []
+    floor = sensor_floor(world, sensor)
+    for trial in range(len(bullet)):
+        seed = seed_of(size, trial)
+        train = obstacle_protocol(size, seed * 10, world=world, sensor=sensor)
+        test = obstacle_protocol(100, seed * 10 + 1, world=world, sensor=sensor)
+        grid.append(evaluate(PPRLearner().fit(train.data).model_, test.data.episodes, test.distributions)["rmsd"])
+        floors.append(floor.evaluate(test.data.episodes, test.distributions)["rmsd"])
+    grid = np.array(grid)
+
+    def se(x):
+        return float(np.std(x, ddof=1) / np.sqrt(len(x)))
+
+    diff = grid.mean() - bullet.mean()
+    print(f"PPR RMSD at {size} steps ({len(bullet)} trials, the sim figure's seeds): bullet-realistic "
+          f"{bullet.mean():.4f} +- {se(bullet):.4f}, grid with sensor {grid.mean():.4f} +- {se(grid):.4f}; "
+          f"difference {diff:+.4f} +- {np.hypot(se(bullet), se(grid)):.4f}; floor {np.mean(floors):.4f}")
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="step", required=True)
@@ -53,9 +100,15 @@ def main(argv: list[str] | None = None) -> None:
     b.add_argument("--trials", type=int, default=20)
     b.add_argument("--size", type=int, default=600)
     b.add_argument("--out", required=True)
+    c = sub.add_parser("compare", help="the sensor model against the bullet runs")
+    c.add_argument("--run", required=True)
+    c.add_argument("--sensor", required=True)
+    c.add_argument("--min-visits", type=int, default=100)
     args = parser.parse_args(argv)
     if args.step == "bullet":
         _bullet(args)
+    else:
+        _compare(args)
 
 
 if __name__ == "__main__":

@@ -17,6 +17,8 @@ from __future__ import annotations
 import hashlib
 import os
 from dataclasses import dataclass, field, fields
+from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 from scipy import sparse
@@ -212,6 +214,33 @@ def read_sensor_model(path: str | os.PathLike, world: GridWorld | None = None) -
             bad = next(i for i, (a, b) in enumerate(zip(states, expected)) if a != b)
             raise UserInputError(f"{path}: states[{bad}] is {states[bad]!r}, the map's state {bad} is {expected[bad]}")
     return out
+
+
+#: The sensor models shipped for the default map (``wheelchair-ppr calibrate`` wrote them; the
+#: command in docs/sensor-model.md regenerates them).
+SHIPPED = {"realistic": "default_map.realistic.sensor.json"}
+
+
+@lru_cache(maxsize=4)
+def default_sensor(name: str = "realistic") -> SensorModel:
+    """The sensor model of the default map under a noise preset: ``ideal`` is the grid's tables
+    (one reading per state, exactly), ``realistic`` the shipped calibration."""
+    world = _default_world()
+    if name == "ideal":
+        rows = np.arange(world.n_states)
+        counts = {m: sparse.csr_matrix((np.ones(world.n_states, dtype=np.int64), (rows, world.observations[m])),
+                                       shape=(world.n_states, OBSERVATION_SIZES[m])) for m in OBSERVATION_MODELS}
+        from sim.bullet.noise import NoiseModel
+
+        return SensorModel(map_digest(world.map), world.map.path, "ideal", NoiseModel().as_dict(), 1, counts)
+    if name not in SHIPPED:
+        raise ValueError(f"no shipped sensor model {name!r}; choose from ideal, {', '.join(SHIPPED)}")
+    return read_sensor_model(Path(__file__).resolve().parent / "data" / SHIPPED[name], world)
+
+
+@lru_cache(maxsize=1)
+def _default_world() -> GridWorld:
+    return GridWorld()
 
 
 def load_sensor(spec, world: GridWorld, where: str = "sensor") -> SensorModel:

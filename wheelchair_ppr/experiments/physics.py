@@ -7,6 +7,13 @@ observation of the chair's discrete state, while the episodes record what the ch
 with noisy sensors the learner sees something other than what the teacher saw. Training and test
 streams come from the same world; each model is scored against the teacher's true distribution
 along a fresh 100-step test stream (docs/spec.md, "Metrics").
+
+The noise sweep runs at grid speed (docs/sensor-model.md): at each noise level a sensor model is
+calibrated on the bullet world, the obstacle stream is drawn through it, and PPR is scored beside
+the floor at that level (the learner-view controller of the noisy reading, paper section 5.3)
+and its gap to it, at up to 10^5 training steps. The source ``grid-realistic`` is the grid read
+through the shipped realistic sensor model: the bullet-realistic stream at grid speed, with its
+exact floor.
 """
 
 from __future__ import annotations
@@ -20,15 +27,18 @@ import numpy as np
 from learning.metrics import evaluate
 from learning.ppr_learn import PPRLearner
 from learning.reactive import ActionCounts
+from sim.bullet.calibrate import calibrate
 from sim.bullet.rollout import bullet_obstacle_protocol
+from sim.floor import sensor_floor
 from sim.rollout import obstacle_protocol
+from sim.sensor_model import default_sensor
 from wheelchair_ppr.experiments.common import Figure, default_world, row
 from wheelchair_ppr.experiments.plots import plain_log_x
 from wheelchair_ppr.experiments.tables import cell, summarise, value
 from wheelchair_ppr.plotting import save_figure
 
 FIGURE = "sim"
-SOURCES = ("grid", "bullet-ideal", "bullet-realistic")
+SOURCES = ("grid", "bullet-ideal", "bullet-realistic", "grid-realistic")
 #: The noise sweep: one parameter raised at a time from ideal sensors (docs/experiments.md).
 SWEEP = {
     "range_sigma": (0.05, 0.1, 0.2, 0.3),
@@ -42,28 +52,33 @@ class SimPlan:
     sizes: tuple[int, ...]
     trials: int
     sweep_trials: int
-    sweep_size: int = 600
+    sweep_sizes: tuple[int, ...] = (600, 3000, 100_000)
     sweep_levels: int = 4  # the first levels of each parameter's list
+    sweep_samples: int = 50  # K of each sweep level's calibration
 
     def with_trials(self, trials: int | None) -> SimPlan:
         if trials is None:
             return self
-        return SimPlan(self.sizes, trials, min(trials, self.sweep_trials), self.sweep_size, self.sweep_levels)
+        return SimPlan(self.sizes, trials, min(trials, self.sweep_trials), self.sweep_sizes, self.sweep_levels,
+                       self.sweep_samples)
 
 
-FULL = SimPlan((120, 300, 600), 20, 5)
-QUICK = SimPlan((120,), 2, 1, sweep_size=120, sweep_levels=1)
+FULL = SimPlan((120, 300, 600, 3000), 20, 5)
+QUICK = SimPlan((120,), 2, 1, sweep_sizes=(120,), sweep_levels=1, sweep_samples=2)
 
 
 def seed_of(size: int, trial: int) -> int:
     return 8 * 10**7 + size * 100 + trial
 
 
-def stream(source: str, steps: int, seed: int, purpose: int, noise=None):
-    """Training (purpose 0) or test (purpose 1) stream of one source, the same seed for all."""
+def stream(source: str, steps: int, seed: int, purpose: int, noise=None, sensor=None):
+    """Training (purpose 0) or test (purpose 1) stream of one source, the same seed for all;
+    ``sensor``: the grid read through that sensor model."""
     s = seed * 10 + purpose  # one integer seed: the bullet rollout draws exactly as the grid's does
     if source == "grid":
-        return obstacle_protocol(steps, s, world=default_world())
+        return obstacle_protocol(steps, s, world=default_world(), sensor=sensor)
+    if source == "grid-realistic":
+        return obstacle_protocol(steps, s, world=default_world(), sensor=default_sensor("realistic"))
     if noise is None:
         noise = "ideal" if source == "bullet-ideal" else "realistic"
     return bullet_obstacle_protocol(steps, s, noise=noise, teacher_sees="true")
@@ -75,57 +90,96 @@ def score(train, test, method: str):
 
 
 def source_trial(size: int, trial: int) -> list[dict]:
-    """RMSD and KL of PPR (and the counting oracle) learned from each source."""
+    """RMSD and KL of PPR (and the counting oracle) learned from each source; the floor of the
+    grid-realistic source. Bullet sources run up to 600 steps (the physics costs)."""
     seed = seed_of(size, trial)
     out = []
     for source in SOURCES:
+        if source.startswith("bullet") and size > 600:
+            continue
         train, test = stream(source, size, seed, 0), stream(source, 100, seed, 1)
         for method in ("ppr", "oracle"):
             s = score(train, test, method)
             out.append(row(FIGURE, f"{method}/{source}", size, trial, seed, "rmsd", s["rmsd"]))
             out.append(row(FIGURE, f"{method}/{source}", size, trial, seed, "kl", s["kl"]))
+        if source == "grid-realistic":
+            f = _floor("realistic").evaluate(test.data.episodes, test.distributions)
+            out.append(row(FIGURE, f"floor/{source}", size, trial, seed, "rmsd", f["rmsd"]))
+            out.append(row(FIGURE, f"floor/{source}", size, trial, seed, "kl", f["kl"]))
     return out
 
 
-def sweep_trial(parameter: str, level: float, size: int, trial: int) -> list[dict]:
-    """RMSD of PPR after ``size`` steps with one noise parameter at ``level``."""
-    seed = seed_of(size, trial)
-    noise = {parameter: level}
-    train = stream("bullet", size, seed, 0, noise)
-    test = stream("bullet", 100, seed, 1, noise)
-    s = score(train, test, "ppr")
-    return [row(FIGURE, f"ppr/{parameter}={level:g}", size, trial, seed, "rmsd", s["rmsd"])]
+_FLOORS: dict = {}
+
+
+def _floor(name: str):
+    if name not in _FLOORS:
+        _FLOORS[name] = sensor_floor(default_world(), default_sensor(name))
+    return _FLOORS[name]
+
+
+def sweep_trial(parameter: str, level: float, sizes: tuple[int, ...], trials: int, samples: int) -> list[dict]:
+    """One noise level: calibrate its sensor model (K = ``samples``), then per size and trial
+    PPR's RMSD from the grid read through it, the floor's on the same test stream and the gap."""
+    world = default_world()
+    sensor = calibrate(world.map, {parameter: level}, samples=samples, seed=int(round(level * 1000)))
+    floor = sensor_floor(world, sensor)
+    name = f"{parameter}={level:g}"
+    out = []
+    for size in sizes:
+        for trial in range(trials):
+            seed = seed_of(size, trial)
+            train = stream("grid", size, seed, 0, sensor=sensor)
+            test = stream("grid", 100, seed, 1, sensor=sensor)
+            ppr = score(train, test, "ppr")["rmsd"]
+            f = floor.evaluate(test.data.episodes, test.distributions)["rmsd"]
+            out.append(row(FIGURE, f"ppr/{name}", size, trial, seed, "rmsd", ppr))
+            out.append(row(FIGURE, f"floor/{name}", size, trial, seed, "rmsd", f))
+            out.append(row(FIGURE, f"gap/{name}", size, trial, seed, "rmsd", ppr - f))
+    return out
 
 
 def tasks(plan: SimPlan):
     out = [("source", size, trial) for size in plan.sizes for trial in range(plan.trials)]
-    out += [("sweep", (p, level, plan.sweep_size), trial) for p, levels in SWEEP.items()
-            for level in levels[: plan.sweep_levels] for trial in range(plan.sweep_trials)]
+    out += [("sweep", (p, level, plan.sweep_sizes, plan.sweep_trials, plan.sweep_samples), 0)
+            for p, levels in SWEEP.items() for level in levels[: plan.sweep_levels]]
     return out
 
 
 def run_task(task) -> list[dict]:
     kind, arg, trial = task
-    return source_trial(arg, trial) if kind == "source" else sweep_trial(*arg, trial)
+    return source_trial(arg, trial) if kind == "source" else sweep_trial(*arg)
+
+
+def _cost(task) -> float:
+    if task[0] == "source":
+        return float(min(task[1], 600)) * 3 + task[1] * 0.01
+    _, _, sizes, trials, samples = task[1]
+    return 2200.0 * samples / 100 + trials * sum(sizes) * 0.001
 
 
 def plot_sim(rows, path) -> None:
-    """Learning from the physics stream: RMSD and KL by source and size (top); RMSD against each
-    noise parameter raised alone from ideal sensors (bottom)."""
-    fig, axes = plt.subplots(2, 3, figsize=(14, 8))
-    colours = {"grid": "#2ca02c", "bullet-ideal": "#1f77b4", "bullet-realistic": "#d62728"}
+    """Learning from the physics stream: RMSD and KL by source and size, with the realistic
+    floor (top); PPR's RMSD and the floor against each noise parameter raised alone from ideal
+    sensors, per training size (bottom)."""
+    fig, axes = plt.subplots(2, 3, figsize=(15, 8.5))
+    colours = {"grid": "#2ca02c", "bullet-ideal": "#1f77b4", "bullet-realistic": "#d62728",
+               "grid-realistic": "#ff7f0e"}
+    sourced = [r for r in rows if "=" not in r["method"]]
     for ax, metric in zip(axes[0, :2], ("rmsd", "kl")):
-        summary = summarise([r for r in rows if r["method"].startswith("ppr/") and "=" not in r["method"]], metric)
+        summary = summarise(sourced, metric)
         for source, colour in colours.items():
-            pts = summary.get(f"ppr/{source}")
-            if not pts:
-                continue
-            x = np.array([p[0] for p in pts], dtype=float)
-            y = np.array([p[1] for p in pts])
-            se = np.array([p[2] for p in pts])
-            line = "--" if source == "bullet-ideal" else "-"
-            ax.plot(x, y, line, color=colour, marker="o", markersize=3, label=f"PPR from {source}")
-            ax.fill_between(x, np.maximum(y - se, 1e-9), y + se, color=colour, alpha=0.15)
+            for method, style in ((f"ppr/{source}", "-"), (f"floor/{source}", ":")):
+                pts = summary.get(method)
+                if not pts:
+                    continue
+                x = np.array([p[0] for p in pts], dtype=float)
+                y = np.array([p[1] for p in pts])
+                se = np.array([p[2] for p in pts])
+                line = "--" if source == "bullet-ideal" else style
+                label = f"PPR from {source}" if method.startswith("ppr") else f"floor of {source}"
+                ax.plot(x, y, line, color=colour, marker="o", markersize=3, label=label)
+                ax.fill_between(x, np.maximum(y - se, 1e-9), y + se, color=colour, alpha=0.15)
         plain_log_x(ax)
         ax.set_yscale("log")
         ax.set_xlabel("training steps")
@@ -134,60 +188,100 @@ def plot_sim(rows, path) -> None:
         ax.set_title(f"obstacle task: {metric.upper()} by data source ({trials} trials)", fontsize=10)
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=7)
-    axes[0, 2].axis("off")
-    axes[0, 2].text(0, 0.9, "grid and bullet-ideal coincide: with ideal sensors the\n"
-                    "bullet rollout is the grid rollout of the same seed.\n\n"
-                    "bullet-realistic: the user sees the room, the chair's\n"
-                    "scan is noisy (2 cm range, 5% drop-outs, 0.2% through\n"
-                    "glass, 2 degrees heading, friction 0.4-0.9).",
-                    fontsize=9, va="top", family="monospace")
-    sweep = defaultdict(list)
+    ax = axes[0, 2]
+    gaps = _gaps(sourced, "grid-realistic")
+    for method, colour in (("ppr", "#ff7f0e"), ("oracle", "#7f7f7f")):
+        pts = gaps.get(method)
+        if pts:
+            ax.errorbar([p[0] for p in pts], [p[1] for p in pts], yerr=[p[2] for p in pts], color=colour,
+                        marker="o", markersize=3, capsize=2, label=f"{method} - floor")
+    ax.axhline(0.005, color="k", lw=0.8, ls="--", label="target 0.005 at 3000")
+    ax.axhline(0.0, color="k", lw=0.5)
+    if gaps:
+        plain_log_x(ax)
+    ax.set_xlabel("training steps")
+    ax.set_ylabel("RMSD gap to the floor")
+    ax.set_title("realistic noise (grid read through the sensor model)", fontsize=10)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    sweep = defaultdict(lambda: defaultdict(list))  # name -> (kind, size) -> [(level, value)]
     for r in rows:
-        if "=" in r["method"]:
-            name, level = r["method"].split("/", 1)[1].split("=")
-            sweep[name].append((float(level), r["value"]))
-    sweep_size = max((r["size"] for r in rows if "=" in r["method"]), default=0)
-    base = [r["value"] for r in rows
-            if r["method"] == "ppr/bullet-ideal" and r["metric"] == "rmsd" and r["size"] == sweep_size]
+        if "=" in r["method"] and r["metric"] == "rmsd":
+            kind, rest = r["method"].split("/", 1)
+            name, level = rest.split("=")
+            sweep[name][(kind, r["size"])].append((float(level), r["value"]))
     units = {"range_sigma": "range noise sigma (m)", "dropout": "drop-out probability",
              "heading_sigma": "heading noise sigma (rad)"}
+    sizes = sorted({size for d in sweep.values() for _, size in d})
+    shades = plt.cm.Reds(np.linspace(0.45, 0.95, max(len(sizes), 1)))
     for ax, name in zip(axes[1], ("range_sigma", "dropout", "heading_sigma")):
-        pts = ([(0.0, v) for v in base] if base else []) + sweep.get(name, [])
-        if not pts:
+        if name not in sweep:
             ax.axis("off")
             continue
-        levels = sorted({lv for lv, _ in pts})
-        vals = [[v for lv, v in pts if lv == level] for level in levels]
-        means = np.array([np.mean(v) for v in vals])
-        se = np.array([np.std(v, ddof=1) / np.sqrt(len(v)) if len(v) > 1 else 0.0 for v in vals])
-        ax.plot(levels, means, "-o", color="#d62728", markersize=4)
-        ax.fill_between(levels, means - se, means + se, color="#d62728", alpha=0.15)
+        for size, shade in zip(sizes, shades):
+            for kind, style in (("ppr", "-o"), ("floor", ":")):
+                pts = sweep[name].get((kind, size), [])
+                if not pts:
+                    continue
+                levels = sorted({lv for lv, _ in pts})
+                means = [np.mean([v for lv, v in pts if lv == level]) for level in levels]
+                colour = shade if kind == "ppr" else "k"
+                label = f"PPR, {size} steps" if kind == "ppr" else ("floor" if size == sizes[-1] else None)
+                ax.plot(levels, means, style, color=colour, markersize=3, label=label)
         ax.set_xlabel(units.get(name, name))
-        ax.set_ylabel(f"PPR RMSD at {sweep_size} steps")
-        ax.set_title(f"{name} alone (0: ideal sensors)", fontsize=10)
+        ax.set_ylabel("RMSD (100-step test streams)")
+        ax.set_title(f"{name} alone: PPR and the floor", fontsize=10)
         ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7)
     fig.tight_layout()
     save_figure(fig, path)
 
 
+def _gaps(rows, source: str) -> dict:
+    """method -> [(size, mean gap to the floor, standard error, trials)], from per-trial pairs."""
+    by = defaultdict(dict)
+    for r in rows:
+        if r["metric"] == "rmsd" and r["method"].endswith(f"/{source}"):
+            by[(r["size"], r["trial"])][r["method"].split("/", 1)[0]] = r["value"]
+    out = {}
+    for method in ("ppr", "oracle"):
+        per = defaultdict(list)
+        for (size, _), v in by.items():
+            if method in v and "floor" in v:
+                per[size].append(v[method] - v["floor"])
+        out[method] = [(size, float(np.mean(g)), float(np.std(g, ddof=1) / np.sqrt(len(g))) if len(g) > 1 else 0.0,
+                        len(g)) for size, g in sorted(per.items())]
+    return {m: pts for m, pts in out.items() if pts}
+
+
 def table_sim(rows) -> list[str]:
-    r, k = summarise(rows, "rmsd"), summarise(rows, "kl")
-    sizes = sorted({p[0] for m, pts in r.items() if "=" not in m for p in pts})
-    out = ["| steps | PPR RMSD from grid | from bullet-ideal | from bullet-realistic | ideal - grid | KL grid | KL bullet-realistic |",
-           "|---|---|---|---|---|---|---|"]
+    sourced = [r for r in rows if "=" not in r["method"]]
+    r, k = summarise(sourced, "rmsd"), summarise(sourced, "kl")
+    sizes = sorted({p[0] for pts in r.values() for p in pts})
+    gaps = _gaps(sourced, "grid-realistic")
+    gap = {size: (mean, se) for size, mean, se, _ in gaps.get("ppr", [])}
+    out = ["| steps | PPR RMSD from grid | from bullet-ideal | from bullet-realistic | from grid-realistic | "
+           "floor (realistic) | PPR - floor | ideal - grid | KL grid | KL bullet-realistic |",
+           "|---|---|---|---|---|---|---|---|---|---|"]
     for n in sizes:
-        gap = value(r, "ppr/bullet-ideal", n) - value(r, "ppr/grid", n)
+        d = value(r, "ppr/bullet-ideal", n) - value(r, "ppr/grid", n)
+        g = f"{gap[n][0]:+.4f} +- {gap[n][1]:.4f}" if n in gap else "-"
         out.append(f"| {n} | {cell(r, 'ppr/grid', n)} | {cell(r, 'ppr/bullet-ideal', n)} | "
-                   f"{cell(r, 'ppr/bullet-realistic', n)} | {gap:+.4f} | {cell(k, 'ppr/grid', n)} | "
+                   f"{cell(r, 'ppr/bullet-realistic', n)} | {cell(r, 'ppr/grid-realistic', n)} | "
+                   f"{cell(r, 'floor/grid-realistic', n)} | {g} | {d:+.4f} | {cell(k, 'ppr/grid', n)} | "
                    f"{cell(k, 'ppr/bullet-realistic', n)} |")
-    sweep = sorted((m.split("/", 1)[1], pts) for m, pts in r.items() if "=" in m)
-    if sweep:
-        out += ["", "| noise (alone, from ideal) | PPR RMSD | trials |", "|---|---|---|"]
-        for name, pts in sweep:
-            for size, mean, se, n in pts:
-                out.append(f"| {name} | {mean:.4f} +- {se:.4f} | {n} (at {size} steps) |")
+    swept = [x for x in rows if "=" in x["method"]]
+    s = summarise(swept, "rmsd")
+    names = sorted({m.split("/", 1)[1] for m in s})
+    if names:
+        out += ["", "| noise (alone, from ideal) | steps | PPR RMSD | floor | PPR - floor | trials |",
+                "|---|---|---|---|---|---|"]
+        for name in names:
+            for size, mean, se, n in s.get(f"ppr/{name}", []):
+                out.append(f"| {name} | {size} | {mean:.4f} +- {se:.4f} | {cell(s, f'floor/{name}', size)} | "
+                           f"{cell(s, f'gap/{name}', size)} | {n} |")
     return out
 
 
 FIGURE_SIM = Figure("sim", "Learning from the physics stream", FULL, QUICK, plot_sim, table_sim,
-                    tasks=tasks, trial=run_task, cost=lambda task: float(task[1] if task[0] == "source" else task[1][2]))
+                    tasks=tasks, trial=run_task, cost=_cost)
