@@ -47,7 +47,7 @@ def main(argv: list[str] | None = None) -> None:
     draws = best_of(args.repeats, lambda: sampler.draw_many(states, uniforms))
     print(f"{n} steps, best of {args.repeats}, CPU time of this process")
     print(f"grid with sensor ({sensor.noise_name}): {n / noisy:12,.0f} steps/s   (target >= 100,000)")
-    print(f"ideal grid, same run:    {n / plain:12,.0f} steps/s   (sensor / ideal = {plain / noisy:.2f}x the time)")
+    print(f"ideal grid, same run:    {n / plain:12,.0f} steps/s   (the sensor stream takes {noisy / plain:.2f}x its time)")
     print(f"vectorised draws alone:  {n / draws:12,.0f} draws/s")
 
 

@@ -40,21 +40,6 @@ LEARNERS = {
 }
 
 
-def reactive_limit(floor, world, steps: int = 100) -> np.ndarray:
-    """(|O|, |A|): E[Psi | o^L] weighted by the joint distribution averaged over a test stream."""
-    mass, total = floor.start.copy(), np.zeros_like(floor.start)
-    chain_t = floor.chain.T.tocsr()
-    for _ in range(steps):
-        total += mass
-        mass = chain_t @ mass
-    obs = floor.filter.observation
-    table = np.zeros((3, 3))
-    for o in range(3):
-        w = total * (obs == o)
-        table[o] = w @ floor.filter.policy / w.sum()
-    return table
-
-
 def mean_reset_floor(floor, episodes, distributions) -> dict:
     mass = floor.start.copy()
     chain_t = floor.chain.T.tocsr()
@@ -92,7 +77,7 @@ def main(argv: list[str] | None = None) -> None:
     else:
         sensor = read_sensor_model(args.sensor, world)
     floor = sensor_floor(world, sensor)
-    reactive = ReactivePolicy(["clear", "near", "ahead"], world.action_names, reactive_limit(floor, world))
+    reactive = ReactivePolicy(["clear", "near", "ahead"], world.action_names, floor.reactive_limit())
     print(f"sensor: {sensor.noise_name}, K = {sensor.samples}; obstacle reading right "
           f"{100 * sensor.agreement(world, 'obstacle'):.2f}% of scans")
     print("reactive limit E[Psi | o^L]:", np.round(reactive.table, 4).tolist())

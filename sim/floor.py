@@ -112,6 +112,24 @@ class SensorFloor:
     def predictions(self, episodes) -> np.ndarray:
         return stream_predictions(self.filter, self.chain, self.start, episodes)
 
+    def reactive_limit(self, steps: int = 100) -> np.ndarray:
+        """(|O|, |A|): the best predictor that sees only the current reading, E[Psi | o^L] under
+        the joint distribution averaged over the first ``steps`` steps of a stream (what
+        counting actions per reading converges to on such streams). Its RMSD above the floor
+        is what the history is worth to a learner."""
+        mass, total = self.start.copy(), np.zeros_like(self.start)
+        chain_t = self.chain.T.tocsr()
+        for _ in range(steps):
+            total += mass
+            mass = chain_t @ mass
+        obs = self.filter.observation
+        table = np.full((self.filter.n_observations, self.filter.n_actions), 1.0 / self.filter.n_actions)
+        for o in range(self.filter.n_observations):
+            w = total * (obs == o)
+            if w.sum() > 0:
+                table[o] = w @ self.filter.policy / w.sum()
+        return table
+
     def evaluate(self, episodes, distributions) -> dict:
         """RMSD and KL of the floor along consecutive episodes of one stream (as
         :func:`learning.metrics.evaluate` scores a model)."""

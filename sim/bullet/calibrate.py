@@ -30,9 +30,10 @@ from sim.maps import GridMap, load_map
 from sim.sensor_model import SensorModel, map_digest
 from sim.world import OBSERVATION_MODELS, OBSERVATION_SIZES, GridWorld
 
-#: Default scans per state: 2200 states x 200 scans of the default map fit the 5-minute budget on
-#: one core, and the frequencies' standard error is at most sqrt(1/4/200) = 0.035 (docs).
-DEFAULT_SAMPLES = 200
+#: Default scans per state: 2200 states x 100 scans of the default map fit the 5-minute budget on
+#: one core of a loaded machine (docs/sensor-model.md), and a frequency's standard error is at most
+#: sqrt(1 / (4 * 100)) = 0.05.
+DEFAULT_SAMPLES = 100
 #: Primitives of the pose-error walk.
 DEFAULT_POSE_PRIMITIVES = 300
 HEADING_ANGLE = math.pi / 4

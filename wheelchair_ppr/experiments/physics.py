@@ -55,16 +55,17 @@ class SimPlan:
     sweep_sizes: tuple[int, ...] = (600, 3000, 100_000)
     sweep_levels: int = 4  # the first levels of each parameter's list
     sweep_samples: int = 50  # K of each sweep level's calibration
+    sweep_pose_primitives: int = 300  # primitives of its pose-error walk
 
     def with_trials(self, trials: int | None) -> SimPlan:
         if trials is None:
             return self
         return SimPlan(self.sizes, trials, min(trials, self.sweep_trials), self.sweep_sizes, self.sweep_levels,
-                       self.sweep_samples)
+                       self.sweep_samples, self.sweep_pose_primitives)
 
 
 FULL = SimPlan((120, 300, 600, 3000), 20, 5)
-QUICK = SimPlan((120,), 2, 1, sweep_sizes=(120,), sweep_levels=1, sweep_samples=2)
+QUICK = SimPlan((120,), 2, 1, sweep_sizes=(120,), sweep_levels=1, sweep_samples=2, sweep_pose_primitives=40)
 
 
 def seed_of(size: int, trial: int) -> int:
@@ -118,11 +119,13 @@ def _floor(name: str):
     return _FLOORS[name]
 
 
-def sweep_trial(parameter: str, level: float, sizes: tuple[int, ...], trials: int, samples: int) -> list[dict]:
+def sweep_trial(parameter: str, level: float, sizes: tuple[int, ...], trials: int, samples: int,
+                pose_primitives: int = 300) -> list[dict]:
     """One noise level: calibrate its sensor model (K = ``samples``), then per size and trial
     PPR's RMSD from the grid read through it, the floor's on the same test stream and the gap."""
     world = default_world()
-    sensor = calibrate(world.map, {parameter: level}, samples=samples, seed=int(round(level * 1000)))
+    sensor = calibrate(world.map, {parameter: level}, samples=samples, seed=int(round(level * 1000)),
+                       pose_primitives=pose_primitives)
     floor = sensor_floor(world, sensor)
     name = f"{parameter}={level:g}"
     out = []
@@ -141,7 +144,7 @@ def sweep_trial(parameter: str, level: float, sizes: tuple[int, ...], trials: in
 
 def tasks(plan: SimPlan):
     out = [("source", size, trial) for size in plan.sizes for trial in range(plan.trials)]
-    out += [("sweep", (p, level, plan.sweep_sizes, plan.sweep_trials, plan.sweep_samples), 0)
+    out += [("sweep", (p, level, plan.sweep_sizes, plan.sweep_trials, plan.sweep_samples, plan.sweep_pose_primitives), 0)
             for p, levels in SWEEP.items() for level in levels[: plan.sweep_levels]]
     return out
 
@@ -154,7 +157,7 @@ def run_task(task) -> list[dict]:
 def _cost(task) -> float:
     if task[0] == "source":
         return float(min(task[1], 600)) * 3 + task[1] * 0.01
-    _, _, sizes, trials, samples = task[1]
+    _, _, sizes, trials, samples, _ = task[1]
     return 2200.0 * samples / 100 + trials * sum(sizes) * 0.001
 
 
@@ -219,7 +222,7 @@ def plot_sim(rows, path) -> None:
             ax.axis("off")
             continue
         for size, shade in zip(sizes, shades):
-            for kind, style in (("ppr", "-o"), ("floor", ":")):
+            for kind, style in (("ppr", "-o"), ("floor", ":x")):
                 pts = sweep[name].get((kind, size), [])
                 if not pts:
                     continue
