@@ -76,7 +76,8 @@ def test_the_gap_at_3000_steps_is_the_counts_sampling_error():
     assert 0.85 * bound < ideal["ppr"].mean() < 1.1 * bound
     noisy = _gaps(default_sensor("realistic"), n, 60, 8)
     assert abs(noisy["ppr"].mean() - noisy["oracle"].mean()) < 0.001
-    assert noisy["oracle"].mean() > 0.005  # the known-structure estimator misses the target too
+    # the counts' error is there under noise too (the gap is below it: RMSDs do not add)
+    assert 0.3 * bound < noisy["oracle"].mean() < bound
     floor = sensor_floor(sensor_world(), default_sensor("realistic"))
     limit = ReactivePolicy(["c", "n", "a"], ["f", "l", "r"], floor.reactive_limit())
     worth = []
