@@ -93,3 +93,33 @@ def test_the_gap_at_3000_steps_is_the_counts_sampling_error():
 def test_ppr_reaches_the_floor_at_1e5_steps():
     gaps = _gaps(default_sensor("realistic"), 100_000, 8, 9)
     assert gaps["ppr"].mean() < 0.002
+
+
+def test_heavy_noise_gives_the_teacher_memory_and_ppr_the_rank_to_follow():
+    """Where the reading is often wrong (80% of beams lost), the teacher looks as if it had memory:
+    the best reactive predictor of the reading is well above the floor, the counting oracle with
+    it, while PPR takes more core tests and comes close to the floor."""
+    from sim.bullet.calibrate import calibrate
+    from sim.maps import parse_map
+    from sim.world import GridWorld
+
+    room = GridWorld(parse_map("##########\n#........#\n#.##..#..#\n#...#....#\n#......#.#\n#..#.....#\n"
+                               "##########\n", "<room>"))
+    sensor = calibrate(room.map, {"dropout": 0.8}, samples=20, seed=1, pose_primitives=40)
+    floor = sensor_floor(room, sensor)
+    limit = ReactivePolicy(["c", "n", "a"], ["f", "l", "r"], floor.reactive_limit())
+    gaps = {"ppr": [], "oracle": [], "reactive": [], "rank": []}
+    for trial in range(8):
+        train = obstacle_protocol(20_000, [5, trial, 0], world=room, sensor=sensor)
+        test = obstacle_protocol(100, [5, trial, 1], world=room, sensor=sensor)
+        f = floor.evaluate(test.data.episodes, test.distributions)["rmsd"]
+        learner = PPRLearner().fit(train.data)
+        gaps["rank"].append(learner.rank_)
+        gaps["ppr"].append(evaluate(learner.model_, test.data.episodes, test.distributions)["rmsd"] - f)
+        gaps["oracle"].append(evaluate(ActionCounts().fit(train.data).model_, test.data.episodes,
+                                       test.distributions)["rmsd"] - f)
+        gaps["reactive"].append(evaluate(limit, test.data.episodes, test.distributions)["rmsd"] - f)
+    mean = {k: float(np.mean(v)) for k, v in gaps.items()}
+    assert mean["reactive"] > 0.005 and mean["oracle"] > 0.005
+    assert mean["rank"] >= 2
+    assert mean["ppr"] < 0.5 * mean["oracle"]
