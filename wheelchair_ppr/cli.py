@@ -31,7 +31,7 @@ DESCRIPTION = "Predictive Policy Representations on a grid world and a PyBullet 
 #: The subcommands, in the order ``--help`` lists them (modules of :mod:`wheelchair_ppr.commands`; a
 #: hyphen in a name is an underscore in the module's).
 COMMANDS = ["demo", "rollout", "map", "render", "learn", "inspect", "evaluate", "detect", "reproduce",
-            "results", "validate", "drive", "compare-drives", "assist"]
+            "results", "validate", "calibrate", "drive", "compare-drives", "assist"]
 
 
 def one_line(text: str) -> str:

@@ -23,7 +23,7 @@ from wheelchair_ppr.commands.common import (
 NAME = "rollout"
 HELP = "roll a teacher out in the grid (or bullet) world and write a ppr-episodes file"
 #: The arguments naming files the command reads and writes (the rule for outputs, in cli.py).
-INPUTS = ("map_path",)
+INPUTS = ("map_path", "sensor")
 OUTPUTS = ("out",)
 TASKS = ("obstacle", "obstacle-abnormal", "pathfinding")
 #: Above this many steps the visited states are left out of the file (they are for pictures).
@@ -43,6 +43,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="reset point every N steps of the obstacle stream (default 3)")
     parser.add_argument("--noise", choices=NOISE_PRESETS, default="ideal", help="bullet sensors: ideal or realistic")
     add_physics_argument(parser)
+    parser.add_argument("--sensor", metavar="SENSOR.json",
+                        help="grid, obstacle tasks: the learner reads through this calibrated sensor model "
+                             "(wheelchair-ppr calibrate) while the teacher sees the truth")
     add_map_argument(parser)
 
 
@@ -51,6 +54,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserInputError("--task pathfinding takes --repetitions R, not --steps")
     if args.task != "pathfinding" and args.steps is None:
         raise UserInputError(f"--task {args.task} takes --steps N, not --repetitions")
+    if args.sensor is not None and (args.sim != "grid" or args.task == "pathfinding"):
+        raise UserInputError("--sensor is for --sim grid with the obstacle tasks (the bullet world reads its own scan)")
     if args.sim == "bullet":
         rollout, world = _bullet(args)
     else:
@@ -73,9 +78,14 @@ def _grid(args):
             rollout = pathfinding_protocol(args.repetitions, args.seed, world, route, progress=bar.update)
     else:
         world = load_world(args.map_path, args.success_prob)
+        sensor = None
+        if args.sensor is not None:
+            from sim.sensor_model import read_sensor_model
+
+            sensor = read_sensor_model(args.sensor, world)
         with progress_bar(args.steps, "rollout") as bar:
             rollout = obstacle_protocol(args.steps, args.seed, args.task == "obstacle-abnormal", world,
-                                        args.episode_length, progress=bar.update)
+                                        args.episode_length, progress=bar.update, sensor=sensor)
     return rollout, world
 
 
