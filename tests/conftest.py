@@ -12,3 +12,20 @@ def world():
 
 def small_world(text: str, success_prob: float = 0.9) -> GridWorld:
     return GridWorld(parse_map(text.strip("\n") + "\n", "<test>"), success_prob)
+
+
+@pytest.fixture(scope="session")
+def ray_cluster():
+    """A local Ray for the session's Ray tests: 2 CPUs, loopback only, no dashboard; shut down at
+    the end. The tests' own task functions travel by value (Ray's workers cannot import tests/)."""
+    import ray
+
+    from wheelchair_ppr.parallel import BLAS_THREADS
+
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, _node_ip_address="127.0.0.1",
+             object_store_memory=200 * 2**20,
+             runtime_env={"env_vars": dict(BLAS_THREADS)})
+    try:
+        yield ray
+    finally:
+        ray.shutdown()

@@ -5,15 +5,16 @@ from __future__ import annotations
 import argparse
 import csv
 import io
-import multiprocessing
 import os
+import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
+from learning.errors import UserInputError
 from learning.fileio import atomic_write_text
 from wheelchair_ppr.commands.common import positive_int, progress_bar
 from wheelchair_ppr.experiments import FIGURES, PAPER_FIGURES
+from wheelchair_ppr.parallel import TaskFailed, add_backend_arguments, check_backend, run_tasks
 
 NAME = "reproduce"
 HELP = "run the paper's experiments (Figures 3-7) and write a CSV and a PNG per figure"
@@ -27,7 +28,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, metavar="DIR", help="folder for the CSVs and PNGs (created)")
     parser.add_argument("--trials", type=positive_int, help="trials per size (default 20; --quick: fewer)")
     parser.add_argument("--jobs", type=positive_int, default=os.cpu_count() or 1,
-                        help="worker processes (default: the machine's cores)")
+                        help="worker processes, or the CPUs of a local Ray (default: the machine's cores)")
+    add_backend_arguments(parser)
     parser.add_argument("--quick", action="store_true", help="a small version for a first look (under a minute)")
 
 
@@ -45,6 +47,12 @@ def tasks_for(keys: list[str], quick: bool, trials: int | None) -> list[tuple[st
 def _run(job: tuple[str, object]) -> list[dict]:
     key, task = job
     return FIGURES[key].trial(task)
+
+
+def trial_name(job: tuple[str, object]) -> str:
+    """How a failed trial is named: its figure, its task and the seed its rows carry."""
+    key, task = job
+    return f"figure {key} trial {task!r} (seed {FIGURES[key].seed(task)})"
 
 
 def write_csv(path: Path, rows: list[dict]) -> None:
@@ -72,31 +80,29 @@ def wanted_figures(choice: str) -> list[str]:
 
 def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise UserInputError(f"--out {out}: is a file, not a folder")
+    check_backend(args.backend, args.address)
     wanted = wanted_figures(args.figure)
     tasks = tasks_for(sorted({FIGURES[k].runner for k in wanted}), args.quick, args.trials)
     t0 = time.perf_counter()
-    rows: list[dict] = []
-    with progress_bar(len(tasks), "reproduce", unit="trial") as bar:
-        if args.jobs == 1:
-            for task in tasks:
-                rows.extend(_run(task))
-                bar.update(1)
-        else:
-            # one BLAS thread per worker: the workers already fill the cores, and threaded BLAS on
-            # small matrices stalls a loaded machine; spawned workers read these at numpy's import
-            for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-                os.environ.setdefault(var, "1")
-            context = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=args.jobs, mp_context=context) as pool:
-                for future in as_completed([pool.submit(_run, t) for t in tasks]):
-                    rows.extend(future.result())
-                    bar.update(1)
+    # the trials' rows in task order whatever order they finish in: the same CSVs on every backend
+    try:
+        with progress_bar(len(tasks), "reproduce", unit="trial") as bar:
+            results = run_tasks(_run, tasks, backend=args.backend, jobs=args.jobs, address=args.address,
+                                progress=bar.update, name=trial_name)
+    except TaskFailed as exc:
+        print(f"wheelchair-ppr reproduce: error: {exc}", file=sys.stderr)
+        return 1
+    rows = [r for result in results for r in result]
+    # written only now that every trial is in: an interrupted or failed run writes nothing
+    out.mkdir(parents=True, exist_ok=True)
     for key in wanted:
         mine = [r for r in rows if str(r["figure"]) == key]
         csv_path, png_path = out / f"figure{key}.csv", out / f"figure{key}.png"
         write_csv(csv_path, mine)
         FIGURES[key].plot(mine, png_path)
         print(f"wrote {csv_path} ({len(mine)} rows) and {png_path}")
-    print(f"{len(tasks)} trials in {time.perf_counter() - t0:.0f} s with {args.jobs} jobs")
+    where = args.backend if args.backend == "local" else f"ray{' at ' + args.address if args.address else ''}"
+    print(f"{len(tasks)} trials in {time.perf_counter() - t0:.0f} s with {args.jobs} jobs ({where})")
     return 0

@@ -151,6 +151,8 @@ def table6(rows) -> list[str]:
 
 
 FIGURE5 = Figure("5", "Figure 5: anomaly classification error", FULL5, QUICK5, plot5, table5,
-                 tasks=grid_tasks, trial=classification_trial, cost=lambda task: task[0] / 300)
+                 tasks=grid_tasks, trial=classification_trial, cost=lambda task: task[0] / 300,
+                 seed=lambda task: seed_of(5, *task))
 FIGURE6 = Figure("6", "Figure 6: abnormal stretch in a 200-step sequence", FULL6, QUICK6, plot6, table6,
-                 tasks=grid_tasks, trial=sequence_trial, cost=lambda task: task[0] / 300)
+                 tasks=grid_tasks, trial=sequence_trial, cost=lambda task: task[0] / 300,
+                 seed=lambda task: seed_of(6, *task))

@@ -40,7 +40,8 @@ class Figure:
     """One entry of the experiment registry: ``reproduce``, the results table and the tests walk it.
 
     ``tasks(plan)`` lists the independent trials of a plan (any picklable values); ``trial(task)``
-    runs one and returns its CSV rows; ``cost(task)`` orders the pool (longest first); ``plot``
+    runs one and returns its CSV rows; ``cost(task)`` orders the pool (longest first); ``seed(task)``
+    is the seed its rows carry (named when a trial fails); ``plot``
     draws the figure's rows to a PNG and ``table`` turns them into Markdown lines. A figure that
     reads another's runs (Figure 4 is the KL of Figure 3's) names it in ``runs_with`` and has no
     trials of its own.
@@ -55,6 +56,7 @@ class Figure:
     tasks: Callable[[object], Sequence] | None = None
     trial: Callable[[object], Rows] | None = None
     cost: Callable[[object], float] = lambda task: 1.0
+    seed: Callable[[object], int | None] = lambda task: None
     runs_with: str | None = None
     plan_with_trials: Callable[[object, int | None], object] = lambda plan, trials: plan.with_trials(trials)
 

@@ -82,5 +82,6 @@ def table4(rows) -> list[str]:
 
 
 FIGURE3 = Figure("3", "Figure 3: obstacle avoidance, RMSD", FULL, QUICK, plot3, table3,
-                 tasks=grid_tasks, trial=obstacle_trial, cost=lambda task: task[0] / 300)
+                 tasks=grid_tasks, trial=obstacle_trial, cost=lambda task: task[0] / 300,
+                 seed=lambda task: seed_of(3, *task))
 FIGURE4 = Figure("4", "Figure 4: obstacle avoidance, KL", FULL, QUICK, plot4, table4, runs_with="3")

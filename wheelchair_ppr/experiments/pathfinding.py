@@ -127,4 +127,5 @@ def table7(rows) -> list[str]:
 
 
 FIGURE7 = Figure("7", "Figure 7: pathfinding RMSD per segment", FULL, QUICK, plot7, table7,
-                 tasks=grid_tasks, trial=pathfinding_trial, cost=lambda task: float(task[0]))
+                 tasks=grid_tasks, trial=pathfinding_trial, cost=lambda task: float(task[0]),
+                 seed=lambda task: seed_of(7, *task))

@@ -109,6 +109,18 @@ def run_task(task) -> list[dict]:
     return source_trial(arg, trial) if kind == "source" else sweep_trial(*arg, trial)
 
 
+def task_cost(task) -> float:
+    """Bullet primitives a task rolls out: a source trial streams ideal and realistic sensors,
+    a sweep trial one noise level (training and test streams in both)."""
+    kind, arg, _ = task
+    return 2.0 * (arg + 100) if kind == "source" else float(arg[2] + 100)
+
+
+def task_seed(task) -> int:
+    kind, arg, trial = task
+    return seed_of(arg if kind == "source" else arg[2], trial)
+
+
 def plot_sim(rows, path) -> None:
     """Learning from the physics stream: RMSD and KL by source and size (top); RMSD against each
     noise parameter raised alone from ideal sensors (bottom)."""
@@ -190,4 +202,4 @@ def table_sim(rows) -> list[str]:
 
 
 FIGURE_SIM = Figure("sim", "Learning from the physics stream", FULL, QUICK, plot_sim, table_sim,
-                    tasks=tasks, trial=run_task, cost=lambda task: float(task[1] if task[0] == "source" else task[1][2]))
+                    tasks=tasks, trial=run_task, cost=task_cost, seed=task_seed)

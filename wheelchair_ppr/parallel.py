@@ -1,0 +1,251 @@
+"""Every parallel job of the command line in one place: a local process pool or Ray.
+
+:func:`map_tasks` runs ``fn(task)`` for every task and yields ``(index, result)`` as tasks finish;
+:func:`run_tasks` returns the results in task order. A task's result depends on the task alone
+(every random draw is seeded from it), so merging the results in task order gives the same output
+on every backend and with any number of workers (docs/ray.md).
+
+Backends:
+
+- ``local`` with ``jobs == 1``: in this process, one task after another.
+- ``local`` with ``jobs > 1``: a pool of spawned worker processes, one BLAS thread each.
+- ``ray``: one Ray task per task, on a local Ray started for the run (``jobs`` CPUs, loopback
+  only, no dashboard) or on the cluster at ``address`` (or ``RAY_ADDRESS``).
+
+A task that raises, or whose worker process dies, is run once more; a second failure stops the
+run with :class:`TaskFailed`, which names the task. Ctrl-C cancels the tasks still running
+(``ray.cancel`` on Ray, the worker processes ended on the pool) and re-raises
+:class:`KeyboardInterrupt`: the callers write their outputs only after the last task.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing
+import os
+import signal
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from typing import Any
+
+from learning.errors import UserInputError
+
+BACKENDS = ("local", "ray")
+#: One BLAS thread per worker: the workers already fill the cores, and threaded BLAS on small
+#: matrices stalls a loaded machine. Spawned workers read these at numpy's import.
+BLAS_THREADS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+INSTALL_RAY = "--backend ray needs Ray, which is not installed: pip install 'wheelchair-ppr[ray]' (or pip install 'ray>=2.9')"
+
+
+class TaskFailed(RuntimeError):
+    """A task failed on its retry too; ``str()`` names it and says why."""
+
+    def __init__(self, name: str, cause: str):
+        super().__init__(f"{name} failed twice: {cause}")
+        self.name = name
+        self.cause = cause
+
+
+def add_backend_arguments(parser) -> None:
+    """``--backend`` and ``--address``, as every parallel command takes them."""
+    parser.add_argument("--backend", choices=BACKENDS, default="local",
+                        help="local: a process pool on this machine (default); ray: Ray tasks (pip install 'wheelchair-ppr[ray]')")
+    parser.add_argument("--address", metavar="ADDR", default=None,
+                        help="with --backend ray: the Ray cluster to join (default: $RAY_ADDRESS, else a local Ray with --jobs CPUs)")
+
+
+def import_ray():
+    """The ``ray`` module, or a :class:`UserInputError` saying how to install it."""
+    try:
+        import ray
+    except ImportError:
+        raise UserInputError(INSTALL_RAY) from None
+    return ray
+
+
+def check_backend(backend: str, address: str | None) -> None:
+    """Fail before any work when the backend cannot run (Ray missing, --address without Ray)."""
+    if backend not in BACKENDS:
+        raise UserInputError(f"--backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    if backend == "ray":
+        import_ray()
+    elif address is not None:
+        raise UserInputError("--address is for --backend ray")
+
+
+def start_ray(jobs: int, address: str | None = None) -> bool:
+    """Start (or join) Ray for a run unless it is running already; True when this call started it
+    (the caller then shuts it down). A local Ray gets ``jobs`` CPUs on loopback, no dashboard."""
+    ray = import_ray()
+    if ray.is_initialized():
+        return False
+    address = address or os.environ.get("RAY_ADDRESS") or None
+    options: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False,
+                               "logging_level": logging.WARNING,
+                               "runtime_env": {"env_vars": dict(BLAS_THREADS)}}
+    try:
+        if address is None:
+            ray.init(num_cpus=jobs, _node_ip_address="127.0.0.1", **options)
+        else:
+            ray.init(address=address, **options)
+    except (ConnectionError, ValueError, RuntimeError) as exc:
+        where = f"the Ray cluster at {address}" if address else "a local Ray"
+        raise UserInputError(f"cannot start {where}: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}") from None
+    return True
+
+
+def map_tasks(fn: Callable[[Any], Any], tasks: Sequence, backend: str = "local", jobs: int = 1,
+              address: str | None = None, progress: Callable[[int], Any] | None = None,
+              weight: Callable[[Any], int] = lambda task: 1, name: Callable[[Any], str] = repr,
+              retries: int = 1) -> Iterator[tuple[int, Any]]:
+    """Yield ``(index, fn(tasks[index]))`` for every task, in the order the tasks finish.
+
+    Parameters
+    ----------
+    fn : callable
+        A module-level function (workers import it by name), ``task -> result``.
+    tasks : sequence
+        Picklable tasks, submitted in this order.
+    backend : {"local", "ray"}
+    jobs : int
+        Worker processes of the local pool (1: in this process), or CPUs of a local Ray.
+    address : str, optional
+        The Ray cluster to join (``--backend ray``); default ``$RAY_ADDRESS``, else a local Ray.
+    progress : callable, optional
+        Called with ``weight(task)`` as each task finishes (a tqdm bar's ``update``).
+    name : callable
+        ``task -> str`` for the error of a task that failed twice.
+    retries : int
+        Runs of a failed task after its first (default 1).
+    """
+    check_backend(backend, address)
+    if backend == "ray":
+        runner = _ray(fn, tasks, jobs, address, name, retries)
+    elif jobs == 1:
+        runner = _serial(fn, tasks, name, retries)
+    else:
+        runner = _pool(fn, tasks, jobs, name, retries)
+    try:
+        for index, result in runner:
+            if progress is not None:
+                progress(weight(tasks[index]))
+            yield index, result
+    finally:
+        runner.close()
+
+
+def run_tasks(fn: Callable[[Any], Any], tasks: Sequence, **options) -> list:
+    """``[fn(task) for task in tasks]`` through :func:`map_tasks`: results in task order."""
+    results: list = [None] * len(tasks)
+    for index, result in map_tasks(fn, tasks, **options):
+        results[index] = result
+    return results
+
+
+def _describe(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[-1]}" if text else type(exc).__name__
+
+
+def _serial(fn, tasks, name, retries) -> Iterator[tuple[int, Any]]:
+    for index, task in enumerate(tasks):
+        for attempt in range(retries + 1):
+            try:
+                result = fn(task)
+                break
+            except Exception as exc:
+                if attempt == retries:
+                    raise TaskFailed(name(task), _describe(exc)) from exc
+        yield index, result
+
+
+def _ignore_sigint() -> None:
+    # the parent handles Ctrl-C (the terminal sends it to the whole process group) and ends the workers
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _pool(fn, tasks, jobs, name, retries) -> Iterator[tuple[int, Any]]:
+    for var, value in BLAS_THREADS.items():
+        os.environ.setdefault(var, value)
+    context = multiprocessing.get_context("spawn")
+
+    def new_pool() -> ProcessPoolExecutor:
+        return ProcessPoolExecutor(max_workers=jobs, mp_context=context, initializer=_ignore_sigint)
+
+    pool = new_pool()
+    failures = [0] * len(tasks)
+    pending = {pool.submit(fn, task): index for index, task in enumerate(tasks)}
+    finished = False
+    try:
+        while pending:
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            retry, broken = [], False
+            for future in done:
+                index = pending.pop(future)
+                try:
+                    result = future.result()
+                except BrokenProcessPool as exc:
+                    # a worker died (a crash, the kernel's OOM killer): the pool fails every task
+                    # it held; each is charged one failure, the survivors run again in a new pool
+                    broken = True
+                    failures[index] += 1
+                    if failures[index] > retries:
+                        raise TaskFailed(name(tasks[index]), "its worker process died (or one running beside it did)") from exc
+                    retry.append(index)
+                except Exception as exc:
+                    failures[index] += 1
+                    if failures[index] > retries:
+                        raise TaskFailed(name(tasks[index]), _describe(exc)) from exc
+                    retry.append(index)
+                else:
+                    yield index, result
+            if broken:  # the tasks the broken pool still held fail the same way
+                for index in [pending.pop(f) for f in list(pending)]:
+                    failures[index] += 1
+                    if failures[index] > retries:
+                        raise TaskFailed(name(tasks[index]), "its worker process died (or one running beside it did)")
+                    retry.append(index)
+                pool.shutdown(wait=True)
+                pool = new_pool()
+            for index in sorted(retry):
+                pending[pool.submit(fn, tasks[index])] = index
+        finished = True
+    finally:
+        if finished:
+            pool.shutdown(wait=True)
+        else:  # Ctrl-C, a failed task, or the caller stopped reading: end the workers now
+            processes = list((getattr(pool, "_processes", None) or {}).values())  # gone after shutdown
+            for process in processes:
+                process.terminate()
+            pool.shutdown(wait=False, cancel_futures=True)
+            for process in processes:
+                process.join(5)
+
+
+def _ray(fn, tasks, jobs, address, name, retries) -> Iterator[tuple[int, Any]]:
+    ray = import_ray()
+    started = start_ray(jobs, address)
+    remote = ray.remote(num_cpus=1, max_retries=0)(fn)  # retries are ours, the same on every backend
+    failures = [0] * len(tasks)
+    pending = {}
+    try:
+        pending = {remote.remote(task): index for index, task in enumerate(tasks)}
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1)
+            for ref in done:
+                index = pending.pop(ref)
+                try:
+                    result = ray.get(ref)
+                except Exception as exc:
+                    failures[index] += 1
+                    if failures[index] > retries:
+                        raise TaskFailed(name(tasks[index]), _describe(getattr(exc, "cause", None) or exc)) from None
+                    pending[remote.remote(tasks[index])] = index
+                    continue
+                yield index, result
+    finally:
+        for ref in pending:  # Ctrl-C, a failed task, or the caller stopped reading
+            ray.cancel(ref, force=True)
+        if started:
+            ray.shutdown()
