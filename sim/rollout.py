@@ -199,7 +199,49 @@ def pathfinding_protocol(
     return Rollout(data, dists, states, info={"reached": reached})
 
 
+#: Blocked streams (docs/physics-stream.md, "Blocked streams"): whole episodes (obstacle tasks) or
+#: whole traversals (pathfinding) per block. Part of a blocked stream's definition: the same seed
+#: and block size give the same file on any number of workers.
+BLOCK_EPISODES = 100
+BLOCK_REPETITIONS = 1
+
+
+def block_sizes(total: int, per_block: int) -> list[int]:
+    """The units (steps or traversals) of each block of a blocked stream: ``per_block`` each, the
+    last block the rest."""
+    if per_block <= 0:
+        raise ValueError(f"a block holds at least one unit, got {per_block}")
+    return [min(per_block, total - start) for start in range(0, total, per_block)]
+
+
+def block_seed(seed: int, index: int) -> list[int]:
+    """The random state block ``index`` of a blocked stream starts from: ``SeedSequence([seed,
+    index])``, whichever worker rolls it out."""
+    return [int(seed), int(index)]
+
+
+def merge_blocks(parts: list[Rollout], per_block: int) -> Rollout:
+    """Block rollouts, in block order, as one rollout: the episodes one after another, counts and
+    simulated time added up, per-episode lists of ``meta`` and ``info`` joined."""
+    if not parts:
+        raise ValueError("no block to merge")
+    meta = dict(parts[0].data.meta)
+    for key, value in meta.items():
+        values = [p.data.meta[key] for p in parts]
+        if key in ("steps", "repetitions", "sim_time"):
+            meta[key] = sum(values)
+        elif isinstance(value, list) and key == "segments":
+            meta[key] = [v for vs in values for v in vs]
+    unit = "repetitions" if meta.get("task") == "pathfinding" else "episodes"
+    meta["blocks"] = {"count": len(parts), unit: per_block, "seeds": "SeedSequence([seed, block])"}
+    first = parts[0].data
+    data = EpisodeSet(first.observations, first.actions, [e for p in parts for e in p.data.episodes], meta=meta)
+    info = {key: [v for p in parts for v in p.info[key]] for key in parts[0].info}
+    return Rollout(data, [d for p in parts for d in p.distributions], [s for p in parts for s in p.states], info)
+
+
 __all__ = [
     "FSCTeacher", "Rollout", "obstacle_protocol", "pathfinding_protocol", "reactive_stream",
     "teacher_steps", "segment_teachers", "pathfinding_observations", "HEADING_AHEAD_OFFSET",
+    "BLOCK_EPISODES", "BLOCK_REPETITIONS", "block_sizes", "block_seed", "merge_blocks",
 ]

@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import os
+import sys
 
 from learning.episodes import write_episodes
 from learning.errors import UserInputError
+from sim.rollout import BLOCK_EPISODES, BLOCK_REPETITIONS, block_seed, block_sizes, merge_blocks
 from wheelchair_ppr.commands.common import (
     add_map_argument,
     load_world,
@@ -16,6 +19,7 @@ from wheelchair_ppr.commands.common import (
     probability,
     progress_bar,
 )
+from wheelchair_ppr.parallel import TaskFailed, add_backend_arguments, check_backend, map_tasks
 
 NAME = "rollout"
 HELP = "roll a teacher out in the grid (or bullet) world and write a ppr-episodes file"
@@ -37,6 +41,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="reset point every N steps of the obstacle stream (default 3)")
     parser.add_argument("--noise", default="ideal", help="bullet sensors: ideal or realistic")
     add_map_argument(parser)
+    parser.add_argument("--workers", type=positive_int, default=None,
+                        help="roll a blocked stream out on N workers (processes, or Ray CPUs); the file "
+                             "does not depend on N (docs/physics-stream.md, 'Blocked streams')")
+    parser.add_argument("--block-episodes", type=positive_int, default=None, metavar="K",
+                        help=f"a blocked stream: K episodes per block (pathfinding: K traversals; default "
+                             f"{BLOCK_EPISODES}, pathfinding {BLOCK_REPETITIONS}); implied by --workers or --backend ray")
+    add_backend_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -44,7 +55,14 @@ def run(args: argparse.Namespace) -> int:
         raise UserInputError("--task pathfinding takes --repetitions R, not --steps")
     if args.task != "pathfinding" and args.steps is None:
         raise UserInputError(f"--task {args.task} takes --steps N, not --repetitions")
-    if args.sim == "bullet":
+    check_backend(args.backend, args.address)
+    if args.workers is not None or args.block_episodes is not None or args.backend != "local":
+        try:
+            rollout, world = _blocked(args)
+        except TaskFailed as exc:
+            print(f"wheelchair-ppr rollout: error: {exc}", file=sys.stderr)
+            return 1
+    elif args.sim == "bullet":
         rollout, world = _bullet(args)
     else:
         rollout, world = _grid(args)
@@ -87,3 +105,49 @@ def _bullet(args):
             rollout = bullet_obstacle_protocol(args.steps, args.seed, args.task == "obstacle-abnormal",
                                                episode_length=args.episode_length, progress=bar.update, **common)
     return rollout, world
+
+
+def roll_block(block: tuple) -> object:
+    """One block of a blocked stream (a worker's task): the protocol run for the block's steps or
+    traversals from the block's own seeded random state."""
+    sim, task, units, seed, options = block
+    noise, map_path, success_prob, episode_length = (options[k] for k in ("noise", "map_path", "success_prob",
+                                                                           "episode_length"))
+    if sim == "bullet":
+        from sim.bullet.rollout import bullet_obstacle_protocol, bullet_pathfinding_protocol
+
+        common = {"map_path": map_path, "noise": noise, "success_prob": success_prob}
+        if task == "pathfinding":
+            return bullet_pathfinding_protocol(units, seed, **common)
+        return bullet_obstacle_protocol(units, seed, task == "obstacle-abnormal", episode_length=episode_length,
+                                        **common)
+    from sim.maps import load_route
+    from sim.rollout import obstacle_protocol, pathfinding_protocol
+
+    world = load_world(map_path, success_prob)
+    if task == "pathfinding":
+        return pathfinding_protocol(units, seed, world, load_route(world.map, world.map.path))
+    return obstacle_protocol(units, seed, task == "obstacle-abnormal", world, episode_length)
+
+
+def _blocked(args):
+    """A blocked stream: blocks of whole episodes (traversals), block i from SeedSequence([seed, i]),
+    rolled out on ``--workers`` and merged in block order."""
+    if args.sim == "bullet":
+        parse_noise(args.noise)
+    world = load_world(args.map_path, args.success_prob)  # a bad map is the user's before any worker starts
+    pathfinding = args.task == "pathfinding"
+    per_block = args.block_episodes or (BLOCK_REPETITIONS if pathfinding else BLOCK_EPISODES)
+    total, unit = (args.repetitions, 1) if pathfinding else (args.steps, args.episode_length)
+    options = {"noise": args.noise, "map_path": args.map_path, "success_prob": args.success_prob,
+               "episode_length": args.episode_length}
+    blocks = [(args.sim, args.task, units, block_seed(args.seed, i), options)
+              for i, units in enumerate(block_sizes(total, per_block * unit))]
+    parts: list = [None] * len(blocks)
+    with progress_bar(total, f"{args.sim} rollout", unit="route" if pathfinding else "step") as bar:
+        for index, part in map_tasks(roll_block, blocks, backend=args.backend,
+                                     jobs=args.workers or (os.cpu_count() or 1 if args.backend == "ray" else 1),
+                                     address=args.address, progress=bar.update, weight=lambda b: b[2],
+                                     name=lambda b: f"block with seed {b[3]} ({b[2]} {'traversals' if pathfinding else 'steps'})"):
+            parts[index] = part
+    return merge_blocks(parts, per_block), world
