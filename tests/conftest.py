@@ -18,12 +18,10 @@ def small_world(text: str, success_prob: float = 0.9) -> GridWorld:
 def ray_cluster():
     """A local Ray for the session's Ray tests: 2 CPUs, loopback only, no dashboard; shut down at
     the end. The tests' own task functions travel by value (Ray's workers cannot import tests/)."""
-    import ray
+    from wheelchair_ppr.parallel import BLAS_THREADS, import_ray
 
-    from wheelchair_ppr.parallel import BLAS_THREADS
-
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, _node_ip_address="127.0.0.1",
-             object_store_memory=200 * 2**20,
+    ray = import_ray(local=True)
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, object_store_memory=200 * 2**20,
              runtime_env={"env_vars": dict(BLAS_THREADS)})
     try:
         yield ray

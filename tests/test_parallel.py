@@ -129,6 +129,7 @@ def test_reproduce_csvs_are_byte_identical_on_every_backend(tmp_path, ray_cluste
 
 def test_ray_results_retries_and_failures(tmp_path, ray_cluster):
     ray_cluster.cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    assert ray_cluster.util.get_node_ip_address() == "127.0.0.1"  # a local Ray stays on loopback
     assert run_tasks(draw, TASKS, backend="ray", jobs=2) == EXPECTED
     tasks = [(str(tmp_path), i, "die" if i == 1 else "raise") for i in range(3)]
     for i in (0, 2):

@@ -24,6 +24,7 @@ import logging
 import multiprocessing
 import os
 import signal
+import sys
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -35,6 +36,9 @@ BACKENDS = ("local", "ray")
 #: One BLAS thread per worker: the workers already fill the cores, and threaded BLAS on small
 #: matrices stalls a loaded machine. Spawned workers read these at numpy's import.
 BLAS_THREADS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+#: Read by Ray at its import: a Ray started here listens on loopback only (Ray's own switch for a
+#: one-machine Ray; a cluster is joined with --address or RAY_ADDRESS instead).
+RAY_LOOPBACK = ("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
 INSTALL_RAY = "--backend ray needs Ray, which is not installed: pip install 'wheelchair-ppr[ray]' (or pip install 'ray>=2.9')"
 
 
@@ -55,8 +59,11 @@ def add_backend_arguments(parser) -> None:
                         help="with --backend ray: the Ray cluster to join (default: $RAY_ADDRESS, else a local Ray with --jobs CPUs)")
 
 
-def import_ray():
-    """The ``ray`` module, or a :class:`UserInputError` saying how to install it."""
+def import_ray(local: bool = False):
+    """The ``ray`` module, or a :class:`UserInputError` saying how to install it. ``local``: the
+    Ray this process may start is for this machine alone (loopback), when ray is imported first here."""
+    if local and "ray" not in sys.modules:
+        os.environ.setdefault(*RAY_LOOPBACK)
     try:
         import ray
     except ImportError:
@@ -69,7 +76,7 @@ def check_backend(backend: str, address: str | None) -> None:
     if backend not in BACKENDS:
         raise UserInputError(f"--backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
     if backend == "ray":
-        import_ray()
+        import_ray(local=not (address or os.environ.get("RAY_ADDRESS")))
     elif address is not None:
         raise UserInputError("--address is for --backend ray")
 
@@ -77,16 +84,16 @@ def check_backend(backend: str, address: str | None) -> None:
 def start_ray(jobs: int, address: str | None = None) -> bool:
     """Start (or join) Ray for a run unless it is running already; True when this call started it
     (the caller then shuts it down). A local Ray gets ``jobs`` CPUs on loopback, no dashboard."""
-    ray = import_ray()
+    address = address or os.environ.get("RAY_ADDRESS") or None
+    ray = import_ray(local=address is None)
     if ray.is_initialized():
         return False
-    address = address or os.environ.get("RAY_ADDRESS") or None
     options: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False,
                                "logging_level": logging.WARNING,
                                "runtime_env": {"env_vars": dict(BLAS_THREADS)}}
     try:
         if address is None:
-            ray.init(num_cpus=jobs, _node_ip_address="127.0.0.1", **options)
+            ray.init(num_cpus=jobs, **options)
         else:
             ray.init(address=address, **options)
     except (ConnectionError, ValueError, RuntimeError) as exc:

@@ -1,0 +1,194 @@
+"""The backends of issue 16 measured in one run, printed as one table (docs/ray.md):
+
+1. the time to start a local Ray (2 CPUs) and the scheduling overhead per task (no-op tasks,
+   Ray and the local pool; target under 20 ms);
+2. ``reproduce --figure sim --quick`` with ``--jobs 1``, the local pool on 2 jobs and Ray on
+   2 CPUs (targets: Ray at least 1.7 times ``--jobs 1``, the local pool at least as fast as
+   Ray), the CSVs compared byte for byte;
+3. a realistic-noise bullet rollout of ``--primitives`` (default 10^4) on 1 and 2 workers of the
+   local pool and on 2 Ray CPUs (target: 2 workers at least 1.8 times the primitives per second
+   of 1), the files compared byte for byte.
+
+The machine may be shared: beside every figure are the 1-minute load average and the cores the
+run obtained (CPU seconds of this process and all its descendants, Ray's workers included, over
+the wall seconds). A speed-up cannot exceed the cores obtained: on a loaded machine that column
+says why a target was missed. The ratios are of runs made one after another in this one process.
+
+    python scripts/bench_ray.py [--primitives N] [--tasks M] [--skip-reproduce] [--skip-rollout]
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from wheelchair_ppr.cli import main as cli
+from wheelchair_ppr.parallel import import_ray, run_tasks, start_ray
+
+
+def noop(task):
+    return task
+
+
+def load() -> str:
+    return f"{os.getloadavg()[0]:.2f}"
+
+
+TICK = os.sysconf("SC_CLK_TCK")
+
+
+def tree_cpu() -> float:
+    """CPU seconds of this process and every live descendant, with the children each has reaped
+    (Linux /proc: utime, stime, cutime, cstime). Differences of two calls are a run's CPU time."""
+    stats = {}
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as handle:
+                    fields = handle.read().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            stats[int(entry)] = (int(fields[1]), sum(int(f) for f in fields[11:15]))  # ppid, cpu ticks
+    tree, total, grew = {os.getpid()}, 0, True
+    while grew:
+        grew = False
+        for pid, (ppid, _) in stats.items():
+            if ppid in tree and pid not in tree:
+                tree.add(pid)
+                grew = True
+    for pid in tree:
+        total += stats.get(pid, (0, 0))[1]
+    return total / TICK
+
+
+class Run:
+    """Wall and CPU seconds of one measured piece."""
+
+    def __init__(self):
+        self.wall = self.cpu = 0.0
+
+    @property
+    def cores(self) -> float:
+        return self.cpu / self.wall if self.wall else 0.0
+
+    def __enter__(self):
+        self._t, self._c = time.perf_counter(), tree_cpu()
+        return self
+
+    def __exit__(self, *exc):
+        self.wall, self.cpu = time.perf_counter() - self._t, tree_cpu() - self._c
+
+
+def quiet(argv: list[str]) -> Run:
+    """One command-line run, its output swallowed; a failure stops the benchmark."""
+    with Run() as run, contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()) as err:
+        code = cli(argv)
+    if code != 0:
+        sys.exit(f"{' '.join(argv)} exited {code}: {err.getvalue().strip()}")
+    return run
+
+
+def csvs(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(folder.glob("*.csv"))}
+
+
+class Table:
+    def __init__(self):
+        self.rows: list[tuple[str, ...]] = []
+
+    def add(self, what: str, value: str, target: str = "", met: str = "", run: Run | None = None) -> None:
+        cores = f"{run.cores:.2f}" if run is not None else ""
+        self.rows.append((what, value, target, met, load(), cores))
+        print(f"  {what}: {value}  (load {self.rows[-1][-2]}, cores {cores or '-'})", file=sys.stderr, flush=True)
+
+    def print(self) -> None:
+        head = ("measurement", "figure", "target", "met", "load (1 min)", "cores obtained")
+        widths = [max(len(r[i]) for r in [head, *self.rows]) for i in range(6)]
+        for r in [head, tuple("-" * w for w in widths), *self.rows]:
+            print("| " + " | ".join(c.ljust(w) for c, w in zip(r, widths)) + " |")
+
+
+def yes(ok: bool) -> str:
+    return "yes" if ok else "**no**"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--primitives", type=int, default=10_000, help="bullet rollout length (default 10^4)")
+    parser.add_argument("--tasks", type=int, default=400, help="no-op tasks for the overhead (default 400)")
+    parser.add_argument("--skip-reproduce", action="store_true")
+    parser.add_argument("--skip-rollout", action="store_true")
+    args = parser.parse_args(argv)
+    ray = import_ray(local=True)
+    print(f"machine: {os.cpu_count()} cores, load average {' '.join(f'{x:.2f}' for x in os.getloadavg())} "
+          f"at the start; Ray {ray.__version__}, Python {sys.version.split()[0]}", flush=True)
+    table = Table()
+    work = Path(tempfile.mkdtemp(prefix="bench-ray-"))
+
+    with Run() as start:
+        start_ray(2)
+    ray_start = start.wall
+    table.add("start a local Ray (2 CPUs)", f"{ray_start:.1f} s", run=start)
+    run_tasks(noop, list(range(8)), backend="ray", jobs=2)  # the workers up
+    with Run() as over:
+        run_tasks(noop, list(range(args.tasks)), backend="ray", jobs=2)
+    per_task = over.wall / args.tasks
+    table.add(f"Ray overhead per task ({args.tasks} no-op tasks)", f"{1000 * per_task:.2f} ms", "< 20 ms",
+              yes(per_task < 0.020), run=over)
+    with Run() as over:
+        run_tasks(noop, list(range(args.tasks)), jobs=2)
+    table.add(f"local pool, {args.tasks} no-op tasks incl. starting 2 workers", f"{over.wall:.2f} s "
+              f"({1000 * over.wall / args.tasks:.2f} ms per task)", run=over)
+
+    if not args.skip_reproduce:
+        base = ["reproduce", "--figure", "sim", "--quick"]
+        r1 = quiet([*base, "--jobs", "1", "--out", str(work / "j1")])
+        serial = r1.wall
+        table.add("reproduce --figure sim --quick, --jobs 1", f"{serial:.1f} s ({r1.cpu:.1f} CPU s)", run=r1)
+        rp = quiet([*base, "--jobs", "2", "--out", str(work / "pool")])
+        pool = rp.wall
+        table.add("  local pool, --jobs 2", f"{pool:.1f} s ({rp.cpu:.1f} CPU s) = {serial / pool:.2f}x --jobs 1", run=rp)
+        rr = quiet([*base, "--jobs", "2", "--backend", "ray", "--out", str(work / "ray")])
+        on_ray = rr.wall
+        table.add("  Ray, 2 CPUs (started above)", f"{on_ray:.1f} s ({rr.cpu:.1f} CPU s) = {serial / on_ray:.2f}x --jobs 1",
+                  ">= 1.7x", yes(serial / on_ray >= 1.7), run=rr)
+        table.add("  Ray, counting its start", f"{on_ray + ray_start:.1f} s = {serial / (on_ray + ray_start):.2f}x --jobs 1")
+        table.add("  local pool against Ray", f"{on_ray / pool:.2f}x Ray's speed", ">= 1x", yes(pool <= on_ray))
+        same = csvs(work / "j1") == csvs(work / "pool") == csvs(work / "ray") != {}
+        table.add("  CSVs byte-identical (jobs 1, pool, Ray)", yes(same), "yes", yes(same))
+
+    if not args.skip_rollout:
+        n = args.primitives
+        base = ["rollout", "--sim", "bullet", "--task", "obstacle", "--steps", str(n), "--seed", "0",
+                "--noise", "realistic"]
+        r1 = quiet([*base, "--workers", "1", "--out", str(work / "w1.json")])
+        one = r1.wall
+        table.add(f"bullet rollout, {n} primitives realistic, 1 worker",
+                  f"{one:.1f} s ({r1.cpu:.1f} CPU s), {n / one:.1f} primitives/s", run=r1)
+        r2 = quiet([*base, "--workers", "2", "--out", str(work / "w2.json")])
+        two = r2.wall
+        table.add("  2 workers, local pool", f"{two:.1f} s ({r2.cpu:.1f} CPU s), {n / two:.1f} primitives/s = {one / two:.2f}x",
+                  ">= 1.8x", yes(one / two >= 1.8), run=r2)
+        rr = quiet([*base, "--workers", "2", "--backend", "ray", "--out", str(work / "ray.json")])
+        on_ray = rr.wall
+        table.add("  2 workers, Ray", f"{on_ray:.1f} s ({rr.cpu:.1f} CPU s), {n / on_ray:.1f} primitives/s = {one / on_ray:.2f}x",
+                  ">= 1.8x", yes(one / on_ray >= 1.8), run=rr)
+        files = [(work / f).read_bytes() for f in ("w1.json", "w2.json", "ray.json")]
+        same = files[0] == files[1] == files[2]
+        table.add("  files byte-identical (1, 2 workers, Ray)", yes(same), "yes", yes(same))
+
+    ray.shutdown()
+    print()
+    table.print()
+    print(f"\n(outputs in {work}; command: python scripts/bench_ray.py{' ' + ' '.join(argv or sys.argv[1:]) if (argv or sys.argv[1:]) else ''})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
