@@ -12,7 +12,9 @@
 The machine may be shared: beside every figure are the 1-minute load average and the cores the
 run obtained (CPU seconds of this process and all its descendants, Ray's workers included, over
 the wall seconds). A speed-up cannot exceed the cores obtained: on a loaded machine that column
-says why a target was missed. The ratios are of runs made one after another in this one process.
+says why a target was missed. Each command runs as a user runs it, in a fresh ``wheelchair-ppr``
+process (imports counted); the Ray runs join the local Ray this benchmark starts first (its
+start-up is a figure of its own). The ratios are of runs made one after another in this one run.
 
     python scripts/bench_ray.py [--primitives N] [--tasks M] [--skip-reproduce] [--skip-rollout]
 """
@@ -20,16 +22,14 @@ says why a target was missed. The ratios are of runs made one after another in t
 from __future__ import annotations
 
 import argparse
-import contextlib
-import io
 import os
+import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-from wheelchair_ppr.cli import main as cli
-from wheelchair_ppr.parallel import import_ray, run_tasks, start_ray
+from wheelchair_ppr.parallel import RAY_LOOPBACK, import_ray, run_tasks, start_ray
 
 
 def noop(task):
@@ -85,12 +85,19 @@ class Run:
         self.wall, self.cpu = time.perf_counter() - self._t, tree_cpu() - self._c
 
 
-def quiet(argv: list[str]) -> Run:
-    """One command-line run, its output swallowed; a failure stops the benchmark."""
-    with Run() as run, contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()) as err:
-        code = cli(argv)
-    if code != 0:
-        sys.exit(f"{' '.join(argv)} exited {code}: {err.getvalue().strip()}")
+def quiet(argv: list[str], ray_address: str | None = None) -> Run:
+    """One command, as a user runs it: a fresh ``wheelchair-ppr`` process (its imports counted),
+    output swallowed; with ``ray_address`` it joins the Ray this benchmark started. A failure
+    stops the benchmark."""
+    env = dict(os.environ)
+    env.pop("RAY_ADDRESS", None)
+    if ray_address is not None:
+        env["RAY_ADDRESS"] = ray_address
+        env.setdefault(*RAY_LOOPBACK)  # the driver on the loopback node the benchmark started
+    with Run() as run:
+        done = subprocess.run([sys.executable, "-m", "wheelchair_ppr", *argv], env=env, capture_output=True, text=True)
+    if done.returncode != 0:
+        sys.exit(f"wheelchair-ppr {' '.join(argv)} exited {done.returncode}: {done.stderr.strip()[-2000:]}")
     return run
 
 
@@ -134,6 +141,7 @@ def main(argv: list[str] | None = None) -> int:
     with Run() as start:
         start_ray(2)
     ray_start = start.wall
+    address = ray.get_runtime_context().gcs_address
     table.add("start a local Ray (2 CPUs)", f"{ray_start:.1f} s", run=start)
     run_tasks(noop, list(range(8)), backend="ray", jobs=2)  # the workers up
     with Run() as over:
@@ -154,9 +162,9 @@ def main(argv: list[str] | None = None) -> int:
         rp = quiet([*base, "--jobs", "2", "--out", str(work / "pool")])
         pool = rp.wall
         table.add("  local pool, --jobs 2", f"{pool:.1f} s ({rp.cpu:.1f} CPU s) = {serial / pool:.2f}x --jobs 1", run=rp)
-        rr = quiet([*base, "--jobs", "2", "--backend", "ray", "--out", str(work / "ray")])
+        rr = quiet([*base, "--jobs", "2", "--backend", "ray", "--out", str(work / "ray")], address)
         on_ray = rr.wall
-        table.add("  Ray, 2 CPUs (started above)", f"{on_ray:.1f} s ({rr.cpu:.1f} CPU s) = {serial / on_ray:.2f}x --jobs 1",
+        table.add("  Ray, 2 CPUs (the Ray started above)", f"{on_ray:.1f} s ({rr.cpu:.1f} CPU s) = {serial / on_ray:.2f}x --jobs 1",
                   ">= 1.7x", yes(serial / on_ray >= 1.7), run=rr)
         table.add("  Ray, counting its start", f"{on_ray + ray_start:.1f} s = {serial / (on_ray + ray_start):.2f}x --jobs 1")
         table.add("  local pool against Ray", f"{on_ray / pool:.2f}x Ray's speed", ">= 1x", yes(pool <= on_ray))
@@ -175,7 +183,7 @@ def main(argv: list[str] | None = None) -> int:
         two = r2.wall
         table.add("  2 workers, local pool", f"{two:.1f} s ({r2.cpu:.1f} CPU s), {n / two:.1f} primitives/s = {one / two:.2f}x",
                   ">= 1.8x", yes(one / two >= 1.8), run=r2)
-        rr = quiet([*base, "--workers", "2", "--backend", "ray", "--out", str(work / "ray.json")])
+        rr = quiet([*base, "--workers", "2", "--backend", "ray", "--out", str(work / "ray.json")], address)
         on_ray = rr.wall
         table.add("  2 workers, Ray", f"{on_ray:.1f} s ({rr.cpu:.1f} CPU s), {n / on_ray:.1f} primitives/s = {one / on_ray:.2f}x",
                   ">= 1.8x", yes(one / on_ray >= 1.8), run=rr)
