@@ -181,11 +181,26 @@ def test_stopping_early_ends_the_running_tasks(tmp_path, backend, request):
         time.sleep(0.2)
 
 
+def children(pid: int) -> list[int]:
+    out = []
+    for entry in Path("/proc").iterdir():
+        try:
+            if entry.name.isdigit() and int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1]) == pid:
+                out.append(int(entry.name))
+        except OSError:
+            pass
+    return out
+
+
 def test_ctrl_c_leaves_no_output(tmp_path):
     out = tmp_path / "r"
     process = subprocess.Popen([sys.executable, "-m", "wheelchair_ppr", "reproduce", "--figure", "3", "--quick",
                                 "--jobs", "2", "--out", str(out)], stderr=subprocess.PIPE, text=True)
-    time.sleep(8)
+    end = time.monotonic() + 120
+    while len(children(process.pid)) < 2:  # the pool's workers are up: trials are running
+        assert process.poll() is None and time.monotonic() < end, "the pool did not start"
+        time.sleep(0.2)
+    time.sleep(1)
     process.send_signal(signal.SIGINT)
     _, err = process.communicate(timeout=60)
     assert process.returncode == 130, err
