@@ -10,8 +10,8 @@
    of 1), the files compared byte for byte.
 
 The machine may be shared: beside every figure are the 1-minute load average and the cores the
-run obtained (CPU seconds of this process and all its descendants, Ray's workers included, over
-the wall seconds). A speed-up cannot exceed the cores obtained: on a loaded machine that column
+run obtained (CPU seconds of this process and all its descendants, Ray's workers included,
+sampled every half second, over the wall seconds). A speed-up cannot exceed the cores obtained: on a loaded machine that column
 says why a target was missed. Each command runs as a user runs it, in a fresh ``wheelchair-ppr``
 process (imports counted); the Ray runs join the local Ray this benchmark starts first (its
 start-up is a figure of its own). The ratios are of runs made one after another in this one run.
@@ -26,6 +26,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -43,9 +44,8 @@ def load() -> str:
 TICK = os.sysconf("SC_CLK_TCK")
 
 
-def tree_cpu() -> float:
-    """CPU seconds of this process and every live descendant, with the children each has reaped
-    (Linux /proc: utime, stime, cutime, cstime). Differences of two calls are a run's CPU time."""
+def tree_ticks() -> dict[int, int]:
+    """pid -> CPU ticks (utime + stime) of this process and every live descendant (Linux /proc)."""
     stats = {}
     for entry in os.listdir("/proc"):
         if entry.isdigit():
@@ -54,21 +54,22 @@ def tree_cpu() -> float:
                     fields = handle.read().rsplit(")", 1)[1].split()
             except OSError:
                 continue
-            stats[int(entry)] = (int(fields[1]), sum(int(f) for f in fields[11:15]))  # ppid, cpu ticks
-    tree, total, grew = {os.getpid()}, 0, True
+            stats[int(entry)] = (int(fields[1]), int(fields[11]) + int(fields[12]))
+    tree, grew = {os.getpid()}, True
     while grew:
         grew = False
         for pid, (ppid, _) in stats.items():
             if ppid in tree and pid not in tree:
                 tree.add(pid)
                 grew = True
-    for pid in tree:
-        total += stats.get(pid, (0, 0))[1]
-    return total / TICK
+    return {pid: stats[pid][1] for pid in tree if pid in stats}
 
 
 class Run:
-    """Wall and CPU seconds of one measured piece."""
+    """Wall seconds and CPU seconds of one measured piece. The CPU seconds are of this process and
+    all its descendants, sampled every 0.5 s while the piece runs (Ray's raylet does not collect
+    its workers' times when they exit, so the kernel's totals for reaped children would miss
+    them): a process that exits loses at most its last half second."""
 
     def __init__(self):
         self.wall = self.cpu = 0.0
@@ -77,12 +78,29 @@ class Run:
     def cores(self) -> float:
         return self.cpu / self.wall if self.wall else 0.0
 
+    def _sample(self) -> None:
+        for pid, ticks in tree_ticks().items():
+            self._last[pid] = ticks
+
+    def _watch(self) -> None:
+        while not self._stop.wait(0.5):
+            self._sample()
+
     def __enter__(self):
-        self._t, self._c = time.perf_counter(), tree_cpu()
+        self._first = tree_ticks()
+        self._last = dict(self._first)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._watch, daemon=True)
+        self._thread.start()
+        self._t = time.perf_counter()
         return self
 
     def __exit__(self, *exc):
-        self.wall, self.cpu = time.perf_counter() - self._t, tree_cpu() - self._c
+        self.wall = time.perf_counter() - self._t
+        self._stop.set()
+        self._thread.join()
+        self._sample()
+        self.cpu = sum(t - self._first.get(pid, 0) for pid, t in self._last.items()) / TICK
 
 
 def quiet(argv: list[str], ray_address: str | None = None) -> Run:
