@@ -4,25 +4,28 @@
    Ray and the local pool; target under 20 ms);
 2. ``reproduce --figure sim --quick`` with ``--jobs 1``, the local pool on 2 jobs and Ray on
    2 CPUs (targets: Ray at least 1.7 times ``--jobs 1``, the local pool at least as fast as
-   Ray), the CSVs compared byte for byte;
+   Ray), the CSVs compared byte for byte; then the CPU seconds of its parts (imports, each trial,
+   the plot) and the speed-up those parts allow on 2 idle cores;
 3. a realistic-noise bullet rollout of ``--primitives`` (default 10^4) on 1 and 2 workers of the
    local pool and on 2 Ray CPUs (target: 2 workers at least 1.8 times the primitives per second
    of 1), the files compared byte for byte.
 
 The machine may be shared: beside every figure are the 1-minute load average and the cores the
 run obtained (CPU seconds of this process and all its descendants, Ray's workers included,
-sampled every half second, over the wall seconds). A speed-up cannot exceed the cores obtained: on a loaded machine that column
-says why a target was missed. Each command runs as a user runs it, in a fresh ``wheelchair-ppr``
-process (imports counted); the Ray runs join the local Ray this benchmark starts first (its
-start-up is a figure of its own). The ratios are of runs made one after another in this one run.
+sampled every half second, over the wall seconds). A speed-up cannot exceed the cores obtained:
+on a loaded machine that column says why a target was missed. Each command runs as a user runs
+it, in a fresh ``wheelchair-ppr`` process (imports counted); the Ray runs join the local Ray this
+benchmark starts first (its start-up is a figure of its own). The ratios are of runs made one
+after another in this one run.
 
-    python scripts/bench_ray.py [--primitives N] [--tasks M] [--skip-reproduce] [--skip-rollout]
+    python scripts/bench_ray.py [--primitives N] [--trials T] [--tasks M] [--skip-reproduce] [--skip-rollout]
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -139,6 +142,49 @@ class Table:
             print("| " + " | ".join(c.ljust(w) for c, w in zip(r, widths)) + " |")
 
 
+def lpt(costs: list[float], workers: int) -> float:
+    """The makespan of longest-first scheduling (what the pool and Ray do with tasks submitted
+    longest first) of ``costs`` on ``workers``."""
+    loads = [0.0] * workers
+    for c in sorted(costs, reverse=True):
+        loads[loads.index(min(loads))] += c
+    return max(loads)
+
+
+def import_cpu(module: str) -> float:
+    """CPU seconds of a fresh Python that imports ``module`` (what every worker pays first)."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    subprocess.run([sys.executable, "-c", f"import {module}"], check=True, capture_output=True)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
+def parts(table: Table, trials_option: int | None) -> None:
+    """Where ``reproduce --figure sim --quick`` spends its CPU, and the speed-up those parts allow
+    on 2 idle cores (Amdahl): the command's imports and the plot are serial, each worker imports
+    the package before its first trial, and the trials are placed longest first."""
+    from wheelchair_ppr.experiments import FIGURES
+
+    fig = FIGURES["sim"]
+    command = import_cpu("wheelchair_ppr.commands.reproduce")
+    worker = command  # a worker imports the same modules to run a trial
+    trials, rows = [], []
+    plan = fig.plan_with_trials(fig.quick, trials_option)
+    for task in sorted(fig.tasks(plan), key=lambda t: -fig.cost(t)):
+        t0 = time.process_time()
+        rows.extend(fig.trial(task))
+        trials.append(time.process_time() - t0)
+    t0 = time.process_time()
+    fig.plot(rows, Path(tempfile.mkdtemp(prefix="bench-ray-plot-")) / "figuresim.png")
+    plot = time.process_time() - t0
+    serial = command + sum(trials) + plot
+    two = command + worker + lpt(trials, 2) + plot
+    shown = ", ".join(f"{t:.1f}" for t in trials[:8]) + (", ..." if len(trials) > 8 else "")
+    table.add("  its CPU: imports, trials, plot", f"{command:.1f} s + [{shown}] = {sum(trials):.1f} s + {plot:.1f} s")
+    table.add("  speed-up those parts allow on 2 idle cores", f"{serial / two:.2f}x (trials alone {sum(trials) / lpt(trials, 2):.2f}x)",
+              ">= 1.7x", yes(serial / two >= 1.7))
+
+
 def yes(ok: bool) -> str:
     return "yes" if ok else "**no**"
 
@@ -147,6 +193,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--primitives", type=int, default=10_000, help="bullet rollout length (default 10^4)")
     parser.add_argument("--tasks", type=int, default=400, help="no-op tasks for the overhead (default 400)")
+    parser.add_argument("--trials", type=int, default=None,
+                        help="reproduce --trials T on the quick figure (default: the quick figure as it is)")
     parser.add_argument("--skip-reproduce", action="store_true")
     parser.add_argument("--skip-rollout", action="store_true")
     args = parser.parse_args(argv)
@@ -173,10 +221,10 @@ def main(argv: list[str] | None = None) -> int:
               f"({1000 * over.wall / args.tasks:.2f} ms per task)", run=over)
 
     if not args.skip_reproduce:
-        base = ["reproduce", "--figure", "sim", "--quick"]
+        base = ["reproduce", "--figure", "sim", "--quick", *(["--trials", str(args.trials)] if args.trials else [])]
         r1 = quiet([*base, "--jobs", "1", "--out", str(work / "j1")])
         serial = r1.wall
-        table.add("reproduce --figure sim --quick, --jobs 1", f"{serial:.1f} s ({r1.cpu:.1f} CPU s)", run=r1)
+        table.add(f"{' '.join(base)}, --jobs 1", f"{serial:.1f} s ({r1.cpu:.1f} CPU s)", run=r1)
         rp = quiet([*base, "--jobs", "2", "--out", str(work / "pool")])
         pool = rp.wall
         table.add("  local pool, --jobs 2", f"{pool:.1f} s ({rp.cpu:.1f} CPU s) = {serial / pool:.2f}x --jobs 1", run=rp)
@@ -188,6 +236,7 @@ def main(argv: list[str] | None = None) -> int:
         table.add("  local pool against Ray", f"{on_ray / pool:.2f}x Ray's speed", ">= 1x", yes(pool <= on_ray))
         same = csvs(work / "j1") == csvs(work / "pool") == csvs(work / "ray") != {}
         table.add("  CSVs byte-identical (jobs 1, pool, Ray)", yes(same), "yes", yes(same))
+        parts(table, args.trials)
 
     if not args.skip_rollout:
         n = args.primitives
