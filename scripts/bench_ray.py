@@ -11,8 +11,8 @@
    of 1), the files compared byte for byte.
 
 The machine may be shared: beside every figure are the 1-minute load average and the cores the
-run obtained (CPU seconds of this process and all its descendants, Ray's workers included,
-sampled every half second, over the wall seconds). A speed-up cannot exceed the cores obtained:
+run obtained (CPU seconds of this process and all its descendants, Ray's workers included and
+its daemons left out, sampled every half second, over the wall seconds). A speed-up cannot exceed the cores obtained:
 on a loaded machine that column says why a target was missed. Each command runs as a user runs
 it, in a fresh ``wheelchair-ppr`` process (imports counted); the Ray runs join the local Ray this
 benchmark starts first (its start-up is a figure of its own). The ratios are of runs made one
@@ -47,8 +47,22 @@ def load() -> str:
 TICK = os.sysconf("SC_CLK_TCK")
 
 
+#: Ray's own daemons (started by this benchmark, so its descendants) are not any run's work.
+RAY_DAEMONS = ("gcs_server", "raylet", "dashboard", "monitor.py", "ray::DashboardAgent", "ray::RuntimeEnvAgent")
+
+
+def _is_ray_daemon(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as handle:
+            command = handle.read(400).decode(errors="replace")
+    except OSError:
+        return False
+    return any(name in command for name in RAY_DAEMONS)
+
+
 def tree_ticks() -> dict[int, int]:
-    """pid -> CPU ticks (utime + stime) of this process and every live descendant (Linux /proc)."""
+    """pid -> CPU ticks (utime + stime) of this process and every live descendant (Linux /proc),
+    Ray's daemons left out (its workers counted)."""
     stats = {}
     for entry in os.listdir("/proc"):
         if entry.isdigit():
@@ -65,7 +79,7 @@ def tree_ticks() -> dict[int, int]:
             if ppid in tree and pid not in tree:
                 tree.add(pid)
                 grew = True
-    return {pid: stats[pid][1] for pid in tree if pid in stats}
+    return {pid: stats[pid][1] for pid in tree if pid in stats and not _is_ray_daemon(pid)}
 
 
 class Run:
