@@ -1,5 +1,7 @@
 """The backends of issue 16 measured in one run, printed as one table (docs/ray.md):
 
+0. the cores 1 and 2 busy processes obtain side by side (on an idle 2-core machine 1 and 2; on
+   a shared one the ceiling of every speed-up below);
 1. the time to start a local Ray (2 CPUs) and the scheduling overhead per task (no-op tasks,
    Ray and the local pool; target under 20 ms);
 2. ``reproduce --figure sim --quick`` with ``--jobs 1``, the local pool on 2 jobs and Ray on
@@ -38,6 +40,22 @@ from wheelchair_ppr.parallel import RAY_LOOPBACK, import_ray, run_tasks, start_r
 
 def noop(task):
     return task
+
+
+def spin(seconds: float) -> float:
+    """Busy for ``seconds`` of wall clock; returns the CPU seconds the process obtained."""
+    t0, c0 = time.perf_counter(), time.process_time()
+    while time.perf_counter() - t0 < seconds:
+        pass
+    return time.process_time() - c0
+
+
+def cores_available(table: Table, seconds: float = 5.0) -> None:
+    """The ceiling of any speed-up here: the cores 1 and 2 busy processes obtain side by side."""
+    one = sum(run_tasks(spin, [seconds], jobs=2)) / seconds
+    two = sum(run_tasks(spin, [seconds, seconds], jobs=2)) / seconds
+    table.add("cores obtained by 1 / 2 busy processes", f"{one:.2f} / {two:.2f}: 2 workers can be at most "
+              f"{two / one:.2f}x 1 here", ">= 1.8x (idle: 2x)", yes(two / one >= 1.8))
 
 
 def load() -> str:
@@ -217,22 +235,23 @@ def main(argv: list[str] | None = None) -> int:
           f"at the start; Ray {ray.__version__}, Python {sys.version.split()[0]}", flush=True)
     table = Table()
     work = Path(tempfile.mkdtemp(prefix="bench-ray-"))
+    cores_available(table)
 
     with Run() as start:
         start_ray(2)
     ray_start = start.wall
     address = ray.get_runtime_context().gcs_address
-    table.add("start a local Ray (2 CPUs)", f"{ray_start:.1f} s", run=start)
+    table.add("start a local Ray (2 CPUs)", f"{ray_start:.1f} s")
     run_tasks(noop, list(range(8)), backend="ray", jobs=2)  # the workers up
     with Run() as over:
         run_tasks(noop, list(range(args.tasks)), backend="ray", jobs=2)
     per_task = over.wall / args.tasks
     table.add(f"Ray overhead per task ({args.tasks} no-op tasks)", f"{1000 * per_task:.2f} ms", "< 20 ms",
-              yes(per_task < 0.020), run=over)
+              yes(per_task < 0.020))
     with Run() as over:
         run_tasks(noop, list(range(args.tasks)), jobs=2)
     table.add(f"local pool, {args.tasks} no-op tasks incl. starting 2 workers", f"{over.wall:.2f} s "
-              f"({1000 * over.wall / args.tasks:.2f} ms per task)", run=over)
+              f"({1000 * over.wall / args.tasks:.2f} ms per task)")
 
     if not args.skip_reproduce:
         base = ["reproduce", "--figure", "sim", "--quick", *(["--trials", str(args.trials)] if args.trials else [])]
