@@ -56,7 +56,7 @@ def add_backend_arguments(parser) -> None:
     parser.add_argument("--backend", choices=BACKENDS, default="local",
                         help="local: a process pool on this machine (default); ray: Ray tasks (pip install 'wheelchair-ppr[ray]')")
     parser.add_argument("--address", metavar="ADDR", default=None,
-                        help="with --backend ray: the Ray cluster to join (default: $RAY_ADDRESS, else a local Ray with --jobs CPUs)")
+                        help="with --backend ray: the Ray cluster to join (default: $RAY_ADDRESS, else a local Ray with --jobs or --workers CPUs)")
 
 
 def import_ray(local: bool = False):
