@@ -31,6 +31,8 @@ LIMITS: dict[str, tuple[float, float]] = {
     "width": (1, 4096),  # render: image pixels (PyBullet's software renderer)
     "height": (1, 4096),
     "jobs": (1, 256),
+    "workers": (1, 256),  # rollout: processes or Ray CPUs of a blocked stream
+    "block-episodes": (1, 10_000_000),
     "runs": (1, 100_000),  # drive: pathfinding runs per segment
     "seeds": (1, 100_000),  # assist: runs, one seed each
     "samples": (1, 100_000),  # calibrate: scans per state

@@ -161,6 +161,13 @@ def _cost(task) -> float:
     return 2200.0 * samples / 100 + trials * sum(sizes) * 0.001
 
 
+def task_seed(task) -> int | None:
+    """The seed a source trial's rows carry; a sweep task (one noise level, many sizes and
+    trials) has none of its own."""
+    kind, arg, trial = task
+    return seed_of(arg, trial) if kind == "source" else None
+
+
 def plot_sim(rows, path) -> None:
     """Learning from the physics stream: RMSD and KL by source and size, with the realistic
     floor (top); PPR's RMSD and the floor against each noise parameter raised alone from ideal
@@ -287,4 +294,4 @@ def table_sim(rows) -> list[str]:
 
 
 FIGURE_SIM = Figure("sim", "Learning from the physics stream", FULL, QUICK, plot_sim, table_sim,
-                    tasks=tasks, trial=run_task, cost=_cost)
+                    tasks=tasks, trial=run_task, cost=_cost, seed=task_seed)
