@@ -1,0 +1,296 @@
+"""Teachers with memory in small hidden worlds, each with its oracle (test support, not a test).
+
+A *teacher* here is a controller with a hidden mode s: it perceives o, acts a ~ pi[s, o] and moves
+to s' ~ T[s, o, a]. A *world* has hidden states w of its own; the observation is drawn from w
+(noisy and state-dependent) and the next w depends on the action, so how often each observation
+is perceived depends on the policy, as in the wheelchair.
+
+The *truth* scored by RMSD (learning.metrics) is the teacher's distribution as the learner can know
+it, Pr(a | h, o) = sum_s b(s | h) pi[s, o] with b the exact Bayes filter over the modes (the world's
+probabilities cancel: the observations are inputs). For a teacher whose mode is a function of the
+history (every teacher here but ``random_switch``) that is pi at the true mode.
+
+The *oracle* is counting that knows the teacher's state function: Pr(a | s, o) counted at the true
+modes of the training data, run through the exact filter of the teacher's T (``oracle``). It is
+the best any learner of these data can hope for; the default PPR learner is measured against it
+(tests/test_memory_teachers.py, scripts/bench_memory_teachers.py).
+
+    from tests.support.memory_teachers import FAMILY, sample, oracle
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from learning.episodes import EpisodeSet
+from learning.policy import PolicyModel
+
+ACTIONS = ["forward", "left", "right"]
+
+
+# ------------------------------------------------------------------------------- worlds
+
+
+@dataclass
+class HiddenWorld:
+    """A small world: start[w], emission[w, o] (noisy observations), transition[w, a, w']."""
+
+    name: str
+    observations: list[str]
+    start: np.ndarray
+    emission: np.ndarray
+    transition: np.ndarray
+
+    def reset(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        return _draw(np.broadcast_to(self.start, (n, len(self.start))), rng)
+
+    def observe(self, w: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        return _draw(self.emission[w], rng)
+
+    def step(self, w: np.ndarray, a: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        return _draw(self.transition[w, a], rng)
+
+
+def synthetic_world(n_obs: int = 3) -> HiddenWorld:
+    """Three hidden places in a ring; forward moves on (mostly), left stays, right moves back.
+    Each place shows its own observation most of the time (``n_obs`` = 2: place 1 shows either
+    half the time)."""
+    if n_obs == 3:
+        emission = np.array([[0.75, 0.15, 0.10], [0.15, 0.70, 0.15], [0.10, 0.15, 0.75]])
+    elif n_obs == 2:
+        emission = np.array([[0.85, 0.15], [0.5, 0.5], [0.1, 0.9]])
+    else:
+        raise ValueError("n_obs must be 2 or 3")
+    transition = np.zeros((3, 3, 3))
+    for w in range(3):
+        transition[w, 0, (w + 1) % 3] += 0.8
+        transition[w, 0, w] += 0.2
+        transition[w, 1, w] += 0.7
+        transition[w, 1, (w + 1) % 3] += 0.3
+        transition[w, 2, (w - 1) % 3] += 0.6
+        transition[w, 2, w] += 0.4
+    names = ["low", "mid", "high"] if n_obs == 3 else ["dark", "bright"]
+    return HiddenWorld(f"ring{n_obs}", names, np.full(3, 1 / 3), emission, transition)
+
+
+class GridHiddenWorld:
+    """The project's grid world seen through the ``obstacle`` model (sim/): actions succeed with
+    the world's probability, episodes start at uniformly random states."""
+
+    def __init__(self, world=None) -> None:
+        from sim.world import GridWorld, observation_names
+
+        self.world = world if world is not None else GridWorld()
+        self.name = "grid"
+        self.observations = observation_names("obstacle")
+        self._obs = np.asarray(self.world.observations["obstacle"], dtype=np.int64)
+        self._next = np.asarray(self.world.next_state, dtype=np.int64)
+
+    def reset(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        return rng.integers(self.world.n_states, size=n)
+
+    def observe(self, w: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        return self._obs[w]
+
+    def step(self, w: np.ndarray, a: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        ok = rng.random(len(w)) < self.world.success_prob
+        return np.where(ok, self._next[w, a], w)
+
+
+def _draw(p: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """One index per row of ``p`` (rows of probabilities), by inverse CDF."""
+    cum = np.cumsum(p, axis=-1)
+    u = rng.random(cum.shape[:-1]) * cum[..., -1]
+    return np.minimum((cum < u[..., None]).sum(axis=-1), p.shape[-1] - 1)
+
+
+# ------------------------------------------------------------------------------- teachers
+
+
+@dataclass
+class MemoryTeacher:
+    """pi[s, o, a], T[s, o, a, s'], b0[s]; ``world`` builds the world it acts in."""
+
+    name: str
+    pi: np.ndarray
+    T: np.ndarray
+    b0: np.ndarray
+    world: Callable[[], object]
+    episode_length: int
+
+    @property
+    def n_states(self) -> int:
+        return len(self.b0)
+
+
+def _flip_T(k: int, n_obs: int, advance) -> np.ndarray:
+    """Mode transitions s -> advance(s, a) (deterministic, whatever the observation)."""
+    T = np.zeros((k, n_obs, 3, k))
+    for s in range(k):
+        for a in range(3):
+            T[s, :, a, advance(s, a)] = 1.0
+    return T
+
+
+def flip_teacher() -> MemoryTeacher:
+    """(a) 2 modes flipped by the teacher's own turns: mode 0 favours left, mode 1 right."""
+    pi = np.array([
+        [[0.7, 0.25, 0.05], [0.3, 0.6, 0.1], [0.1, 0.8, 0.1]],
+        [[0.7, 0.05, 0.25], [0.3, 0.1, 0.6], [0.1, 0.1, 0.8]],
+    ])
+    T = _flip_T(2, 3, lambda s, a: s if a == 0 else 1 - s)
+    return MemoryTeacher("flip", pi, T, np.array([1.0, 0.0]), synthetic_world, 6)
+
+
+def two_back_teacher() -> MemoryTeacher:
+    """(b) mode = the observation perceived two steps back (2 observations): state (x, y) =
+    (o two back, o one back), 4 states; Pr(a | s, o) depends on x and o."""
+    base = np.array([  # base[x, o]
+        [[0.75, 0.2, 0.05], [0.2, 0.7, 0.1]],
+        [[0.3, 0.05, 0.65], [0.1, 0.2, 0.7]],
+    ])
+    pi = np.zeros((4, 2, 3))
+    T = np.zeros((4, 2, 3, 4))
+    for x in range(2):
+        for y in range(2):
+            s = 2 * x + y
+            pi[s] = base[x]
+            for o in range(2):
+                T[s, o, :, 2 * y + o] = 1.0
+    return MemoryTeacher("two-back", pi, T, np.eye(4)[0], lambda: synthetic_world(2), 6)
+
+
+def random_switch_teacher(p_switch: float = 0.1) -> MemoryTeacher:
+    """(c) 2 modes that switch at random (probability ``p_switch`` per step), start at random."""
+    pi = np.array([
+        [[0.8, 0.15, 0.05], [0.2, 0.7, 0.1], [0.05, 0.85, 0.1]],
+        [[0.3, 0.1, 0.6], [0.1, 0.2, 0.7], [0.05, 0.1, 0.85]],
+    ])
+    T = np.zeros((2, 3, 3, 2))
+    for s in range(2):
+        T[s, :, :, s] = 1 - p_switch
+        T[s, :, :, 1 - s] = p_switch
+    return MemoryTeacher("random-switch", pi, T, np.array([0.5, 0.5]), synthetic_world, 6)
+
+
+def three_mode_teacher() -> MemoryTeacher:
+    """(d) 3 modes, advanced by each turn (0 -> 1 -> 2 -> 0)."""
+    pi = np.array([
+        [[0.7, 0.25, 0.05], [0.4, 0.5, 0.1], [0.1, 0.8, 0.1]],
+        [[0.7, 0.05, 0.25], [0.4, 0.1, 0.5], [0.1, 0.1, 0.8]],
+        [[0.3, 0.35, 0.35], [0.8, 0.1, 0.1], [0.2, 0.4, 0.4]],
+    ])
+    T = _flip_T(3, 3, lambda s, a: s if a == 0 else (s + 1) % 3)
+    return MemoryTeacher("three-mode", pi, T, np.eye(3)[0], synthetic_world, 8)
+
+
+def grid_flip_teacher() -> MemoryTeacher:
+    """(a) on the grid world (``obstacle`` observations clear / near / ahead): 2 modes flipped by
+    the teacher's turns, mode 0 turns left rather than right."""
+    pi = np.array([
+        [[0.75, 0.2, 0.05], [0.2, 0.65, 0.15], [0.0, 0.8, 0.2]],
+        [[0.75, 0.05, 0.2], [0.2, 0.15, 0.65], [0.0, 0.2, 0.8]],
+    ])
+    T = _flip_T(2, 3, lambda s, a: s if a == 0 else 1 - s)
+    return MemoryTeacher("grid-flip", pi, T, np.array([1.0, 0.0]), GridHiddenWorld, 6)
+
+
+#: The family, by name (factories: a grid world is built only when asked for).
+FAMILY: dict[str, Callable[[], MemoryTeacher]] = {
+    "flip": flip_teacher,
+    "two-back": two_back_teacher,
+    "random-switch": random_switch_teacher,
+    "three-mode": three_mode_teacher,
+    "grid-flip": grid_flip_teacher,
+}
+
+
+# ------------------------------------------------------------------------------- sampling
+
+
+@dataclass
+class Sample:
+    """Episodes, the learner-view truth per step (``distributions``) and the teacher's true modes."""
+
+    data: EpisodeSet
+    distributions: list[np.ndarray]
+    modes: list[np.ndarray]
+
+
+def sample(teacher: MemoryTeacher, steps: int, seed: int, world=None) -> Sample:
+    """``steps // episode_length`` episodes (at least one), each from a reset of world and teacher;
+    vectorised over episodes, the loop runs over the steps of one episode."""
+    world = world if world is not None else teacher.world()
+    rng = np.random.default_rng(seed)
+    L = teacher.episode_length
+    n = max(steps // L, 1)
+    K, n_act = teacher.pi.shape[0], teacher.pi.shape[2]
+    obs, act, mode = (np.empty((n, L), np.int64) for _ in range(3))
+    dist = np.empty((n, L, n_act))
+    w = world.reset(n, rng)
+    s = _draw(np.broadcast_to(teacher.b0, (n, K)), rng)
+    b = np.broadcast_to(teacher.b0, (n, K)).copy()
+    for t in range(L):
+        o = world.observe(w, rng)
+        a = _draw(teacher.pi[s, o], rng)
+        obs[:, t], act[:, t], mode[:, t] = o, a, s
+        dist[:, t] = np.einsum("ns,nsa->na", b, teacher.pi[:, o].transpose(1, 0, 2))
+        b = _filter_step(teacher.pi, teacher.T, b, o, a)
+        s = _draw(teacher.T[s, o, a], rng)
+        w = world.step(w, a, rng)
+    data = EpisodeSet(list(world.observations), list(ACTIONS[:n_act]),
+                      [np.stack([obs[i], act[i]], axis=1) for i in range(n)],
+                      meta={"teacher": teacher.name, "steps": n * L, "seed": seed})
+    return Sample(data, list(dist), list(mode))
+
+
+def _filter_step(pi, T, b, o, a) -> np.ndarray:
+    """The Bayes filter over modes after (o, a), rows of ``b`` one per episode."""
+    like = pi[:, o, a].T  # (n, K)
+    nb = np.einsum("ns,nst->nt", b * like, T[:, o, a].transpose(1, 0, 2))
+    tot = nb.sum(axis=1, keepdims=True)
+    return np.where(tot > 0, nb / np.where(tot > 0, tot, 1.0), b)
+
+
+# ------------------------------------------------------------------------------- the oracle
+
+
+class BeliefPolicy(PolicyModel):
+    """Pr(a | h, o) = sum_s b(s | h) pi[s, o, a] with the exact filter of T: a teacher's policy
+    as the learner sees it (with the true pi it is the truth; with counted pi the oracle)."""
+
+    def __init__(self, observations, actions, pi, T, b0) -> None:
+        self.observations, self.actions = list(observations), list(actions)
+        self.pi, self.T, self.b0 = np.asarray(pi, float), np.asarray(T, float), np.asarray(b0, float)
+        self._b = self.b0.copy()
+
+    def reset(self) -> None:
+        self._b = self.b0.copy()
+
+    def predict(self, observation: int) -> np.ndarray:
+        return self._b @ self.pi[:, observation]
+
+    def update(self, observation: int, action: int) -> None:
+        self._b = _filter_step(self.pi, self.T, self._b[None], np.array([observation]),
+                               np.array([action]))[0]
+
+    def to_json(self) -> dict:
+        raise NotImplementedError("a test oracle is not saved")
+
+
+def oracle(teacher: MemoryTeacher, train: Sample) -> BeliefPolicy:
+    """Counting that knows the teacher's state: Pr(a | s, o) counted at the true modes (an
+    (s, o) never seen: the frequency of a after o), run through the teacher's exact filter."""
+    K, n_obs, n_act = teacher.pi.shape
+    counts = np.zeros((K, n_obs, n_act))
+    for e, m in zip(train.data.episodes, train.modes):
+        np.add.at(counts, (m, e[:, 0], e[:, 1]), 1.0)
+    per_obs = counts.sum(axis=0)
+    fallback = np.where(per_obs.sum(1, keepdims=True) > 0,
+                        per_obs / np.maximum(per_obs.sum(1, keepdims=True), 1), 1.0 / n_act)
+    tot = counts.sum(axis=2, keepdims=True)
+    pi = np.where(tot > 0, counts / np.maximum(tot, 1), fallback[None])
+    return BeliefPolicy(train.data.observations, train.data.actions, pi, teacher.T, teacher.b0)
