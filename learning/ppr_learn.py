@@ -48,6 +48,7 @@ from scipy.stats import chi2, norm
 from learning.counting import PRIOR_WEIGHT, PrefixTree
 from learning.episodes import EpisodeSet
 from learning.ppr import PPRModel
+from learning.ppr_refine import refine
 
 #: Pivots below this count as zero even for exact data (floating-point rounding).
 PIVOT_TOLERANCE = 1e-7
@@ -694,6 +695,7 @@ class PPRLearner:
         self, method: str = "gauss-jordan", epsilon: float | None = None,
         max_history: int | None = None, max_test: int | None = 8, max_core_tests: int = 64,
         alpha: float = 0.01, refit_iterations: int = 20, select_rank: bool | None = None,
+        refine: bool | None = None, refine_iterations: int = 300,
     ) -> None:
         self.method = method
         self.epsilon = epsilon
@@ -703,6 +705,8 @@ class PPRLearner:
         self.alpha = alpha
         self.refit_iterations = refit_iterations
         self.select_rank = select_rank
+        self.refine = refine
+        self.refine_iterations = refine_iterations
 
     def _check(self) -> None:
         if self.method not in ("gauss-jordan", "svd"):
@@ -717,6 +721,8 @@ class PPRLearner:
             raise ValueError(f"max_core_tests must be at least 1, got {self.max_core_tests!r}")
         if not 0.0 < self.alpha < 1.0:
             raise ValueError(f"alpha must be in (0, 1), got {self.alpha!r}")
+        if self.refine_iterations < 0:
+            raise ValueError(f"refine_iterations must be at least 0, got {self.refine_iterations!r}")
 
     def fit(self, data: EpisodeSet) -> PPRLearner:
         self._check()
@@ -743,11 +749,20 @@ class PPRLearner:
         self.validation_scores_: list[float] = []
         # By default only with the noise cutoff: a fixed epsilon is the paper's Algorithm 1 as is.
         select = self.epsilon is None if self.select_rank is None else self.select_rank
-        if (select and data is not None and not tree.exact and len(tests) > 1
-                and len(data.episodes) >= 10):
-            keep, self.validation_scores_ = self._select_rank(data, depth, tests)
+        refine_on = (self.epsilon is None if self.refine is None else self.refine) and self.refine_iterations > 0
+        held_out = data is not None and not tree.exact and len(tests) > 1 and len(data.episodes) >= 10
+        iterations = 0
+        self.refine_iterations_ = 0
+        if held_out and (select or refine_on):
+            keep, self.validation_scores_, its = self._select_rank(data, depth, tests, select, refine_on)
             tests, columns = tests[:keep], columns[:keep]
+            iterations = its[keep - 1]
         initial, m_oa, m_oaq = self._parameters(tree, columns)
+        if iterations > 0:  # the likelihood refinement, stopped where the held-out fifth said
+            r = refine(tree, initial, m_oaq, max_iter=iterations)
+            initial, m_oaq = r.initial, r.m_oaq
+            m_oa = m_oaq[:, :, 0].copy()
+            self.refine_iterations_ = iterations
         self.tree_ = tree
         self.core_tests_ = [list(t) for t in tests]
         self.pivots_ = list(found.pivots[: len(tests)])
@@ -763,26 +778,42 @@ class PPRLearner:
             m_oa, m_oaq = refit(tree, columns, initial, m_oa, m_oaq, self.max_history, iterations)
         return initial, m_oa, m_oaq
 
-    def _select_rank(self, data: EpisodeSet, depth, tests) -> tuple[int, list[float]]:
+    def _select_rank(self, data: EpisodeSet, depth, tests, select: bool = True,
+                     refine_on: bool = False) -> tuple[int, list[float], list[int]]:
         """How many of the discovered core tests (in their order of discovery, each test's tail
-        comes before it) give the best log-likelihood of held-out episodes."""
+        comes before it) give the best log-likelihood of held-out episodes, and for each number
+        the refinement iterations after which the held-out likelihood was best (0: none).
+
+        Without ``select`` only the full number is scored (for the refinement's stopping point).
+        """
         # A fixed pseudo-random fifth: a rule such as every fifth episode could pick one segment
         # of a route, or one phase of any periodic protocol, as the whole held-out set.
         out = np.random.default_rng(VALIDATION_SEED).random(len(data.episodes)) < 0.2
         held = [e for e, o in zip(data.episodes, out) if o]
         rest = [e for e, o in zip(data.episodes, out) if not o]
         if not held or not rest:
-            return len(tests), []
+            return len(tests), [], [0] * len(tests)
         fit_tree = PrefixTree.from_episodes(EpisodeSet(data.observations, data.actions, rest), depth)
         val_tree = PrefixTree.from_episodes(EpisodeSet(data.observations, data.actions, held), depth)
         columns = columns_for(fit_tree, tests)
         scores: list[float] = []
-        for r in range(1, len(tests) + 1):
+        its = [0] * len(tests)
+        ranks = range(1, len(tests) + 1) if select else [len(tests)]
+        for r in ranks:
             # a shorter refit: ranks are compared, the final fit comes after on all the data
             initial, m_oa, m_oaq = self._parameters(fit_tree, columns[:r], min(self.refit_iterations, 5))
             P = filter_states(val_tree, initial, m_oa, m_oaq)
             # floor 1e-6: an action a model calls impossible costs log(1e-6), not infinity
-            scores.append(training_log_likelihood(val_tree, m_oa, P, floor=1e-6))
+            score = training_log_likelihood(val_tree, m_oa, P, floor=1e-6)
+            if refine_on and r > 1:  # rank 1: the counts are already the likelihood's maximum
+                ref = refine(fit_tree, initial, m_oaq, max_iter=self.refine_iterations)
+                m_oa = ref.m_oaq[:, :, 0]
+                P = filter_states(val_tree, ref.initial, m_oa, ref.m_oaq)
+                score = training_log_likelihood(val_tree, m_oa, P, floor=1e-6)
+                its[r - 1] = self.refine_iterations
+            scores.append(score)
             if len(scores) >= 3 and scores[-1] < scores[-2] < scores[-3]:
                 break  # two losses in a row: more core tests only fit noise (saves the time)
-        return int(np.argmax(scores)) + 1, scores
+        if not select:
+            return len(tests), scores, its
+        return int(np.argmax(scores)) + 1, scores, its

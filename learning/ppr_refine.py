@@ -1,0 +1,192 @@
+"""Likelihood refinement of a linear PPR: maximum likelihood of the training episodes through
+eq. 4 and eq. 5, with the gradient back-propagated through the filter (docs/ppr.md).
+
+The training log-likelihood of a PPR is a sum over the steps of the episodes of
+log Pr(a | h, o), each a prediction of eq. 5 from the state that eq. 4 computed along the
+history. On a :class:`~learning.counting.PrefixTree` every history is one node, weighted by how
+many episodes passed through it, so one forward pass over the nodes (depth by depth, every node
+of a depth at once) gives the whole likelihood, and one backward pass (deepest first) its
+gradient with respect to ``initial`` and ``m_oaq`` (``m_oa`` is ``m_oaq[:, :, 0]``). The clipping
+of eq. 4 and the floor of the denominator are part of the function (their derivative is 0 where
+they act), so the model optimised is exactly the model that runs.
+
+The optimiser is L-BFGS (scipy) started from the counting model, with a small ridge toward it,
+run to convergence; the learner chooses the number of core tests by the held-out likelihood of
+refined models (:meth:`learning.ppr_learn.PPRLearner._select_rank`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import sparse
+from scipy.optimize import minimize
+
+from learning.counting import PrefixTree
+from learning.ppr import DENOMINATOR_FLOOR
+
+#: Share of the uniform distribution mixed into eq. 5 in the likelihood optimised (an action the
+#: model calls impossible costs about log(1e-6), not infinity).
+LIKELIHOOD_FLOOR = 1e-6
+
+
+class TreeFilter:
+    """Eq. 4 and eq. 5 over every node of a prefix tree, with the gradient of the likelihood."""
+
+    def __init__(self, tree: PrefixTree) -> None:
+        self.tree = tree
+        self.n_obs, self.n_act = tree.n_observations, tree.n_actions
+        order = np.argsort(tree.depth, kind="stable")
+        bounds = np.searchsorted(tree.depth[order], np.arange(int(tree.depth.max()) + 2))
+        self.levels = []
+        for d in range(1, len(bounds) - 1):
+            idx = order[bounds[d]: bounds[d + 1]]
+            parent = tree.parent[idx]
+            key = tree.obs[idx] * self.n_act + tree.act[idx]
+            n = len(idx)
+            to_parent = sparse.csr_matrix((np.ones(n), (parent, np.arange(n))), shape=(tree.n_nodes, n))
+            self.levels.append((idx, parent, key, to_parent, None))
+        self.all_parent = np.concatenate([lv[1] for lv in self.levels]) if self.levels else np.zeros(0, np.int64)
+        all_key = np.concatenate([lv[2] for lv in self.levels]) if self.levels else np.zeros(0, np.int64)
+        n_all = len(all_key)
+        self.all_to_key = sparse.csr_matrix((np.ones(n_all), (all_key, np.arange(n_all))),
+                                            shape=(self.n_obs * self.n_act, n_all))
+        kids = tree.child_table()
+        self.success = np.where(kids >= 0, tree.count[np.maximum(kids, 0)], 0).astype(np.float64)
+        self.trials = tree.trials.astype(np.float64)
+        p = tree.n_onodes
+        self.on_to_obs = sparse.csr_matrix((np.ones(p), (tree.on_obs, np.arange(p))), shape=(self.n_obs, p))
+        self.n_steps = float(self.trials.sum())
+
+    # -- eq. 4 over the nodes ---------------------------------------------------------------
+
+    def states(self, initial, m_oaq) -> np.ndarray:
+        return self._forward(initial, m_oaq)[0]
+
+    def _forward(self, initial, m_oaq):
+        k = len(initial)
+        flat = m_oaq.reshape(-1, k, k)
+        P = np.empty((self.tree.n_nodes, k))
+        P[0] = initial
+        saved = []
+        for idx, parent, key, _, _ in self.levels:
+            Pp = P[parent]
+            num = np.einsum("nij,nj->ni", flat[key], Pp)
+            den = num[:, 0]
+            ok = den > DENOMINATOR_FLOOR
+            u = np.where(ok[:, None], num / np.where(ok, den, 1.0)[:, None], initial[None, :])
+            new = np.clip(u, 0.0, 1.0)
+            new[:, 0] = 1.0
+            P[idx] = new
+            saved.append((ok, u, den))
+        return P, saved
+
+    # -- eq. 5 at the observation nodes, the likelihood ----------------------------------------
+
+    def log_likelihood(self, initial, m_oaq) -> float:
+        P = self.states(initial, m_oaq)
+        return -self._loss(m_oaq[:, :, 0], P)[0]
+
+    def _loss(self, m_oa, P):
+        tree = self.tree
+        Ph = P[tree.on_node]
+        R = np.einsum("pak,pk->pa", m_oa[tree.on_obs], Ph)
+        pos = np.maximum(R, 0.0)
+        S = pos.sum(axis=1)
+        good = S > 0
+        Ssafe = np.where(good, S, 1.0)
+        n = self.success
+        # q = (1 - delta) r+ / S + delta / |A|: eq. 5 mixed with a trace of the uniform
+        # distribution, so that an action the model calls impossible costs about log(delta)
+        # and the gradient still pushes it up (smooth where r > 0, unlike a floor).
+        delta = LIKELIHOOD_FLOOR
+        q = np.where(good[:, None], (1 - delta) * pos / Ssafe[:, None], 0.0) + delta / self.n_act
+        q = np.where(good[:, None], q, 1.0 / self.n_act)
+        loss = -float((n * np.log(q)).sum())
+        nq = n / q
+        inner = (nq * pos).sum(axis=1) / Ssafe
+        dpos = -(1 - delta) / Ssafe[:, None] * (nq - inner[:, None])
+        dR = np.where(good[:, None] & (R > 0), dpos, 0.0)
+        return loss, dR, Ph
+
+    def loss_and_grad(self, initial, m_oaq):
+        """Minus the log-likelihood and its gradient (d initial, d m_oaq)."""
+        tree = self.tree
+        k = len(initial)
+        flat = m_oaq.reshape(-1, k, k)
+        P, saved = self._forward(initial, m_oaq)
+        m_oa = m_oaq[:, :, 0]
+        loss, dR, Ph = self._loss(m_oa, P)
+        d_oaq = np.zeros_like(m_oaq)
+        d_oaq[:, :, 0] = (self.on_to_obs @ (dR[:, :, None] * Ph[:, None, :]).reshape(len(Ph), -1)
+                          ).reshape(self.n_obs, self.n_act, k)
+        dP = np.zeros_like(P)
+        contrib = np.einsum("pak,pa->pk", m_oa[tree.on_obs], dR)
+        np.add.at(dP, tree.on_node, contrib)
+        d_init = np.zeros(k)
+        grads = []
+        for (idx, _parent, key, to_parent, _), (ok, u, den) in zip(reversed(self.levels), reversed(saved)):
+            g = dP[idx] * ((u > 0.0) & (u < 1.0))
+            g[:, 0] = 0.0
+            if not ok.all():
+                d_init += g[~ok].sum(axis=0)
+                g = np.where(ok[:, None], g, 0.0)
+            a = g / np.where(ok, den, 1.0)[:, None]
+            a[:, 0] -= (a * u).sum(axis=1) * ok  # d/d den = -(g . num) / den^2, den = row 0 of M
+            grads.append(a)
+            dP += to_parent @ np.einsum("nij,ni->nj", flat[key], a)
+        # d M for every node at once: sum over the nodes of each (o, a) of outer(a, p(parent))
+        a_all = np.concatenate(grads[::-1])
+        outer = (a_all[:, :, None] * P[self.all_parent][:, None, :]).reshape(len(a_all), -1)
+        d_oaq += (self.all_to_key @ outer).reshape(d_oaq.shape)
+        d_init += dP[0]
+        d_init[0] = 0.0
+        return loss, d_init, d_oaq
+
+
+@dataclass
+class Refinement:
+    initial: np.ndarray
+    m_oaq: np.ndarray
+    iterations: int  # L-BFGS iterations run
+    train_ll: float  # log-likelihood of the training episodes (eq. 5 with the trace of uniform)
+
+
+def refine(tree: PrefixTree, initial, m_oaq, max_iter: int = 200, ridge: float = 1.0,
+           tol: float = 1e-7) -> Refinement:
+    """Maximise the likelihood of ``tree``'s episodes from (``initial``, ``m_oaq``).
+
+    ``ridge`` is the weight of ``||theta - theta_start||^2 / 2`` against the log-likelihood (in
+    nats: 1 is one step's worth): it keeps the directions the data do not see where counting put
+    them. L-BFGS runs until the relative gain of an iteration is below ``tol`` or ``max_iter``.
+    """
+    k = len(initial)
+    f = TreeFilter(tree)
+    used = np.zeros(tree.n_observations, bool)
+    used[tree.on_obs] = True  # parameters of an observation never perceived are left alone
+    x0_init = np.asarray(initial, float)
+    x0_m = np.asarray(m_oaq, float)
+    start = np.concatenate([x0_init[1:], x0_m[used].ravel()])
+
+    def unpack(x):
+        ini = x0_init.copy()
+        ini[1:] = x[: k - 1]
+        m = x0_m.copy()
+        m[used] = x[k - 1:].reshape(-1, tree.n_actions, k, k)
+        return ini, m
+
+    def fun(x):
+        ini, m = unpack(x)
+        loss, gi, gm = f.loss_and_grad(ini, m)
+        dx = x - start
+        loss += 0.5 * ridge * float(dx @ dx)
+        grad = np.concatenate([gi[1:], gm[used].ravel()]) + ridge * dx
+        return loss, grad
+
+    res = minimize(fun, start, jac=True, method="L-BFGS-B",
+                   options={"maxiter": max_iter, "maxcor": 10, "ftol": tol})
+    ini, m = unpack(res.x)
+    ini = np.clip(ini, 0.0, 1.0)
+    ini[0] = 1.0
+    return Refinement(ini, m, int(res.nit), f.log_likelihood(ini, m))
