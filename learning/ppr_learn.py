@@ -758,11 +758,11 @@ class PPRLearner:
             tests, columns = tests[:keep], columns[:keep]
             iterations = its[keep - 1]
         initial, m_oa, m_oaq = self._parameters(tree, columns)
-        if iterations > 0:  # the likelihood refinement, stopped where the held-out fifth said
-            r = refine(tree, initial, m_oaq, max_iter=iterations)
+        if iterations > 0:  # the likelihood refinement
+            r = self._refine(tree, columns, initial, m_oaq)
             initial, m_oaq = r.initial, r.m_oaq
             m_oa = m_oaq[:, :, 0].copy()
-            self.refine_iterations_ = iterations
+            self.refine_iterations_ = r.iterations
         self.tree_ = tree
         self.core_tests_ = [list(t) for t in tests]
         self.pivots_ = list(found.pivots[: len(tests)])
@@ -777,6 +777,18 @@ class PPRLearner:
         if not tree.exact and iterations:
             m_oa, m_oaq = refit(tree, columns, initial, m_oa, m_oaq, self.max_history, iterations)
         return initial, m_oa, m_oaq
+
+    def _refine(self, tree: PrefixTree, columns: list[Column], initial, m_oaq):
+        """The likelihood refinement from two starts, the counting model after its refit and the
+        plain least squares before it (the likelihood has local optima and either can be the
+        better start: docs/ppr.md), keeping the one with the higher training likelihood."""
+        best = refine(tree, initial, m_oaq, max_iter=self.refine_iterations)
+        lsq_initial, _, lsq_m_oaq = fit_parameters(tree, columns, self.max_history)
+        if not np.allclose(lsq_m_oaq, m_oaq):
+            other = refine(tree, lsq_initial, lsq_m_oaq, max_iter=self.refine_iterations)
+            if other.train_ll > best.train_ll:
+                best = other
+        return best
 
     def _select_rank(self, data: EpisodeSet, depth, tests, select: bool = True,
                      refine_on: bool = False) -> tuple[int, list[float], list[int]]:
@@ -806,11 +818,11 @@ class PPRLearner:
             # floor 1e-6: an action a model calls impossible costs log(1e-6), not infinity
             score = training_log_likelihood(val_tree, m_oa, P, floor=1e-6)
             if refine_on and r > 1:  # rank 1: the counts are already the likelihood's maximum
-                ref = refine(fit_tree, initial, m_oaq, max_iter=self.refine_iterations)
+                ref = self._refine(fit_tree, columns[:r], initial, m_oaq)
                 m_oa = ref.m_oaq[:, :, 0]
                 P = filter_states(val_tree, ref.initial, m_oa, ref.m_oaq)
                 score = training_log_likelihood(val_tree, m_oa, P, floor=1e-6)
-                its[r - 1] = self.refine_iterations
+                its[r - 1] = max(ref.iterations, 1)
             scores.append(score)
             if len(scores) >= 3 and scores[-1] < scores[-2] < scores[-3]:
                 break  # two losses in a row: more core tests only fit noise (saves the time)

@@ -2,8 +2,10 @@
 
 Each case runs in a fresh subprocess, so its peak resident memory (``ru_maxrss``) is its own: it
 covers the interpreter, the simulated data and the learning. The time is that of
-``PPRLearner.fit`` alone (counting, discovery, parameters). Targets (issue 3): 10^5 steps in
-under 2 s, 10^6 in under 20 s, peak memory under 2 GB.
+``PPRLearner.fit`` alone (counting, discovery, parameters, refinement). Targets (issues 3 and 11):
+10^5 obstacle steps in under 2 s, 10^6 in under 20 s, pathfinding 40 repetitions in under 10 s,
+peak memory under 2 GB; ``method`` "algorithm1" is ``PPRLearner(epsilon=0.9)`` (the paper's
+Algorithm 1, no refinement), the baseline measured in the same run.
 
     .venv/bin/python scripts/bench_ppr.py            # every case
     .venv/bin/python scripts/bench_ppr.py --quick    # the small ones
@@ -21,9 +23,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 CASES = [
     ("obstacle", 10_000), ("obstacle", 100_000), ("obstacle", 1_000_000),
-    ("pathfinding", 20), ("pathfinding", 200), ("pathfinding", 1000),
+    ("pathfinding", 20), ("pathfinding", 40), ("pathfinding", 200), ("pathfinding", 1000),
 ]
-QUICK = [("obstacle", 10_000), ("obstacle", 100_000), ("pathfinding", 20)]
+QUICK = [("obstacle", 10_000), ("obstacle", 100_000), ("pathfinding", 20), ("pathfinding", 40)]
 
 
 def one(task: str, size: int, method: str) -> dict:
@@ -36,12 +38,12 @@ def one(task: str, size: int, method: str) -> dict:
     data = (obstacle_protocol(size, seed=1) if task == "obstacle" else pathfinding_protocol(size, seed=1)).data
     rss_data = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     start = time.perf_counter()
-    learner = PPRLearner(method=method).fit(data)
+    learner = (PPRLearner(epsilon=0.9) if method == "algorithm1" else PPRLearner(method=method)).fit(data)
     seconds = time.perf_counter() - start
     return {
         "task": task, "size": size, "method": method, "steps": data.n_steps,
         "episodes": len(data.episodes), "nodes": learner.tree_.n_nodes, "core_tests": learner.rank_,
-        "seconds": seconds, "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "seconds": seconds, "model_mb": len(json.dumps(learner.model_.to_json())) / 2**20, "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "data_mb": rss_data,
     }
 
@@ -55,10 +57,10 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(one(args.one[0], int(args.one[1]), args.one[2])))
         return 0
     print(f"{'data':<22} {'method':<13} {'steps':>9} {'nodes':>9} {'core':>5} {'learn s':>8} "
-          f"{'peak MB':>8} {'(data MB)':>9}")
+          f"{'model MB':>8} {'peak MB':>8} {'(data MB)':>9}")
     ok = True
     for task, size in QUICK if args.quick else CASES:
-        for method in ("gauss-jordan", "svd"):
+        for method in ("gauss-jordan", "svd", "algorithm1"):
             proc = subprocess.run(
                 [sys.executable, __file__, "--one", task, str(size), method],
                 capture_output=True, text=True, cwd=ROOT,
@@ -69,10 +71,14 @@ def main(argv: list[str] | None = None) -> int:
             r = json.loads(proc.stdout.strip().splitlines()[-1])
             label = f"{task} {size:,}" + (" reps" if task == "pathfinding" else " steps")
             print(f"{label:<22} {method:<13} {r['steps']:>9,} {r['nodes']:>9,} {r['core_tests']:>5} "
-                  f"{r['seconds']:>8.2f} {r['peak_mb']:>8.0f} {r['data_mb']:>9.0f}", flush=True)
-            limit = 2.0 if r["steps"] <= 100_000 else 20.0
-            ok &= r["seconds"] < limit and r["peak_mb"] < 2048
-    print("targets (1e5 steps < 2 s, 1e6 < 20 s, peak < 2 GB):", "met" if ok else "NOT met")
+                  f"{r['seconds']:>8.2f} {r['model_mb']:>8.2f} {r['peak_mb']:>8.0f} {r['data_mb']:>9.0f}", flush=True)
+            if task == "obstacle":
+                limit = 2.0 if r["steps"] <= 100_000 else 20.0
+            else:
+                limit = 10.0 if size <= 40 else float("inf")
+            ok &= r["seconds"] < limit and r["peak_mb"] < 2048 and r["model_mb"] <= 20
+    print("targets (obstacle 1e5 steps < 2 s, 1e6 < 20 s, pathfinding 40 reps < 10 s, peak < 2 GB, "
+          "model <= 20 MB):", "met" if ok else "NOT met")
     return 0 if ok else 1
 
 

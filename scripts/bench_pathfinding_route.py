@@ -1,0 +1,66 @@
+"""The default PPR learner on the whole pathfinding route (one model, no --segment), per segment
+against the learner-view floor (scripts/floor.py), with Algorithm 1 (epsilon 0.9) alongside.
+
+Targets (issue 11): within 0.02 of the floor from 20 repetitions on A..E, E -> F at most 0.05 at
+20 repetitions; model file at most 20 MB. Each model is scored on ``--tests`` fresh traversals.
+
+    .venv/bin/python scripts/bench_pathfinding_route.py --repetitions 20 40
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repetitions", type=int, nargs="+", default=[20, 40])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[101, 102])
+    parser.add_argument("--tests", type=int, default=5)
+    args = parser.parse_args(argv)
+    from learning.metrics import evaluate
+    from learning.ppr_learn import PPRLearner
+    from scripts.experiments import default_world, pathfinding_setup
+    from sim.rollout import pathfinding_protocol
+
+    world = default_world()
+    route, floors, _ = pathfinding_setup()
+    names = route.names()
+    print(f"{'reps':>4} {'method':<11} " + " ".join(f"{n:>7}" for n in names) + f" {'MB':>6} {'s':>6}")
+    for reps in args.repetitions:
+        scores: dict = {}
+        for seed in args.seeds:
+            train = pathfinding_protocol(reps, seed, world, route)
+            test = pathfinding_protocol(args.tests, seed + 1000, world, route)
+            for method, make in (("default", PPRLearner), ("algorithm1", lambda: PPRLearner(epsilon=0.9))):
+                start = time.perf_counter()
+                model = make().fit(train.data).model_
+                seconds = time.perf_counter() - start
+                scores.setdefault((method, "MB"), []).append(len(json.dumps(model.to_json())) / 2**20)
+                scores.setdefault((method, "s"), []).append(seconds)
+                for name in names:
+                    idx = [i for i, n in enumerate(test.data.meta["segments"]) if n == name]
+                    eps = [test.data.episodes[i] for i in idx]
+                    truth = [test.distributions[i] for i in idx]
+                    scores.setdefault((method, name), []).append(evaluate(model, eps, truth)["rmsd"])
+                    if method == "default":
+                        scores.setdefault(("floor", name), []).append(evaluate(floors[name], eps, truth)["rmsd"])
+        for method in ("default", "algorithm1", "floor"):
+            cells = " ".join(f"{np.mean(scores[(method, n)]):>7.3f}" for n in names)
+            extra = (f" {np.mean(scores[(method, 'MB')]):>6.2f} {np.mean(scores[(method, 's')]):>6.1f}"
+                     if method != "floor" else "")
+            print(f"{reps:>4} {method:<11} {cells}{extra}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.path.insert(0, str(ROOT))
+    raise SystemExit(main())
