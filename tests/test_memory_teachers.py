@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 
@@ -42,3 +44,106 @@ def test_sampling_is_reproducible():
     a, b = (sample(FAMILY["random-switch"](), 1200, seed=7) for _ in range(2))
     assert all(np.array_equal(x, y) for x, y in zip(a.data.episodes, b.data.episodes))
     assert a.data.n_steps == 1200
+
+
+# -- the default learner on the family (docs/ppr.md, scripts/bench_memory_teachers.py) ---------
+
+TRIALS = 2  # means over two training sets per size; the tolerances below come from those means
+
+
+@functools.cache
+def _scores(name: str, steps: int) -> dict:
+    """Mean RMSD over TRIALS training sets (seeds fixed) on 3000 fresh steps: the default
+    learner, the counting model alone (refine=False), the oracle and Baum-Welch with the
+    teacher's number of controller states (modes x observations: an fsc-model acts from its
+    state alone, so it needs the current observation in its state)."""
+    from learning.baum_welch import BaumWelch
+    from learning.ppr_learn import PPRLearner
+
+    teacher = FAMILY[name]()
+    world = teacher.world()
+    test = sample(teacher, 3000, seed=999, world=world)
+    out: dict = {}
+    for trial in range(TRIALS):
+        train = sample(teacher, steps, seed=1000 * trial + steps, world=world)
+
+        def score(model, test=test):
+            return evaluate(model, test.data.episodes, test.distributions)["rmsd"]
+
+        out.setdefault("oracle", []).append(score(oracle(teacher, train)))
+        out.setdefault("default", []).append(score(PPRLearner().fit(train.data).model_))
+        out.setdefault("counting", []).append(score(PPRLearner(refine=False).fit(train.data).model_))
+        bw = BaumWelch(n_states=teacher.n_states * train.data.n_observations, n_restarts=3, max_iter=300,
+                       seed=trial).fit(train.data)
+        out.setdefault("baum_welch", []).append(score(bw.model_))
+    return {k: float(np.mean(v)) for k, v in out.items()}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(FAMILY))
+def test_default_beats_baum_welch_and_counting(name):
+    """At 6000 steps the refined PPR is better than Baum-Welch with the teacher's states and far
+    better than its own counting start (measured: 0.27 to 0.6 of the counting RMSD)."""
+    s = _scores(name, 6000)
+    assert s["default"] <= s["baum_welch"]
+    assert s["default"] <= 0.75 * s["counting"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["flip", "grid-flip"])
+@pytest.mark.parametrize("steps", [6000, 30_000])
+def test_two_mode_flip_teachers_within_twice_the_oracle(name, steps):
+    """The issue's target where it holds (measured means 1.4 to 1.8; docs/ppr.md has the teachers
+    where it does not, and why)."""
+    s = _scores(name, steps)
+    assert s["oracle"] < 0.03
+    assert s["default"] <= 2.0 * s["oracle"]
+
+
+def test_refinement_gradient_is_the_derivative_of_the_likelihood():
+    """The back-propagation through eq. 4 and eq. 5 (learning/ppr_refine.py) against central
+    differences, at a model away from the optimum where clipping is not active."""
+    from learning.ppr_learn import PPRLearner
+    from learning.ppr_refine import TreeFilter
+
+    train = sample(FAMILY["flip"](), 2000, seed=3)
+    learner = PPRLearner(refine=False).fit(train.data)
+    model = learner.model_
+    f = TreeFilter(learner.tree_)
+    rng = np.random.default_rng(0)
+    m = model.m_oaq + 0.01 * rng.standard_normal(model.m_oaq.shape)
+    ini = model.initial.copy()
+    ini[1:] = 0.4
+    _, g_ini, g_m = f.loss_and_grad(ini, m)
+    h = 1e-6
+    for _ in range(8):
+        i = tuple(int(rng.integers(n)) for n in m.shape)
+        up, down = m.copy(), m.copy()
+        up[i] += h
+        down[i] -= h
+        numeric = (f.loss_and_grad(ini, up)[0] - f.loss_and_grad(ini, down)[0]) / (2 * h)
+        assert g_m[i] == pytest.approx(numeric, rel=1e-4, abs=1e-4)
+    up, down = ini.copy(), ini.copy()
+    up[1] += h
+    down[1] -= h
+    numeric = (f.loss_and_grad(up, m)[0] - f.loss_and_grad(down, m)[0]) / (2 * h)
+    assert g_ini[1] == pytest.approx(numeric, rel=1e-4, abs=1e-4)
+
+
+def test_refined_model_is_a_ppr_that_runs_and_is_more_likely(tmp_path):
+    """The refinement returns a PPRModel (eq. 4 and 5 as they run), saved and read back
+    unchanged, with a higher training likelihood than the counting model it started from."""
+    from learning.ppr import PPRModel
+    from learning.ppr_learn import PPRLearner
+
+    train = sample(FAMILY["flip"](), 3000, seed=5)
+    refined = PPRLearner().fit(train.data)
+    counted = PPRLearner(refine=False).fit(train.data)
+    assert refined.rank_ >= 2 and refined.refine_iterations_ > 0
+    eps = train.data.episodes
+    assert refined.model_.log_likelihood(eps) > counted.model_.log_likelihood(eps)
+    path = tmp_path / "m.json"
+    refined.model_.save(path)
+    back = PPRModel.load(path)
+    np.testing.assert_array_equal(back.predict_episode(eps[0]), refined.model_.predict_episode(eps[0]))
+    assert PPRLearner(epsilon=0.9).fit(train.data).refine_iterations_ == 0  # Algorithm 1 as is
