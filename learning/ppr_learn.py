@@ -758,8 +758,8 @@ class PPRLearner:
             tests, columns = tests[:keep], columns[:keep]
             iterations = its[keep - 1]
         initial, m_oa, m_oaq = self._parameters(tree, columns)
-        if iterations > 0:  # the likelihood refinement, from the start that won on the split
-            r, _ = self._refine(tree, columns, initial, m_oaq, (self._start_,))
+        if iterations > 0:  # the likelihood refinement
+            r = self._refine(tree, columns, initial, m_oaq)
             initial, m_oaq = r.initial, r.m_oaq
             m_oa = m_oaq[:, :, 0].copy()
             self.refine_iterations_ = r.iterations
@@ -778,23 +778,17 @@ class PPRLearner:
             m_oa, m_oaq = refit(tree, columns, initial, m_oa, m_oaq, self.max_history, iterations)
         return initial, m_oa, m_oaq
 
-    def _refine(self, tree: PrefixTree, columns: list[Column], initial, m_oaq, starts=("refit", "lsq")):
+    def _refine(self, tree: PrefixTree, columns: list[Column], initial, m_oaq):
         """The likelihood refinement from two starts, the counting model after its refit and the
         plain least squares before it (the likelihood has local optima and either can be the
-        better start: docs/ppr.md), keeping the one with the higher training likelihood.
-        Returns the refinement and the name of the start it came from."""
-        best, won = None, None
-        for start in starts:
-            if start == "refit":
-                r = refine(tree, initial, m_oaq, max_iter=self.refine_iterations)
-            else:
-                lsq_initial, _, lsq_m_oaq = fit_parameters(tree, columns, self.max_history)
-                if best is not None and np.allclose(lsq_m_oaq, m_oaq):
-                    continue  # the refit changed nothing: the same start
-                r = refine(tree, lsq_initial, lsq_m_oaq, max_iter=self.refine_iterations)
-            if best is None or r.train_ll > best.train_ll:
-                best, won = r, start
-        return best, won
+        better start: docs/ppr.md), keeping the one with the higher training likelihood."""
+        best = refine(tree, initial, m_oaq, max_iter=self.refine_iterations)
+        lsq_initial, _, lsq_m_oaq = fit_parameters(tree, columns, self.max_history)
+        if not np.allclose(lsq_m_oaq, m_oaq):
+            other = refine(tree, lsq_initial, lsq_m_oaq, max_iter=self.refine_iterations)
+            if other.train_ll > best.train_ll:
+                best = other
+        return best
 
     def _select_rank(self, data: EpisodeSet, depth, tests, select: bool = True,
                      refine_on: bool = False) -> tuple[int, list[float], list[int]]:
@@ -809,7 +803,6 @@ class PPRLearner:
         out = np.random.default_rng(VALIDATION_SEED).random(len(data.episodes)) < 0.2
         held = [e for e, o in zip(data.episodes, out) if o]
         rest = [e for e, o in zip(data.episodes, out) if not o]
-        self._start_ = "refit"
         if not held or not rest:
             return len(tests), [], [0] * len(tests)
         fit_tree = PrefixTree.from_episodes(EpisodeSet(data.observations, data.actions, rest), depth)
@@ -817,7 +810,6 @@ class PPRLearner:
         columns = columns_for(fit_tree, tests)
         scores: list[float] = []
         its = [0] * len(tests)
-        won = ["refit"] * len(tests)
         ranks = range(1, len(tests) + 1) if select else [len(tests)]
         for r in ranks:
             # a shorter refit: ranks are compared, the final fit comes after on all the data
@@ -826,7 +818,7 @@ class PPRLearner:
             # floor 1e-6: an action a model calls impossible costs log(1e-6), not infinity
             score = training_log_likelihood(val_tree, m_oa, P, floor=1e-6)
             if refine_on and r > 1:  # rank 1: the counts are already the likelihood's maximum
-                ref, won[r - 1] = self._refine(fit_tree, columns[:r], initial, m_oaq)
+                ref = self._refine(fit_tree, columns[:r], initial, m_oaq)
                 m_oa = ref.m_oaq[:, :, 0]
                 P = filter_states(val_tree, ref.initial, m_oa, ref.m_oaq)
                 score = training_log_likelihood(val_tree, m_oa, P, floor=1e-6)
@@ -834,6 +826,6 @@ class PPRLearner:
             scores.append(score)
             if len(scores) >= 3 and scores[-1] < scores[-2] < scores[-3]:
                 break  # two losses in a row: more core tests only fit noise (saves the time)
-        keep = len(tests) if not select else int(np.argmax(scores)) + 1
-        self._start_ = won[keep - 1]
-        return keep, scores, its
+        if not select:
+            return len(tests), scores, its
+        return int(np.argmax(scores)) + 1, scores, its
