@@ -109,6 +109,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="two teachers, two sizes, one trial")
     parser.add_argument("--trials", type=int, default=3)
     parser.add_argument("--teachers", help="comma-separated names (default: the whole family)")
+    parser.add_argument("--sizes", help="comma-separated training sizes (default: 1000,3000,6000,30000)")
     parser.add_argument("--no-baum-welch", action="store_true", help="skip the (slow) Baum-Welch column")
     parser.add_argument("--figure", default=str(ROOT / "docs" / "img" / "memory-teachers.png"))
     parser.add_argument("--json", help="also write the rows to this file")
@@ -130,6 +131,8 @@ def main(argv: list[str] | None = None) -> int:
     if unknown:
         parser.error(f"unknown teacher {unknown[0]!r}; choose from {', '.join(FAMILY)}")
     sizes, trials = (SIZES[::2], 1) if args.quick else (SIZES, args.trials)
+    if args.sizes:
+        sizes = [int(x) for x in args.sizes.split(",")]
     if args.quick and not args.teachers:
         names = names[:2]
     print(HEAD)
