@@ -695,7 +695,7 @@ class PPRLearner:
         self, method: str = "gauss-jordan", epsilon: float | None = None,
         max_history: int | None = None, max_test: int | None = 8, max_core_tests: int = 64,
         alpha: float = 0.01, refit_iterations: int = 20, select_rank: bool | None = None,
-        refine: bool | None = None, refine_iterations: int = 300,
+        refine: bool | None = None, refine_iterations: int = 300, candidate_alpha: float | None = 0.2,
     ) -> None:
         self.method = method
         self.epsilon = epsilon
@@ -707,6 +707,7 @@ class PPRLearner:
         self.select_rank = select_rank
         self.refine = refine
         self.refine_iterations = refine_iterations
+        self.candidate_alpha = candidate_alpha
 
     def _check(self) -> None:
         if self.method not in ("gauss-jordan", "svd"):
@@ -742,8 +743,15 @@ class PPRLearner:
         number that best predicts held-out episodes (a fixed fifth, learned on the others).
         """
         self._check()
+        select = self.epsilon is None if self.select_rank is None else self.select_rank
+        alpha = self.alpha
+        if (select and self.candidate_alpha is not None and data is not None and not tree.exact
+                and len(data.episodes) >= 10):
+            # the held-out fifth judges how many core tests the data support: discovery only
+            # proposes them, at a looser level (docs/ppr.md)
+            alpha = max(alpha, self.candidate_alpha)
         found = discover(tree, self.method, self.epsilon, self.max_history, self.max_test,
-                         self.max_core_tests, self.alpha)
+                         self.max_core_tests, alpha)
         tests, columns = list(found.core_tests), list(found.columns)
         self.discovered_tests_ = [list(t) for t in tests]
         self.validation_scores_: list[float] = []

@@ -84,7 +84,7 @@ def _scores(name: str, steps: int) -> dict:
 def test_default_beats_baum_welch_and_counting(name):
     """At 6000 steps the refined PPR is better than Baum-Welch with the teacher's states and far
     better than its own counting start (measured means: flip 0.019 against 0.057 and 0.055,
-    two-back 0.050 against 0.062 and 0.075). On random-switch and three-mode it is not (the held-out
+    two-back 0.050 against 0.062 and 0.075, grid-flip 0.022 against 0.050 and 0.069). On random-switch and three-mode it is not (the held-out
     fifth keeps too few core tests; docs/ppr.md, Known limits), so they are not asserted here."""
     s = _scores(name, 6000)
     assert s["default"] <= s["baum_welch"]
@@ -100,6 +100,15 @@ def test_two_mode_flip_teachers_within_twice_the_oracle(name, steps):
     s = _scores(name, steps)
     assert s["oracle"] < 0.03
     assert s["default"] <= 2.0 * s["oracle"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["flip", "grid-flip"])
+def test_ratio_to_the_oracle_does_not_grow_with_data(name):
+    """flip: 1.76 at 6000 steps, 1.56 at 30000 (means of 2 training sets); the 10% allows for
+    the trial-to-trial spread of a ratio of two small RMSDs."""
+    assert (_scores(name, 30_000)["default"] / _scores(name, 30_000)["oracle"]
+            <= 1.1 * _scores(name, 6000)["default"] / _scores(name, 6000)["oracle"])
 
 
 def test_refinement_gradient_is_the_derivative_of_the_likelihood():
