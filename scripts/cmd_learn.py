@@ -45,7 +45,8 @@ def _add_ppr_arguments(parser: argparse.ArgumentParser) -> None:
     group = parser.add_argument_group("ppr, ppr-svd")
     group.add_argument("--epsilon", type=_epsilon, default=None, metavar="E",
                        help="fixed pivot cutoff of core-test discovery, as in the paper (0.9 in its "
-                            "section 6.2); default: a cutoff from the sampling noise of the counts")
+                            "section 6.2; no refinement then: the paper's Algorithm 1 as is); default: "
+                            "a cutoff from the sampling noise of the counts")
     group.add_argument("--max-length", type=positive_int, default=None, metavar="K",
                        help="longest history and test used (default: every history, tests up to "
                             f"{PPRLearner().max_test} steps)")
@@ -83,7 +84,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=output_path, required=True, metavar="MODEL",
                         help="the model file to write (written only if learning succeeds)")
     parser.add_argument("--method", choices=sorted(METHODS), default="ppr",
-                        help="ppr: Algorithm 1 with Gauss-Jordan discovery (default); ppr-svd: "
+                        help="ppr: Algorithm 1 with Gauss-Jordan discovery, then a maximum-likelihood "
+                             "refinement (default; with --epsilon, Algorithm 1 alone); ppr-svd: "
                              "core tests from the singular values of the policy matrix; ppr-context: a "
                              "finite-memory controller counted from the data, converted exactly to a PPR "
                              "(docs/ppr-variants.md); fsc: Baum-Welch on a finite-state controller")
