@@ -48,7 +48,7 @@ from scipy.stats import chi2, norm
 from learning.counting import PRIOR_WEIGHT, PrefixTree
 from learning.episodes import EpisodeSet
 from learning.ppr import PPRModel
-from learning.ppr_refine import refine
+from learning.ppr_refine import TreeFilter, refine
 
 #: Pivots below this count as zero even for exact data (floating-point rounding).
 PIVOT_TOLERANCE = 1e-7
@@ -558,27 +558,12 @@ def _persist(m_oaq, o: int, a: int, i: int, m_oa) -> None:
     m_oaq[o, a, i, i] = m_oa[o, a, 0] + m_oa[o, a, i]
 
 
-def filter_states(tree: PrefixTree, initial, m_oa, m_oaq, chunk: int = 4096) -> np.ndarray:
-    """``(M, N)``: the model's state Pr(Q | h) at every node, by eq. 4 with SPEC's clipping."""
-    k = len(initial)
-    P = np.empty((tree.n_nodes, k))
-    P[0] = initial
-    order = np.argsort(tree.depth, kind="stable")
-    bounds = np.searchsorted(tree.depth[order], np.arange(int(tree.depth.max()) + 2))
-    for d in range(1, len(bounds) - 1):
-        nodes = order[bounds[d]: bounds[d + 1]]
-        for start in range(0, len(nodes), chunk):
-            idx = nodes[start: start + chunk]
-            o, a = tree.obs[idx], tree.act[idx]
-            Pp = P[tree.parent[idx]]
-            den = np.einsum("nk,nk->n", m_oa[o, a], Pp)
-            num = np.einsum("nij,nj->ni", m_oaq[o, a], Pp)
-            ok = den > 1e-9
-            new = np.where(ok[:, None], num / np.where(ok, den, 1.0)[:, None], initial[None, :])
-            new = np.clip(new, 0.0, 1.0)
-            new[:, 0] = 1.0
-            P[idx] = new
-    return P
+def filter_states(tree: PrefixTree, initial, m_oa, m_oaq) -> np.ndarray:
+    """``(M, N)``: the model's state Pr(Q | h) at every node, by eq. 4 with SPEC's clipping (the
+    one batched implementation, :class:`~learning.ppr_refine.TreeFilter`, cached on the tree)."""
+    m = np.array(m_oaq, dtype=np.float64)
+    m[:, :, 0] = m_oa  # the denominator of eq. 4 is m_oa . p
+    return TreeFilter.of(tree).states(np.asarray(initial, dtype=np.float64), m)
 
 
 def refit(

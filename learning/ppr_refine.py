@@ -59,6 +59,15 @@ class TreeFilter:
         self.on_to_obs = sparse.csr_matrix((np.ones(p), (tree.on_obs, np.arange(p))), shape=(self.n_obs, p))
         self.n_steps = float(self.trials.sum())
 
+    @classmethod
+    def of(cls, tree: PrefixTree) -> TreeFilter:
+        """The filter of ``tree``, built once per tree (its level tables depend on the tree only)."""
+        f = getattr(tree, "_tree_filter", None)
+        if f is None:
+            f = cls(tree)
+            tree._tree_filter = f
+        return f
+
     # -- eq. 4 over the nodes ---------------------------------------------------------------
 
     def states(self, initial, m_oaq) -> np.ndarray:
@@ -162,7 +171,7 @@ def refine(tree: PrefixTree, initial, m_oaq, max_iter: int = 200, ridge: float =
     them. L-BFGS runs until the relative gain of an iteration is below ``tol`` or ``max_iter``.
     """
     k = len(initial)
-    f = TreeFilter(tree)
+    f = TreeFilter.of(tree)
     used = np.zeros(tree.n_observations, bool)
     used[tree.on_obs] = True  # parameters of an observation never perceived are left alone
     x0_init = np.asarray(initial, float)
