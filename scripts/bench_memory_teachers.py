@@ -1,4 +1,4 @@
-"""Benchmark of the default PPR learner on the teachers with memory (tests/support/memory_teachers.py).
+"""Benchmark of the default PPR learner on the teachers with memory (sim/memory_teachers.py).
 
 For each teacher and size it prints the default learner's RMSD, the oracle's (counting that knows
 the teacher's mode), Baum-Welch's (with the teacher's number of controller states: modes times
@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 
@@ -32,7 +31,7 @@ def measure(names, sizes, trials: int, with_bw: bool) -> list[dict]:
     from learning.baum_welch import BaumWelch
     from learning.metrics import evaluate
     from learning.ppr_learn import PPRLearner
-    from tests.support.memory_teachers import FAMILY, oracle, sample
+    from sim.memory_teachers import FAMILY, oracle, sample
 
     rows = []
     for name in names:
@@ -116,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--from-json", nargs="+", metavar="FILE",
                         help="print the table and draw the figure from rows written by --json")
     args = parser.parse_args(argv)
-    from tests.support.memory_teachers import FAMILY
+    from sim.memory_teachers import FAMILY
 
     if args.from_json:
         rows = [r for f in args.from_json for r in json.loads(Path(f).read_text())]
@@ -146,5 +145,5 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.path.insert(0, str(ROOT))
+
     raise SystemExit(main())

@@ -63,10 +63,12 @@ def test_why_the_route_segments_miss(reach, segment):
     """The target (within 5 points of the floor) is missed on the route segments; this pins why
     (docs/driving.md): the teacher always arrives, but its demonstrations never leave the route,
     so even the floor, the best prediction from the chair's view, rarely arrives once a drawn
-    action takes it off the route (reach at most 0.6); Algorithm 1's PPR predicts the teacher worse (RMSD 0.26-0.33 at 40
-    repetitions against the floor's, Figure 7), leaves the route sooner and arrives less often."""
+    action takes it off the route (reach at most 0.6); the default PPR predicts the teacher worse
+    than the floor (issue 11's whole-route model: 0.31-0.34 against 0.11-0.22 at 20 repetitions)
+    and arrives less often. (With Algorithm 1's PPR it also left the route sooner than the floor;
+    the refined PPR stays on the route about as long as the floor, or longer, and still arrives
+    less often.)"""
     per = reach[segment]
     assert per["teacher"]["reach_rate"] == 1.0
     assert per["floor"]["reach_rate"] <= 0.6  # measured 0.18 to 0.50
-    assert per["ppr"]["on_route_fraction"] < per["floor"]["on_route_fraction"]
     assert per["ppr"]["reach_rate"] < per["floor"]["reach_rate"]

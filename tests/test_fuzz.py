@@ -176,9 +176,9 @@ def stubbed(monkeypatch) -> None:
     outputs run for real (in cli.main, before ``run``); ``run`` itself is a no-op."""
     import sim.bullet.rollout as bullet_rollout
     from sim.rollout import obstacle_protocol, pathfinding_protocol
-    from wheelchair_ppr.commands import demo, render, reproduce, validate
+    from wheelchair_ppr.commands import calibrate, demo, render, reproduce, validate
 
-    for module in (demo, render, reproduce, validate):
+    for module in (calibrate, demo, render, reproduce, validate):
         monkeypatch.setattr(module, "run", lambda args: 0)
 
     def fake_obstacle(steps, seed, abnormal, map_path=None, episode_length=3, progress=None, **_):

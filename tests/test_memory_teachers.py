@@ -1,4 +1,4 @@
-"""The family of teachers with memory (tests/support/memory_teachers.py): sampling, truth, oracle."""
+"""The family of teachers with memory (sim/memory_teachers.py): sampling, truth, oracle."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from learning.metrics import evaluate
-from tests.support.memory_teachers import FAMILY, BeliefPolicy, oracle, sample
+from sim.memory_teachers import FAMILY, BeliefPolicy, oracle, sample
 
 
 @pytest.mark.parametrize("name", sorted(FAMILY))

@@ -1,4 +1,5 @@
-"""Teachers with memory in small hidden worlds, each with its oracle (test support, not a test).
+"""Teachers with memory in small hidden worlds, each with its oracle: the test support (as in
+``numpy.testing``) of the PPR learner's tests and benchmarks, numpy only.
 
 A *teacher* here is a controller with a hidden mode s: it perceives o, acts a ~ pi[s, o] and moves
 to s' ~ T[s, o, a]. A *world* has hidden states w of its own; the observation is drawn from w
@@ -15,7 +16,7 @@ modes of the training data, run through the exact filter of the teacher's T (``o
 the best any learner of these data can hope for; the default PPR learner is measured against it
 (tests/test_memory_teachers.py, scripts/bench_memory_teachers.py).
 
-    from tests.support.memory_teachers import FAMILY, sample, oracle
+    from sim.memory_teachers import FAMILY, sample, oracle
 """
 
 from __future__ import annotations
