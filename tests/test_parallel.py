@@ -155,8 +155,22 @@ def wait_for_files(folder: Path, pattern: str, count: int, timeout: float = 60) 
     return found
 
 
+@pytest.fixture
+def python_sigint():
+    """Python's own Ctrl-C handler, whatever this process inherited: a shell starts background
+    jobs (a CI runner's, say) with SIGINT ignored, and Python then installs no handler."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
+def default_sigint() -> None:
+    """For a child process: SIGINT back to its default before exec, so Python installs its handler."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.parametrize("backend", ["local", "ray"])
-def test_stopping_early_ends_the_running_tasks(tmp_path, backend, request):
+def test_stopping_early_ends_the_running_tasks(tmp_path, backend, request, python_sigint):
     """What Ctrl-C does: the generator is closed, the tasks still running are cancelled (their
     worker processes end) instead of running on."""
     if backend == "ray":
@@ -195,7 +209,8 @@ def children(pid: int) -> list[int]:
 def test_ctrl_c_leaves_no_output(tmp_path):
     out = tmp_path / "r"
     process = subprocess.Popen([sys.executable, "-m", "wheelchair_ppr", "reproduce", "--figure", "3", "--quick",
-                                "--jobs", "2", "--out", str(out)], stderr=subprocess.PIPE, text=True)
+                                "--jobs", "2", "--out", str(out)], stderr=subprocess.PIPE, text=True,
+                               preexec_fn=default_sigint)
     end = time.monotonic() + 120
     while len(children(process.pid)) < 2:  # the pool's workers are up: trials are running
         assert process.poll() is None and time.monotonic() < end, "the pool did not start"
