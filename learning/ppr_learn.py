@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import sparse
 from scipy.linalg import cho_factor, cho_solve
-from scipy.stats import chi2, norm
+from scipy.special import chdtri, ndtri  # scipy.stats costs ~0.5 s of import in every process
 
 from learning.counting import PRIOR_WEIGHT, PrefixTree
 from learning.episodes import EpisodeSet
@@ -380,9 +380,9 @@ def _noise_quantile(mean: float, sd: float, level: float) -> float:
         return mean
     dof = 2.0 * mean * mean / (sd * sd)
     if dof <= 0:
-        return mean + sd * float(norm.isf(level))
+        return mean + sd * float(-ndtri(level))
     scale = sd * sd / (2.0 * mean)
-    return scale * float(chi2.isf(level, dof))
+    return scale * float(chdtri(dof, level))
 
 
 def _pick(cands: list[Candidate], method: str, epsilon: float | None, level: float, pooled):
@@ -390,7 +390,7 @@ def _pick(cands: list[Candidate], method: str, epsilon: float | None, level: flo
 
     ``level`` is the per-candidate false-discovery probability of the noise cutoff.
     """
-    z = float(norm.isf(level))
+    z = float(-ndtri(level))
     if method == "gauss-jordan":
         best, score = None, 1.0  # a candidate must reach its cutoff: score >= 1
         for c in cands:

@@ -14,7 +14,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats
 
 from sim.bullet.twin import BulletTwin
 from sim.core import ACTION_NAMES
@@ -112,7 +111,9 @@ def transition_test(run: LockstepRun) -> dict:
             k = int(moved[mask].sum())
             expected = p if label == "effective" else 0.0
             if 0.0 < expected < 1.0:
-                pvalue = float(stats.binomtest(k, trials, expected).pvalue)
+                from scipy.stats import binomtest  # scipy.stats costs ~0.5 s of import; only here
+
+                pvalue = float(binomtest(k, trials, expected).pvalue)
             else:
                 pvalue = 1.0 if k == round(expected * trials) else 0.0
             out[f"{name}/{label}"] = {"trials": trials, "moved": k, "frequency": k / trials,

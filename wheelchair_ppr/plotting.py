@@ -4,20 +4,29 @@ from __future__ import annotations
 
 import io
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-
-from learning.fileio import atomic_write_bytes  # noqa: E402
+from learning.fileio import atomic_write_bytes
 
 SEGMENT_COLOURS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd"]
 
 
-def save_figure(fig, path) -> None:
-    """Render to memory, then write atomically: no half-written picture on an interruption."""
+def pyplot():
+    """``matplotlib.pyplot`` on the headless Agg backend, imported on first use: a process that
+    only computes (a worker running trials, a learner) never pays matplotlib's import."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def save_figure(fig, path, tight: bool = True) -> None:
+    """Render to memory, then write atomically: no half-written picture on an interruption.
+    ``tight=False`` for a figure laid out already (``fig.tight_layout()``, nothing outside its
+    axes): the tight bounding box costs a second draw (about half a second for six panels)."""
+    plt = pyplot()
     buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=120, bbox_inches="tight")
+    fig.savefig(buffer, format="png", dpi=120, bbox_inches="tight" if tight else None)
     plt.close(fig)
     atomic_write_bytes(path, buffer.getvalue())
 
@@ -51,6 +60,7 @@ def draw_map(ax, grid, route=None, trajectory=None, title: str | None = None) ->
 
 
 def new_figure(width: float = 7.0, height: float = 5.5):
+    plt = pyplot()
     return plt.subplots(figsize=(width, height))
 
 
@@ -66,6 +76,7 @@ def _trajectory(states_per_episode) -> list:
 
 def draw_occupancy(ax, grid, data, title: str | None = None) -> None:
     """A heat map of the share of a drive's steps per cell, over the walls."""
+    plt = pyplot()
     import numpy as np
 
     counts = np.zeros((grid.height, grid.width))
@@ -99,6 +110,7 @@ def draw_runs(ax, grid, route, data, title: str | None = None, max_runs: int = 3
 
 def drive_picture(grid, route, data, path, title: str) -> None:
     """One drive: obstacle, its occupancy beside its first 300 steps; pathfinding, its runs."""
+    plt = pyplot()
     if data.meta.get("task") == "pathfinding":
         fig, ax = new_figure(7, 5.5)
         draw_runs(ax, grid, route, data, title + "\n(red: runs that did not reach the goal)")
@@ -114,6 +126,7 @@ def drive_picture(grid, route, data, path, title: str) -> None:
 
 def compare_picture(grid, route, drives: list, labels: list[str], path, title: str) -> None:
     """Two (or more) drives side by side: occupancy maps (obstacle) or runs (pathfinding)."""
+    plt = pyplot()
     fig, axes = plt.subplots(1, len(drives), figsize=(5.6 * len(drives), 4.8), squeeze=False)
     for ax, data, label in zip(axes[0], drives, labels):
         if data.meta.get("task") == "pathfinding":
@@ -150,6 +163,7 @@ def reach_rate_bars(rates: dict, path, title: str) -> None:
 def assist_timeline(run, path, title: str, onset: int, end: int) -> None:
     """One shared-control run: the belief in normal behaviour, who drives, the executed approaches
     of the user and the bumps (a forward at ``near`` / into a blocked cell)."""
+    plt = pyplot()
     import numpy as np
 
     fig, (ax, bx) = plt.subplots(2, 1, figsize=(8, 4.6), sharex=True, gridspec_kw={"height_ratios": [3, 1]})

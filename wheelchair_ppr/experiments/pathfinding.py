@@ -9,7 +9,6 @@ from __future__ import annotations
 import math
 from functools import lru_cache
 
-import matplotlib.pyplot as plt
 import numpy as np
 
 from learning.baum_welch import BaumWelch
@@ -32,7 +31,7 @@ from wheelchair_ppr.experiments.common import (
 )
 from wheelchair_ppr.experiments.plots import STYLE, plain_log_x
 from wheelchair_ppr.experiments.tables import cell, summarise, value
-from wheelchair_ppr.plotting import save_figure
+from wheelchair_ppr.plotting import pyplot, save_figure
 
 FULL, QUICK = Plan((1, 2, 5, 10, 20, 40), 20), Plan((2, 10), 2)
 #: Pathfinding controllers are large (K = reachable states, up to 34); 2 restarts and at most 200
@@ -80,6 +79,7 @@ def pathfinding_trial(task: tuple[int, int]) -> list[dict]:
 
 
 def plot7(rows, path) -> None:
+    plt = pyplot()
     segments = sorted({r["metric"][5:] for r in rows if r["metric"].startswith("rmsd_")})
     cols = min(3, len(segments))
     nrows = math.ceil(len(segments) / cols)

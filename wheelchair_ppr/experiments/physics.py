@@ -21,7 +21,6 @@ from __future__ import annotations
 from collections import defaultdict
 from dataclasses import dataclass
 
-import matplotlib.pyplot as plt
 import numpy as np
 
 from learning.metrics import evaluate
@@ -35,7 +34,7 @@ from sim.sensor_model import default_sensor
 from wheelchair_ppr.experiments.common import Figure, default_world, row
 from wheelchair_ppr.experiments.plots import plain_log_x
 from wheelchair_ppr.experiments.tables import cell, summarise, value
-from wheelchair_ppr.plotting import save_figure
+from wheelchair_ppr.plotting import pyplot, save_figure
 
 FIGURE = "sim"
 SOURCES = ("grid", "bullet-ideal", "bullet-realistic", "grid-realistic")
@@ -90,12 +89,14 @@ def score(train, test, method: str):
     return evaluate(fit(train.data), test.data.episodes, test.distributions)
 
 
-def source_trial(size: int, trial: int) -> list[dict]:
-    """RMSD and KL of PPR (and the counting oracle) learned from each source; the floor of the
-    grid-realistic source. Bullet sources run up to 600 steps (the physics costs)."""
+def source_trial(size: int, trial: int, sources: tuple[str, ...] = SOURCES) -> list[dict]:
+    """RMSD and KL of PPR (and the counting oracle) learned from each of ``sources``; the floor of
+    the grid-realistic source. Bullet sources run up to 600 steps (the physics costs). A source's
+    rows depend on the size, the trial and the source alone, so the sweep runs one task per source
+    (finer tasks balance the workers) and gives the same rows as one task per trial."""
     seed = seed_of(size, trial)
     out = []
-    for source in SOURCES:
+    for source in sources:
         if source.startswith("bullet") and size > 600:
             continue
         train, test = stream(source, size, seed, 0), stream(source, 100, seed, 1)
@@ -143,7 +144,8 @@ def sweep_trial(parameter: str, level: float, sizes: tuple[int, ...], trials: in
 
 
 def tasks(plan: SimPlan):
-    out = [("source", size, trial) for size in plan.sizes for trial in range(plan.trials)]
+    out = [("source", (size, source), trial) for size in plan.sizes for trial in range(plan.trials)
+           for source in SOURCES if not (source.startswith("bullet") and size > 600)]
     out += [("sweep", (p, level, plan.sweep_sizes, plan.sweep_trials, plan.sweep_samples, plan.sweep_pose_primitives), 0)
             for p, levels in SWEEP.items() for level in levels[: plan.sweep_levels]]
     return out
@@ -151,27 +153,33 @@ def tasks(plan: SimPlan):
 
 def run_task(task) -> list[dict]:
     kind, arg, trial = task
-    return source_trial(arg, trial) if kind == "source" else sweep_trial(*arg)
+    return source_trial(arg[0], trial, (arg[1],)) if kind == "source" else sweep_trial(*arg)
 
 
 def _cost(task) -> float:
+    """Relative CPU cost of a task (about milliseconds on one core, measured per part with
+    ``python scripts/bench_ray.py``): a bullet primitive about 6.5 ms (training and test stream),
+    a calibration about 0.9 s per scan of every state (K), a grid step and its learning about
+    0.01 ms. Only the order matters: the longest tasks are submitted first."""
     if task[0] == "source":
-        return float(min(task[1], 600)) * 3 + task[1] * 0.01
+        size, source = task[1]
+        return 6.5 * (size + 100) if source.startswith("bullet") else 10.0 + 0.01 * size
     _, _, sizes, trials, samples, _ = task[1]
-    return 2200.0 * samples / 100 + trials * sum(sizes) * 0.001
+    return 900.0 * samples + 0.01 * trials * sum(sizes)
 
 
 def task_seed(task) -> int | None:
     """The seed a source trial's rows carry; a sweep task (one noise level, many sizes and
     trials) has none of its own."""
     kind, arg, trial = task
-    return seed_of(arg, trial) if kind == "source" else None
+    return seed_of(arg[0], trial) if kind == "source" else None
 
 
 def plot_sim(rows, path) -> None:
     """Learning from the physics stream: RMSD and KL by source and size, with the realistic
     floor (top); PPR's RMSD and the floor against each noise parameter raised alone from ideal
     sensors, per training size (bottom)."""
+    plt = pyplot()
     fig, axes = plt.subplots(2, 3, figsize=(15, 8.5))
     colours = {"grid": "#2ca02c", "bullet-ideal": "#1f77b4", "bullet-realistic": "#d62728",
                "grid-realistic": "#ff7f0e"}
@@ -244,7 +252,7 @@ def plot_sim(rows, path) -> None:
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7)
     fig.tight_layout()
-    save_figure(fig, path)
+    save_figure(fig, path, tight=False)
 
 
 def _gaps(rows, source: str) -> dict:

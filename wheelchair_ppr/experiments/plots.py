@@ -4,7 +4,6 @@ of mean and standard-error band per method with the paper's values marked."""
 from __future__ import annotations
 
 import numpy as np
-from matplotlib.ticker import ScalarFormatter
 
 from wheelchair_ppr.experiments.tables import summarise
 from wheelchair_ppr.plotting import new_figure, save_figure
@@ -12,6 +11,8 @@ from wheelchair_ppr.plotting import new_figure, save_figure
 
 def plain_log_x(ax) -> None:
     """Log-scaled x with plain numbers (1, 10, 100) rather than powers."""
+    from matplotlib.ticker import ScalarFormatter  # matplotlib only where a picture is drawn
+
     ax.set_xscale("log")
     ax.xaxis.set_major_formatter(ScalarFormatter())
     ax.xaxis.set_minor_formatter(ScalarFormatter() if ax.get_xlim()[1] / ax.get_xlim()[0] < 30 else "")
