@@ -287,6 +287,14 @@ def main(argv: list[str] | None = None) -> int:
         on_ray = rr.wall
         table.add("  2 workers, Ray", f"{on_ray:.1f} s ({rr.cpu:.1f} CPU s), {n / on_ray:.1f} primitives/s = {one / on_ray:.2f}x",
                   ">= 1.8x", yes(one / on_ray >= 1.8), run=rr)
+        # Amdahl for this command: the parent's start-up is serial, each worker starts up (imports the
+        # package) before its first block, and the blocks split evenly over the two workers.
+        start = import_cpu("wheelchair_ppr.commands.rollout")
+        worker = import_cpu("sim.bullet.rollout")
+        bound = one / (start + worker + (one - start) / 2)
+        table.add("  speed-up its serial parts allow on 2 idle cores",
+                  f"{bound:.2f}x (start-up {start:.1f} s, a worker's {worker:.1f} s, blocks {one - start:.1f} s)",
+                  ">= 1.8x", yes(bound >= 1.8))
         files = [(work / f).read_bytes() for f in ("w1.json", "w2.json", "ray.json")]
         same = files[0] == files[1] == files[2]
         table.add("  files byte-identical (1, 2 workers, Ray)", yes(same), "yes", yes(same))
