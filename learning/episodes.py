@@ -34,9 +34,11 @@ class EpisodeSet:
         if isinstance(self.episodes, (str, bytes, dict, np.ndarray)) or not hasattr(self.episodes, "__iter__"):
             raise UserInputError(f"episodes must be a list of (n, 2) arrays of [observation id, action id] "
                                  f"steps, got {type(self.episodes).__name__}")
-        self.episodes = [
-            _steps(e, i, self.n_observations, self.n_actions) for i, e in enumerate(self.episodes)
-        ]
+        episodes = list(self.episodes)
+        if episodes and _all_int_steps(episodes) and _ids_in_range(episodes, self.n_observations, self.n_actions):
+            self.episodes = episodes  # the generators' arrays: one range check over every step
+        else:  # per episode, so that an error names the episode and the step
+            self.episodes = [_steps(e, i, self.n_observations, self.n_actions) for i, e in enumerate(episodes)]
 
     @property
     def n_observations(self) -> int:
@@ -79,6 +81,20 @@ def _check_names(names: Any, key: str) -> None:
 
 
 _COLUMNS = ("observation", "action")
+
+
+def _all_int_steps(episodes: list) -> bool:
+    return all(type(e) is np.ndarray and e.dtype == np.int64 and e.ndim == 2 and e.shape[1] == 2 for e in episodes)
+
+
+def _ids_in_range(episodes: list[np.ndarray], n_obs: int, n_act: int) -> bool:
+    """Every id of these ``int64`` ``(n, 2)`` arrays within the names (checked at once: a
+    10^6-step stream of 3-step episodes costs 1.5 s to check one episode at a time)."""
+    steps = np.concatenate(episodes)
+    if not len(steps):
+        return True
+    low, high = steps.min(axis=0), steps.max(axis=0)
+    return bool(low.min() >= 0 and high[0] < n_obs and high[1] < n_act)
 
 
 def _steps(raw: Any, i: int, n_obs: int, n_act: int) -> np.ndarray:

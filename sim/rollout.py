@@ -195,10 +195,8 @@ def obstacle_protocol(
                      "sensor_samples": sensor.samples})
         info["teacher_observations"] = seen
     pieces = cut(steps, episode_length)
-    data = EpisodeSet(
-        observation_names("obstacle"), list(ACTION_NAMES),
-        [np.stack([obs[sl], acts[sl]], axis=1) for sl in pieces], meta=meta,
-    )
+    both = np.stack([obs, acts], axis=1).astype(np.int64, copy=False)  # episodes are row slices of it
+    data = EpisodeSet(observation_names("obstacle"), list(ACTION_NAMES), [both[sl] for sl in pieces], meta=meta)
     return Rollout(
         data, [true[sl] for sl in pieces], [states[sl.start: sl.stop + 1] for sl in pieces], info=info
     )

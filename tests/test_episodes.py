@@ -88,3 +88,17 @@ def test_interrupted_write_keeps_the_old_file(tmp_path, monkeypatch):
 def test_write_into_missing_folder(tmp_path):
     with pytest.raises(UserInputError, match="does not exist"):
         fileio.write_json(tmp_path / "no" / "e.json", {})
+
+
+@pytest.mark.parametrize("bad, message", [((1, 0, 5), "episode 1, step 0: unknown observation id 5"),
+                                          ((2, 1, -1), "episode 2, step 1: unknown action id -1")])
+def test_generated_int64_episodes_are_checked_at_once_and_errors_still_name_the_step(bad, message):
+    """The generators' int64 arrays take the one-check path; a bad id among them still gets the
+    per-episode message."""
+    episodes = [np.zeros((3, 2), dtype=np.int64) for _ in range(4)]
+    ok = EpisodeSet(["a", "b"], ["x", "y"], episodes)
+    assert ok.n_steps == 12 and all(e.dtype == np.int64 for e in ok.episodes)
+    i, j, value = bad
+    episodes[i][j, 0 if "observation" in message else 1] = value
+    with pytest.raises(UserInputError, match=message):
+        EpisodeSet(["a", "b"], ["x", "y"], episodes)
