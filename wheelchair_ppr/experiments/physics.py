@@ -282,11 +282,11 @@ def table_sim(rows) -> list[str]:
            "floor (realistic) | PPR - floor | ideal - grid | KL grid | KL bullet-realistic |",
            "|---|---|---|---|---|---|---|---|---|---|"]
     for n in sizes:
-        d = value(r, "ppr/bullet-ideal", n) - value(r, "ppr/grid", n)
+        d = value(r, "ppr/bullet-ideal", n) - value(r, "ppr/grid", n)  # nan where bullet did not run
         g = f"{gap[n][0]:+.4f} +- {gap[n][1]:.4f}" if n in gap else "-"
         out.append(f"| {n} | {cell(r, 'ppr/grid', n)} | {cell(r, 'ppr/bullet-ideal', n)} | "
                    f"{cell(r, 'ppr/bullet-realistic', n)} | {cell(r, 'ppr/grid-realistic', n)} | "
-                   f"{cell(r, 'floor/grid-realistic', n)} | {g} | {d:+.4f} | {cell(k, 'ppr/grid', n)} | "
+                   f"{cell(r, 'floor/grid-realistic', n)} | {g} | {f'{d:+.4f}' if np.isfinite(d) else '-'} | {cell(k, 'ppr/grid', n)} | "
                    f"{cell(k, 'ppr/bullet-realistic', n)} |")
     swept = [x for x in rows if "=" in x["method"]]
     s = summarise(swept, "rmsd")
