@@ -71,6 +71,22 @@ def main(argv=None) -> None:
                   f"{100 * (p['reach_rate'] - f['reach_rate']):+8.0f} pt | {c['reach_rate']:11.2f} | {med:>10s} | "
                   f"{f['on_route_fraction']:.2f} / {p['on_route_fraction']:.2f}")
         print("   targets: ppr within 5 points of the floor on every segment; E-F >= 0.90")
+        print("   the floor on the data's support (the teacher's policy only at the states the training data visit):")
+        print("   segment | floor-on-data | floor-on-data - floor")
+        for name, per in r.items():
+            print(f"   {name:7s} | {per['floor-on-data']['reach_rate']:13.2f} | "
+                  f"{100 * (per['floor-on-data']['reach_rate'] - per['floor']['reach_rate']):+8.0f} pt")
+        print("   where the runs went (support = the states the teacher acted in, per training seed):")
+        print("   segment | driver        | reach | left support | reach, never left (runs) | reach after leaving"
+              " | arrivals after leaving | median first step off")
+        for name, per in r.items():
+            for kind in ("floor", "floor-on-data", "ppr", "ppr-context"):
+                x = per[kind]
+                fmt = lambda v, spec=".2f": "-" if v is None else format(v, spec)  # noqa: E731
+                print(f"   {name:7s} | {kind:13s} | {x['reach_rate']:5.2f} | {x['left_support']:12.2f} | "
+                      f"{fmt(x['reach_never_left']):>6s} ({x['runs_never_left']:3d})         | "
+                      f"{fmt(x['reach_after_leaving']):>19s} | {fmt(x['arrivals_after_leaving']):>22s} | "
+                      f"{fmt(x['median_first_off_support'], '.0f'):>5s}")
         own = own_action_floor_reach(world, runs, tuple(range(len(seeds))))
         print("   the floor taking its own actions as interventions (no Psi factor in its update): "
               + ", ".join(f"{name} {rate:.2f}" for name, rate in own.items()))
@@ -79,7 +95,8 @@ def main(argv=None) -> None:
 
             from wheelchair_ppr.plotting import reach_rate_bars
 
-            rates = {k: {name: per[k]["reach_rate"] for name, per in r.items()} for k in ("teacher", "floor", "ppr", "ppr-context")}
+            rates = {k: {name: per[k]["reach_rate"] for name, per in r.items()}
+                     for k in ("teacher", "floor", "floor-on-data", "ppr", "ppr-context")}
             reach_rate_bars(rates, Path(args.pictures) / "drive-reach.png",
                             f"reach rate per segment, 40 repetitions, {len(seeds)} x {runs} runs, 200-step limit")
     if "assist" not in args.skip:

@@ -128,6 +128,7 @@ class Segment:
     cells: list[tuple[int, int]]
     start: np.ndarray
     floor: PolicyModel | None = None
+    world_of: np.ndarray | None = None  # the floor's joint state -> world state
 
 
 def route_segments(world: GridWorld, route: Route) -> list[Segment]:
@@ -142,7 +143,7 @@ def route_segments(world: GridWorld, route: Route) -> list[Segment]:
         start = np.bincount(floor.world_of, weights=floor.filter.initial, minlength=world.n_states)
         out.append(Segment(name, teacher, "heading-ahead" if heading_ahead else "neighbors",
                            HEADING_AHEAD_OFFSET if heading_ahead else 0, list(cells), start / start.sum(),
-                           floor.filter))
+                           floor.filter, floor.world_of))
     return out
 
 

@@ -92,6 +92,47 @@ def segment_models(world: GridWorld, route: Route, tol: float = 1e-12) -> list[S
     return out
 
 
+def visited_states(states, n_states: int) -> np.ndarray:
+    """(n_states,) bool: the world states at which a rollout's teacher acted (each episode's
+    states but its last, the one after the last action)."""
+    seen = np.zeros(n_states, dtype=bool)
+    for st in states:
+        seen[np.asarray(st, dtype=np.int64)[:-1]] = True
+    return seen
+
+
+class _DataWorldFilter(LearnerViewFilter):
+    """:class:`LearnerViewFilter` that knows the world's transitions only from the states in
+    ``known`` (bool per joint state): the belief mass on the other states goes anywhere, uniformly
+    over all joint states, at the next step."""
+
+    def __init__(self, *args, known: np.ndarray):
+        super().__init__(*args)
+        self.known = np.asarray(known, dtype=bool)
+
+    def update(self, observation: int, action: int) -> None:
+        b = self._conditioned(observation) * self.policy[:, action]
+        total = b.sum()
+        b = b / total if total > 0 else self._conditioned(observation)
+        lost = float(b[~self.known].sum())
+        self.belief = np.asarray(self._transposed[action] @ np.where(self.known, b, 0.0)).ravel() + lost / len(b)
+
+
+def floor_on_support(filt: LearnerViewFilter, world_of: np.ndarray, support: np.ndarray,
+                     world: bool = False) -> LearnerViewFilter:
+    """The floor told only what training data show: C^L with Psi^L kept on the joint states whose
+    world state is in ``support`` (bool per world state, e.g. :func:`visited_states` of the
+    training rollout) and uniform elsewhere, as the route teacher's row is off its route; with
+    ``world`` also the world's transitions known only from those states (from any other state the
+    chair may go anywhere: the belief mass there is spread uniformly). With ``world`` false the
+    world model stays exact. Neither is a learner (both know the data's part exactly): they measure
+    what the floor's advantage owes to knowledge the data do not hold (docs/driving.md)."""
+    known = np.asarray(support, dtype=bool)[np.asarray(world_of, dtype=np.int64)]
+    policy = np.where(known[:, None], filt.policy, 1.0 / filt.n_actions)
+    args = (filt.observations, filt.actions, filt.transitions, policy, filt.observation, filt.initial)
+    return _DataWorldFilter(*args, known=known) if world else LearnerViewFilter(*args)
+
+
 @dataclass
 class SensorFloor:
     """C^L of the obstacle task under a calibrated sensor: the floor of any learner of the noisy

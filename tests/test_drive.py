@@ -140,6 +140,66 @@ def test_segment_start_distribution_is_where_the_teacher_arrives(segments, world
     assert cells == {a.cells[-1]} and b.start.sum() == pytest.approx(1.0)
 
 
+def test_the_floor_on_the_data_support(world, segments):
+    """floor_on_support keeps the teacher's policy (and with world=True the world's transitions)
+    only at the states the training data visit: with every state in the support it is the floor,
+    prediction for prediction; off the support it predicts uniformly; visited_states marks the
+    states the teacher acted in."""
+    from sim.floor import floor_on_support, visited_states
+    from sim.rollout import pathfinding_protocol
+
+    segment = segments[0]
+    train = pathfinding_protocol(3, 5, world)
+    first = [st for st, n in zip(train.states, train.data.meta["segments"]) if n == "A-B"]
+    support = visited_states(first, world.n_states)
+    assert support.sum() == len({int(s) for st in first for s in st[:-1]}) and not support[first[0][-1]]
+    episode = [e for e, n in zip(train.data.episodes, train.data.meta["segments"]) if n == "A-B"][0]
+    everywhere = np.ones(world.n_states, dtype=bool)
+    exact = segment.floor.predict_episode(episode)
+    for on_world in (False, True):
+        full = floor_on_support(segment.floor, segment.world_of, everywhere, world=on_world)
+        assert np.allclose(full.predict_episode(episode), exact, atol=1e-12)
+        nowhere = floor_on_support(segment.floor, segment.world_of, ~everywhere, world=on_world)
+        assert np.allclose(nowhere.predict_episode(episode), 1.0 / 3)
+    # on the support of that very episode the teacher's own steps are predicted as the floor does
+    own = floor_on_support(segment.floor, segment.world_of, visited_states(first[:1], world.n_states))
+    assert np.allclose(own.predict_episode(episode), exact, atol=1e-12)
+
+
+def test_the_data_world_floor_loses_track_off_the_support(world, segments):
+    """With world=True the belief mass on a state off the support goes anywhere: one step off it,
+    the belief is spread over every joint state, so the next prediction is the floor's prediction
+    from the states that show the observation, not from where the chair went."""
+    from sim.floor import floor_on_support
+
+    segment = segments[0]
+    start = int(np.argmax(segment.start))
+    support = np.zeros(world.n_states, dtype=bool)
+    support[start] = True
+    exact = floor_on_support(segment.floor, segment.world_of, support)
+    lost = floor_on_support(segment.floor, segment.world_of, support, world=True)
+    o = int(world.observations["neighbors"][start])
+    for f in (exact, lost):
+        f.reset()
+        f.update(o, 1)  # a left turn at the start: turned (off the support) or failed (still there)
+        assert np.count_nonzero(f.belief) == 2
+        f.update(o, 1)  # the teacher goes forward at the start, so the belief is on the turned state
+    assert np.count_nonzero(exact.belief) == 2  # turned twice, or once
+    assert np.count_nonzero(lost.belief) == world.n_states and lost.belief.sum() == pytest.approx(1.0)
+
+
+def test_support_stats_counts_where_the_runs_went():
+    from wheelchair_ppr.experiments.driving import support_stats
+
+    support = np.array([True, True, False, True])
+    runs = [np.array([0, 1, 3]), np.array([0, 2, 1, 3]), np.array([1, 1, 2]), np.array([0, 1])]
+    out = support_stats([(runs[:2], [True, True], support), (runs[2:], [False, False], support)])
+    # run 2 acts at state 2 at step 1; run 3 only ends there (the state after its last action)
+    assert out["left_support"] == 0.25 and out["runs_never_left"] == 3
+    assert out["reach_never_left"] == pytest.approx(1 / 3) and out["reach_after_leaving"] == 1.0
+    assert out["arrivals_after_leaving"] == 0.5 and out["median_first_off_support"] == 1.0
+
+
 def test_bullet_drive_agrees_with_the_grid_drive(world, obstacle_model):
     drives = []
     for sim in ("grid", "bullet"):

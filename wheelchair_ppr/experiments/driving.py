@@ -15,15 +15,16 @@ from sim.assist import assist_trials, summarise
 from sim.drive import (
     GridChair,
     ModelDriver,
+    TeacherDriver,
     drive_obstacle,
     drive_segment,
     make_chair,
     obstacle_driver,
     route_segments,
-    segment_driver,
     streams,
 )
 from sim.drive_stats import compare_obstacle, obstacle_stats
+from sim.floor import floor_on_support, visited_states
 from sim.maps import load_route
 from sim.rollout import obstacle_protocol, pathfinding_protocol
 from sim.world import GridWorld
@@ -64,38 +65,80 @@ def obstacle_imitation(world: GridWorld, trials: int = 5, train_steps: int = 300
     return {key: float(np.mean([r[key] for r in rows])) for key in rows[0]} | {"trials": trials}
 
 
+def support_stats(drives) -> dict:
+    """Where the runs went relative to the training data's support. ``drives``: (states per run,
+    reached per run, support) triples, the support a bool per world state (the states the
+    teacher acted in; each drive its own training seed's). Returns the share of runs that acted
+    at a state off the support, the reach rate of the runs that never did and of those that did,
+    the share of the arrivals that came after leaving it, and the median step of the first
+    action off it."""
+    left, hit, firsts = [], [], []
+    for states, reached, support in drives:
+        for st, r in zip(states, reached):
+            off = ~support[np.asarray(st, dtype=np.int64)[:-1]]
+            left.append(bool(off.any()))
+            hit.append(bool(r))
+            if off.any():
+                firsts.append(int(np.argmax(off)))
+    left, hit = np.array(left, dtype=bool), np.array(hit, dtype=bool)
+
+    def rate(mask):
+        return float(hit[mask].mean()) if mask.any() else None
+
+    return {"left_support": float(left.mean()), "runs_never_left": int((~left).sum()),
+            "reach_never_left": rate(~left), "reach_after_leaving": rate(left),
+            "arrivals_after_leaving": float((hit & left).sum() / hit.sum()) if hit.any() else None,
+            "median_first_off_support": float(np.median(firsts)) if firsts else None}
+
+
 def pathfinding_reach(world: GridWorld, repetitions: int = 40, train_seeds=(101, 102, 103), runs: int = 100,
-                      learners: dict | None = None, drive_seed: int = 7) -> dict:
-    """Reach rate per segment and driver: the teacher and the floor, and each learner (name ->
-    ``fit(data) -> learner`` with ``model_``) trained on ``repetitions`` traversals per training
-    seed and driving ``runs`` runs per seed; also the median steps and the on-route fraction."""
+                      learners: dict | None = None, drive_seed: int = 7, greedy: bool = False,
+                      segments: tuple[str, ...] | None = None) -> dict:
+    """Reach rate per segment and driver: the teacher, the floor, the floor on the data's support
+    (``floor-on-data``: :func:`sim.floor.floor_on_support` of each training seed's visited states)
+    and each learner (name -> ``fit(data) -> learner`` with ``model_``) trained on ``repetitions``
+    traversals per training seed and driving ``runs`` runs per seed (drive seed ``[drive_seed,
+    i]`` for the i-th training seed, the same for every driver); also the median steps, the
+    on-route fraction and, against each training seed's support, :func:`support_stats`."""
     from sim.drive_stats import pathfinding_stats
 
     learners = learners if learners is not None else {"ppr": lambda d: PPRLearner().fit(d)}
     route = load_route(world.map, world.map.path)
-    segments = route_segments(world, route)
-    trains = {seed: pathfinding_protocol(repetitions, seed, world, route).data for seed in train_seeds}
+    trains = {seed: pathfinding_protocol(repetitions, seed, world, route) for seed in train_seeds}
     out: dict = {}
-    for segment in segments:
-        per: dict = {}
-        drives = {"teacher": [(None, [drive_seed, 0])], "floor": [(None, [drive_seed, i]) for i in range(len(train_seeds))]}
+    for segment in route_segments(world, route):
+        if segments is not None and segment.name not in segments:
+            continue
+        supports = []
+        for seed in train_seeds:
+            names = trains[seed].data.meta["segments"]
+            supports.append(visited_states([st for st, n in zip(trains[seed].states, names) if n == segment.name],
+                                           world.n_states))
+        drivers = {"teacher": [(TeacherDriver(segment.teacher), 0)],
+                   "floor": [(ModelDriver(segment.floor), i) for i in range(len(train_seeds))],
+                   "floor-on-data": [(ModelDriver(floor_on_support(segment.floor, segment.world_of, supports[i])), i)
+                                     for i in range(len(train_seeds))],
+                   "floor-on-data-world": [(ModelDriver(floor_on_support(segment.floor, segment.world_of, supports[i],
+                                                                         world=True)), i)
+                                           for i in range(len(train_seeds))]}
         for name, fit in learners.items():
-            drives[name] = [(fit(select(trains[seed], segment.name)).model_, [drive_seed, i])
-                            for i, seed in enumerate(train_seeds)]
-        for kind, jobs in drives.items():
-            reached, lengths, on = [], [], []
-            for model, seed in jobs:
-                chair, rng = make_chair("grid", world, seed)
-                drive = drive_segment(chair, segment_driver("model" if model is not None else kind, segment, model),
-                                      segment, rng, runs)
+            drivers[name] = [(ModelDriver(fit(select(trains[seed].data, segment.name)).model_), i)
+                             for i, seed in enumerate(train_seeds)]
+        per: dict = {}
+        for kind, jobs in drivers.items():
+            reached, lengths, on, where = [], [], [], []
+            for driver, i in jobs:
+                chair, rng = make_chair("grid", world, [drive_seed, i])
+                drive = drive_segment(chair, driver, segment, rng, runs, greedy=greedy)
                 drive.data.meta["states"] = drive.state_triples(world)
                 drive.data.meta["reached"] = drive.reached
                 stats = pathfinding_stats(drive.data, world, route)[segment.name]
                 reached.append(stats["reach_rate"])
                 on.append(stats["on_route_fraction"])
                 lengths += [len(e) for e, r in zip(drive.data.episodes, drive.reached) if r]
+                where.append((drive.states, drive.reached, supports[i]))
             per[kind] = {"reach_rate": float(np.mean(reached)), "on_route_fraction": float(np.mean(on)),
-                         "median_steps_to_goal": float(np.median(lengths)) if lengths else None}
+                         "median_steps_to_goal": float(np.median(lengths)) if lengths else None, **support_stats(where)}
         out[segment.name] = per
     return out
 
@@ -153,5 +196,5 @@ def bullet_agreement(world: GridWorld, model, steps: int = 1000, seed: int = 0) 
             "first_difference": int(np.argmax((ga != ba) | (gs != bs))) if np.any((ga != ba) | (gs != bs)) else None}
 
 
-__all__ = ["obstacle_imitation", "pathfinding_reach", "own_action_floor_reach", "shared_control", "bullet_agreement",
+__all__ = ["obstacle_imitation", "pathfinding_reach", "support_stats", "own_action_floor_reach", "shared_control", "bullet_agreement",
            "streams"]
