@@ -6,7 +6,9 @@ Prints (1) obstacle imitation: PPR learned from 3000 protocol steps drives 5000 
 the total variation of its action frequencies per observation and of its cell occupancy against
 a teacher drive, beside teacher-against-teacher (the sampling noise), and bumps; (2) pathfinding:
 reach rate per segment of the teacher, the floor (section 5.3) and the default PPR learner
-(Algorithm 1) and the context PPR, trained on 40 repetitions; (3) shared control over 200 seeds,
+and the context PPR, trained on 40 repetitions, beside the floor told only what the training data
+show (the teacher's policy, and the world's transitions, only at the states the data visit) and
+where each driver's runs went relative to the data's support; (3) shared control over 200 seeds,
 both takeovers; (4) the bullet drive against the grid drive of the same seed, 1000 steps, ideal
 sensors. ``--quick`` makes every part smaller (a smoke run, not the targets).
 """
@@ -27,6 +29,10 @@ from wheelchair_ppr.experiments.driving import (
     pathfinding_reach,
     shared_control,
 )
+
+
+def _fmt(value, spec: str = ".2f") -> str:
+    return "-" if value is None else format(value, spec)
 
 
 def main(argv=None) -> None:
@@ -71,22 +77,23 @@ def main(argv=None) -> None:
                   f"{100 * (p['reach_rate'] - f['reach_rate']):+8.0f} pt | {c['reach_rate']:11.2f} | {med:>10s} | "
                   f"{f['on_route_fraction']:.2f} / {p['on_route_fraction']:.2f}")
         print("   targets: ppr within 5 points of the floor on every segment; E-F >= 0.90")
-        print("   the floor on the data's support (the teacher's policy only at the states the training data visit):")
-        print("   segment | floor-on-data | floor-on-data - floor")
+        print("   the floor told only what the data show: floor-on-data, the teacher's policy only at the states the"
+              " training data visit;\n   floor-on-data-world, the world's transitions too (off those states the chair"
+              " may go anywhere)")
+        print("   segment | floor-on-data | - floor | floor-on-data-world | - floor")
         for name, per in r.items():
-            print(f"   {name:7s} | {per['floor-on-data']['reach_rate']:13.2f} | "
-                  f"{100 * (per['floor-on-data']['reach_rate'] - per['floor']['reach_rate']):+8.0f} pt")
+            f, d, w = (per[k]["reach_rate"] for k in ("floor", "floor-on-data", "floor-on-data-world"))
+            print(f"   {name:7s} | {d:13.2f} | {100 * (d - f):+4.0f} pt | {w:19.2f} | {100 * (w - f):+4.0f} pt")
         print("   where the runs went (support = the states the teacher acted in, per training seed):")
         print("   segment | driver        | reach | left support | reach, never left (runs) | reach after leaving"
               " | arrivals after leaving | median first step off")
         for name, per in r.items():
-            for kind in ("floor", "floor-on-data", "ppr", "ppr-context"):
+            for kind in ("floor", "floor-on-data", "floor-on-data-world", "ppr", "ppr-context"):
                 x = per[kind]
-                fmt = lambda v, spec=".2f": "-" if v is None else format(v, spec)  # noqa: E731
                 print(f"   {name:7s} | {kind:13s} | {x['reach_rate']:5.2f} | {x['left_support']:12.2f} | "
-                      f"{fmt(x['reach_never_left']):>6s} ({x['runs_never_left']:3d})         | "
-                      f"{fmt(x['reach_after_leaving']):>19s} | {fmt(x['arrivals_after_leaving']):>22s} | "
-                      f"{fmt(x['median_first_off_support'], '.0f'):>5s}")
+                      f"{_fmt(x['reach_never_left']):>6s} ({x['runs_never_left']:3d})         | "
+                      f"{_fmt(x['reach_after_leaving']):>19s} | {_fmt(x['arrivals_after_leaving']):>22s} | "
+                      f"{_fmt(x['median_first_off_support'], '.0f'):>5s}")
         own = own_action_floor_reach(world, runs, tuple(range(len(seeds))))
         print("   the floor taking its own actions as interventions (no Psi factor in its update): "
               + ", ".join(f"{name} {rate:.2f}" for name, rate in own.items()))
@@ -96,7 +103,7 @@ def main(argv=None) -> None:
             from wheelchair_ppr.plotting import reach_rate_bars
 
             rates = {k: {name: per[k]["reach_rate"] for name, per in r.items()}
-                     for k in ("teacher", "floor", "floor-on-data", "ppr", "ppr-context")}
+                     for k in ("teacher", "floor", "floor-on-data", "floor-on-data-world", "ppr", "ppr-context")}
             reach_rate_bars(rates, Path(args.pictures) / "drive-reach.png",
                             f"reach rate per segment, 40 repetitions, {len(seeds)} x {runs} runs, 200-step limit")
     if "assist" not in args.skip:

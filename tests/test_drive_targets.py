@@ -61,14 +61,37 @@ def test_e_to_f_reach_rate(reach):
 @pytest.mark.parametrize("segment", ["A-B", "B-C", "C-D", "D-E"])
 def test_why_the_route_segments_miss(reach, segment):
     """The target (within 5 points of the floor) is missed on the route segments; this pins why
-    (docs/driving.md): the teacher always arrives, but its demonstrations never leave the route,
-    so even the floor, the best prediction from the chair's view, rarely arrives once a drawn
-    action takes it off the route (reach at most 0.6); the default PPR predicts the teacher worse
-    than the floor (issue 11's whole-route model: 0.31-0.34 against 0.11-0.22 at 20 repetitions)
-    and arrives less often. (With Algorithm 1's PPR it also left the route sooner than the floor;
-    the refined PPR stays on the route about as long as the floor, or longer, and still arrives
-    less often.)"""
+    (docs/driving.md, training seed 101, 100 runs). The teacher always arrives, but the floor, the
+    best prediction from the chair's view, rarely does (at most 0.6), and most of its arrivals
+    come after it has left the states the training data visit (its support): it recovers with
+    knowledge the data do not hold. The default PPR leaves the support in nearly every run and
+    arrives less often than the floor."""
     per = reach[segment]
-    assert per["teacher"]["reach_rate"] == 1.0
-    assert per["floor"]["reach_rate"] <= 0.6  # measured 0.18 to 0.50
-    assert per["ppr"]["reach_rate"] < per["floor"]["reach_rate"]
+    floor, ppr = per["floor"], per["ppr"]
+    assert per["teacher"]["reach_rate"] == 1.0 and per["teacher"]["left_support"] == 0.0
+    assert floor["reach_rate"] <= 0.6  # measured 0.13 to 0.50
+    assert floor["arrivals_after_leaving"] >= 0.6  # measured 0.64 to 0.92
+    assert ppr["left_support"] >= 0.75  # measured 0.80 to 1.00
+    assert ppr["reach_rate"] < floor["reach_rate"]
+
+
+@pytest.mark.parametrize("segment", ["A-B", "D-E"])
+def test_on_a_b_and_d_e_the_floor_s_advantage_is_knowledge_the_data_do_not_hold(reach, segment):
+    """Told the teacher's policy and the world's transitions only at the states the training data
+    visit, the floor drops to about the PPR's reach (measured A-B 0.03 against the PPR's 0.03,
+    D-E 0.06 against 0.00): at least three quarters of the floor's lead over the PPR is knowledge
+    no learner of these data has evidence for."""
+    per = reach[segment]
+    floor, data_world, ppr = (per[k]["reach_rate"] for k in ("floor", "floor-on-data-world", "ppr"))
+    assert floor - data_world >= 0.75 * (floor - ppr)
+    assert abs(data_world - ppr) <= 0.08
+
+
+@pytest.mark.parametrize("segment", ["B-C", "C-D"])
+def test_on_b_c_and_c_d_the_ppr_drives_below_what_the_data_allow(reach, segment):
+    """There the floor on the data's support (the teacher's policy and the world's transitions
+    only where the data go) still arrives 0.16 and 0.39 of the time and the PPR 0.01 and 0.17:
+    the gap is the default learner's prediction on the data's own states (RMSD 0.34 and 0.20
+    against the floor's 0.18 and 0.11 at 40 repetitions)."""
+    per = reach[segment]
+    assert per["floor-on-data-world"]["reach_rate"] - per["ppr"]["reach_rate"] >= 0.1
