@@ -27,6 +27,7 @@ from wheelchair_ppr.experiments.driving import (
     obstacle_imitation,
     own_action_floor_reach,
     pathfinding_reach,
+    pathfinding_rmsd,
     shared_control,
 )
 
@@ -41,6 +42,9 @@ def main(argv=None) -> None:
     parser.add_argument("--pictures", metavar="DIR", help="also draw the reach rates per segment and driver there "
                         "(drive-reach.png, as in docs/img/)")
     parser.add_argument("--skip", nargs="*", default=[], choices=["obstacle", "pathfinding", "assist", "bullet"])
+    parser.add_argument("--rmsd-trials", type=int, default=0, metavar="N",
+                        help="also the pathfinding RMSD per segment of the default PPR and the floor at 40 "
+                             "repetitions, Figure 7's protocol, trials 0..N-1 (about a minute each)")
     args = parser.parse_args(argv)
     world = default_world()
     q = args.quick
@@ -106,6 +110,15 @@ def main(argv=None) -> None:
                      for k in ("teacher", "floor", "floor-on-data", "floor-on-data-world", "ppr", "ppr-context")}
             reach_rate_bars(rates, Path(args.pictures) / "drive-reach.png",
                             f"reach rate per segment, 40 repetitions, {len(seeds)} x {runs} runs, 200-step limit")
+    if args.rmsd_trials:
+        t0 = time.perf_counter()
+        r = pathfinding_rmsd(world, 40, args.rmsd_trials)
+        print(f"\n2b. pathfinding RMSD at 40 repetitions, Figure 7's protocol, {args.rmsd_trials} trials (mean +- se)"
+              f"  [{time.perf_counter() - t0:.0f} s]")
+        for name, per in r.items():
+            print(f"   {name:7s} | ppr {per['ppr']['mean']:.4f} +- {per['ppr']['se']:.4f} | "
+                  f"floor {per['floor']['mean']:.4f} +- {per['floor']['se']:.4f} | "
+                  f"ppr - floor {per['ppr']['mean'] - per['floor']['mean']:+.4f}")
     if "assist" not in args.skip:
         seeds = 40 if q else 200
         for takeover in ("drive", "stop"):

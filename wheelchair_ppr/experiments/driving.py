@@ -143,6 +143,29 @@ def pathfinding_reach(world: GridWorld, repetitions: int = 40, train_seeds=(101,
     return out
 
 
+def pathfinding_rmsd(world: GridWorld, repetitions: int = 40, trials: int = 4, learners: dict | None = None) -> dict:
+    """Figure 7's protocol at one size (trial k: seed ``seed_of(7, repetitions, k)``, training on
+    its stream 0, one fresh traversal from its stream 1): RMSD per segment of each learner
+    (per-segment model, as ``drive`` uses) and of the floor, mean and standard error over trials."""
+    from learning.metrics import evaluate
+    from wheelchair_ppr.experiments.common import rng
+    from wheelchair_ppr.experiments.pathfinding import pathfinding_setup
+
+    learners = learners if learners is not None else {"ppr": lambda d: PPRLearner().fit(d)}
+    route, floors, _ = pathfinding_setup()
+    scores: dict = {}
+    for trial in range(trials):
+        seed = seed_of(7, repetitions, trial)
+        train = pathfinding_protocol(repetitions, rng(seed, 0), world, route)
+        test = pathfinding_protocol(1, rng(seed, 1), world, route)
+        for name, episode, truth in zip(test.data.meta["segments"], test.data.episodes, test.distributions):
+            models = {method: fit(select(train.data, name)).model_ for method, fit in learners.items()}
+            for method, model in {**models, "floor": floors[name]}.items():
+                scores.setdefault(name, {}).setdefault(method, []).append(evaluate(model, [episode], [truth])["rmsd"])
+    return {name: {m: {"mean": float(np.mean(v)), "se": float(np.std(v) / np.sqrt(len(v)))} for m, v in per.items()}
+            for name, per in scores.items()}
+
+
 class _OwnActionFloor(LearnerViewFilter):
     """The floor filter that takes its own action as an intervention: after (o, a) the belief is
     conditioned on o and moved by the world's transitions, without the teacher's Psi^L(a) factor
@@ -196,5 +219,5 @@ def bullet_agreement(world: GridWorld, model, steps: int = 1000, seed: int = 0) 
             "first_difference": int(np.argmax((ga != ba) | (gs != bs))) if np.any((ga != ba) | (gs != bs)) else None}
 
 
-__all__ = ["obstacle_imitation", "pathfinding_reach", "support_stats", "own_action_floor_reach", "shared_control", "bullet_agreement",
+__all__ = ["obstacle_imitation", "pathfinding_reach", "pathfinding_rmsd", "support_stats", "own_action_floor_reach", "shared_control", "bullet_agreement",
            "streams"]
