@@ -131,18 +131,19 @@ def reach_rate_bars(rates: dict, path, title: str) -> None:
 
     drivers = list(rates)
     segments = list(next(iter(rates.values())))
-    fig, ax = new_figure(7, 3.8)
+    fig, ax = new_figure(8.5, 3.8)
     width = 0.8 / len(drivers)
+    colours = plt.get_cmap("tab10")  # ten distinct colours: more drivers than segments may be drawn
     for i, name in enumerate(drivers):
         xs = np.arange(len(segments)) + (i - (len(drivers) - 1) / 2) * width
-        ax.bar(xs, [rates[name][s] for s in segments], width, label=name, color=SEGMENT_COLOURS[i % 5])
+        ax.bar(xs, [rates[name][s] for s in segments], width, label=name, color=colours(i % 10))
     ax.set_xticks(range(len(segments)))
     ax.set_xticklabels(segments)
     ax.set_ylim(0, 1.05)
     ax.set_ylabel("reach rate")
     ax.set_xlabel("segment")
     ax.set_title(title)
-    ax.legend(fontsize=8, loc="lower right")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # beside the bars, never over them
     ax.grid(True, axis="y", alpha=0.3)
     save_figure(fig, path)
 
