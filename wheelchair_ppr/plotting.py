@@ -142,6 +142,8 @@ def reach_rate_bars(rates: dict, path, title: str) -> None:
     """Reach rate per segment (x) and driver (bars): ``rates[driver][segment] = rate``."""
     import numpy as np
 
+    plt = pyplot()
+
     drivers = list(rates)
     segments = list(next(iter(rates.values())))
     fig, ax = new_figure(8.5, 3.8)
