@@ -49,6 +49,7 @@ from learning.counting import PRIOR_WEIGHT, PrefixTree
 from learning.episodes import EpisodeSet
 from learning.errors import UserInputError
 from learning.ppr import PPRModel
+from learning.ppr_merge import machine_to_ppr, merge_states
 from learning.ppr_refine import TreeFilter, refine
 
 #: Pivots below this count as zero even for exact data (floating-point rounding).
@@ -57,6 +58,12 @@ PIVOT_TOLERANCE = 1e-7
 VALIDATION_SEED = 0
 #: Relative ridge of the least squares on estimated data (see ``_solve``).
 RIDGE = 1e-3
+#: Levels of the merge test tried as candidates of the merged-histories learner (the held-out
+#: fifth chooses among them and the refined PPR: docs/ppr.md, "Merged histories").
+MERGE_ALPHAS = (1e-2, 1e-3, 1e-4, 1e-5, 1e-6)
+#: A merged machine is a candidate only if its PPR has at most this many parameters
+#: (|O| |A| N^2; about 5 MB of ppr-model JSON).
+MAX_MERGED_PARAMETERS = 250_000
 
 
 @dataclass
@@ -648,7 +655,13 @@ def refit(
 def training_log_likelihood(tree: PrefixTree, m_oa, P, chunk: int = 4096, floor: float = 1e-12) -> float:
     """Sum over the steps of the episodes of log Pr(a | h, o) (eq. 5 with SPEC's clipping), from
     the states ``P`` at the nodes: each node's step weighted by how many episodes took it."""
-    total = 0.0
+    return float((tree.count * node_log_probs(tree, m_oa, P, chunk, floor)).sum())
+
+
+def node_log_probs(tree: PrefixTree, m_oa, P, chunk: int = 4096, floor: float = 1e-12) -> np.ndarray:
+    """log Pr(a | h, o) of the step into every node h o a (eq. 5 from the parent's state in
+    ``P``, probabilities floored at ``floor``); 0 at the root."""
+    out = np.zeros(tree.n_nodes)
     n_act = tree.n_actions
     for start in range(1, tree.n_nodes, chunk):
         idx = np.arange(start, min(start + chunk, tree.n_nodes))
@@ -656,8 +669,24 @@ def training_log_likelihood(tree: PrefixTree, m_oa, P, chunk: int = 4096, floor:
         r = np.maximum(r, 0.0)
         s = r.sum(axis=1)
         p = np.where(s > 0, r[np.arange(len(idx)), tree.act[idx]] / np.where(s > 0, s, 1.0), 1.0 / n_act)
-        total += float((tree.count[idx] * np.log(np.maximum(p, floor))).sum())
-    return total
+        out[idx] = np.log(np.maximum(p, floor))
+    return out
+
+
+def episode_log_likelihoods(tree: PrefixTree, log_probs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per episode of ``tree``, its log-likelihood from the per-node ``log_probs``: the value at
+    every node where episodes end and how many end there (``count[h]`` minus its children's)."""
+    order = np.argsort(tree.depth, kind="stable")
+    cum = np.zeros(tree.n_nodes)
+    # depth by depth: a node's sum is its parent's plus its own step
+    bounds = np.searchsorted(tree.depth[order], np.arange(int(tree.depth.max()) + 2))
+    for d in range(1, len(bounds) - 1):
+        idx = order[bounds[d]: bounds[d + 1]]
+        cum[idx] = cum[tree.parent[idx]] + log_probs[idx]
+    ends = tree.count.astype(np.float64).copy()
+    np.subtract.at(ends, tree.parent[1:], tree.count[1:].astype(np.float64))
+    keep = ends > 0
+    return cum[keep], ends[keep]
 
 
 class PPRLearner:
@@ -682,6 +711,7 @@ class PPRLearner:
         max_history: int | None = None, max_test: int | None = 8, max_core_tests: int = 64,
         alpha: float = 0.01, refit_iterations: int = 20, select_rank: bool | None = None,
         refine: bool | None = None, refine_iterations: int = 300, candidate_alpha: float | None = 0.2,
+        merge: bool | None = None,
     ) -> None:
         self.method = method
         self.epsilon = epsilon
@@ -694,6 +724,7 @@ class PPRLearner:
         self.refine = refine
         self.refine_iterations = refine_iterations
         self.candidate_alpha = candidate_alpha
+        self.merge = merge
 
     def _check(self) -> None:
         if self.method not in ("gauss-jordan", "svd"):
@@ -750,19 +781,39 @@ class PPRLearner:
         held_out = data is not None and not tree.exact and len(tests) > 1 and len(data.episodes) >= 10
         iterations = 0
         self.refine_iterations_ = 0
+        merge_on = self.epsilon is None if self.merge is None else self.merge
+        self._held_out_log_probs: dict = {}
+        self._merge_sizes: dict = {}
+        split = _split(data, depth) if held_out and (select or refine_on or merge_on) else None
+        self._split_cache = split
         if held_out and (select or refine_on):
-            keep, self.validation_scores_, its = self._select_rank(data, depth, tests, select, refine_on)
+            keep, self.validation_scores_, its = self._select_rank(data, depth, tests, select, refine_on, split)
             tests, columns = tests[:keep], columns[:keep]
             iterations = its[keep - 1]
-        initial, m_oa, m_oaq = self._parameters(tree, columns)
-        if iterations > 0:  # the likelihood refinement
-            r = self._refine(tree, columns, initial, m_oaq)
-            initial, m_oaq = r.initial, r.m_oaq
-            m_oa = m_oaq[:, :, 0].copy()
-            self.refine_iterations_ = r.iterations
+        self.merge_scores_: dict[float, float] = {}
+        self.n_states_ = None
+        alpha_merge = None
+        if split is not None and merge_on:
+            # merged histories against the refined PPR, on the same held-out fifth
+            self.merge_scores_ = self._merge_scores(data, split)
+            alpha_merge = self._choose(split, tree.n_observations, tree.n_actions, len(tests))
+        self.merge_alpha_ = alpha_merge
+        if alpha_merge is not None:
+            machine = self._final_machine(tree, alpha_merge)
+            tests, initial, m_oa, m_oaq = machine_to_ppr(machine)
+            tests = [tuple(t) for t in tests]
+            self.n_states_ = machine.n_states
+            self.pivots_ = []
+        else:
+            initial, m_oa, m_oaq = self._parameters(tree, columns)
+            if iterations > 0:  # the likelihood refinement
+                r = self._refine(tree, columns, initial, m_oaq)
+                initial, m_oaq = r.initial, r.m_oaq
+                m_oa = m_oaq[:, :, 0].copy()
+                self.refine_iterations_ = r.iterations
+            self.pivots_ = list(found.pivots[: len(tests)])
         self.tree_ = tree
         self.core_tests_ = [list(t) for t in tests]
-        self.pivots_ = list(found.pivots[: len(tests)])
         self.rank_ = len(tests)
         self.n_steps_ = tree.n_steps
         self.model_ = PPRModel(observations, actions, self.core_tests_, initial, m_oa, m_oaq)
@@ -788,22 +839,17 @@ class PPRLearner:
         return best
 
     def _select_rank(self, data: EpisodeSet, depth, tests, select: bool = True,
-                     refine_on: bool = False) -> tuple[int, list[float], list[int]]:
+                     refine_on: bool = False, split=None) -> tuple[int, list[float], list[int]]:
         """How many of the discovered core tests (in their order of discovery, each test's tail
         comes before it) give the best log-likelihood of held-out episodes, and for each number
         the refinement iterations after which the held-out likelihood was best (0: none).
 
         Without ``select`` only the full number is scored (for the refinement's stopping point).
         """
-        # A fixed pseudo-random fifth: a rule such as every fifth episode could pick one segment
-        # of a route, or one phase of any periodic protocol, as the whole held-out set.
-        out = np.random.default_rng(VALIDATION_SEED).random(len(data.episodes)) < 0.2
-        held = [e for e, o in zip(data.episodes, out) if o]
-        rest = [e for e, o in zip(data.episodes, out) if not o]
-        if not held or not rest:
+        split = _split(data, depth) if split is None else split
+        if split is None:
             return len(tests), [], [0] * len(tests)
-        fit_tree = PrefixTree.from_episodes(EpisodeSet(data.observations, data.actions, rest), depth)
-        val_tree = PrefixTree.from_episodes(EpisodeSet(data.observations, data.actions, held), depth)
+        fit_tree, val_tree = split
         columns = columns_for(fit_tree, tests)
         scores: list[float] = []
         its = [0] * len(tests)
@@ -813,16 +859,86 @@ class PPRLearner:
             initial, m_oa, m_oaq = self._parameters(fit_tree, columns[:r], min(self.refit_iterations, 5))
             P = filter_states(val_tree, initial, m_oa, m_oaq)
             # floor 1e-6: an action a model calls impossible costs log(1e-6), not infinity
-            score = training_log_likelihood(val_tree, m_oa, P, floor=1e-6)
             if refine_on and r > 1:  # rank 1: the counts are already the likelihood's maximum
                 ref = self._refine(fit_tree, columns[:r], initial, m_oaq)
                 m_oa = ref.m_oaq[:, :, 0]
                 P = filter_states(val_tree, ref.initial, m_oa, ref.m_oaq)
-                score = training_log_likelihood(val_tree, m_oa, P, floor=1e-6)
                 its[r - 1] = max(ref.iterations, 1)
+            lp = node_log_probs(val_tree, m_oa, P, floor=1e-6)
+            score = float((val_tree.count * lp).sum())
+            self._held_out_log_probs[("ppr", r)] = lp
             scores.append(score)
             if len(scores) >= 3 and scores[-1] < scores[-2] < scores[-3]:
                 break  # two losses in a row: more core tests only fit noise (saves the time)
         if not select:
             return len(tests), scores, its
         return int(np.argmax(scores)) + 1, scores, its
+
+    def _merge_scores(self, data: EpisodeSet, split) -> dict[float, float]:
+        """Held-out log-likelihood of the merged-histories PPR learned on the other four fifths,
+        per level of the merge test in ``MERGE_ALPHAS`` (levels giving the same machine size are
+        scored once; machines too large for ``max_core_tests`` or ``MAX_MERGED_PARAMETERS`` are
+        left out)."""
+        fit_tree, val_tree = split
+        scores: dict[float, float] = {}
+        seen: set = set()
+        for a in sorted(MERGE_ALPHAS):  # of equal machines the strictest level is kept
+            machine = merge_states(fit_tree, a)
+            key = (machine.n_states, machine.delta.tobytes())
+            if key in seen:
+                continue
+            seen.add(key)
+            K = machine.n_states
+            if K == 1:
+                continue  # one state is the PPR of rank 1, which the rank selection scored
+            if K > self.max_core_tests or data.n_observations * data.n_actions * K * K > MAX_MERGED_PARAMETERS:
+                continue
+            _, initial, m_oa, m_oaq = machine_to_ppr(machine)
+            P = filter_states(val_tree, initial, m_oa, m_oaq)
+            lp = node_log_probs(val_tree, m_oa, P, floor=1e-6)
+            scores[a] = float((val_tree.count * lp).sum())
+            self._held_out_log_probs[("merge", a)] = lp
+            self._merge_sizes[a] = K
+        return scores
+
+    def _choose(self, split, n_obs: int, n_act: int, rank: int) -> float | None:
+        """The level of the merge test whose machine to keep, or None for the refined PPR of
+        ``rank`` core tests: the candidate with the highest held-out log-likelihood (of equal
+        scores, the one with the fewest free parameters: |O| |A| N^2 for the PPR,
+        K |O| (|A| - 1) for a machine of K states)."""
+        cands = []
+        if ("ppr", rank) in self._held_out_log_probs:
+            lp = self._held_out_log_probs[("ppr", rank)]
+            cands.append((float((split[1].count * lp).sum()), -n_obs * n_act * rank * rank, None))
+        for a, K in self._merge_sizes.items():
+            lp = self._held_out_log_probs[("merge", a)]
+            cands.append((float((split[1].count * lp).sum()), -K * n_obs * (n_act - 1), a))
+        return max(cands, key=lambda c: c[:2])[2] if cands else None
+
+    def _final_machine(self, tree: PrefixTree, alpha: float):
+        """The machine of all the episodes with as many states as the held-out fifth chose: the
+        number of states is what the fifth judged, and a level that splits the four fifths
+        into K states can split more data into more (on a teacher whose memory is not finite
+        state the machine grows with data). The level chosen when no level gives K states."""
+        K = self._merge_sizes[alpha]
+        chosen = merge_states(tree, alpha)
+        if chosen.n_states == K:
+            return chosen
+        for a in sorted(MERGE_ALPHAS):
+            if a != alpha:
+                m = merge_states(tree, a)
+                if m.n_states == K:
+                    return m
+        return chosen
+
+def _split(data: EpisodeSet, depth) -> tuple[PrefixTree, PrefixTree] | None:
+    """The prefix trees of the four fifths learned on and the fifth held out (None when either
+    is empty). A fixed pseudo-random fifth: a rule such as every fifth episode could pick one
+    segment of a route, or one phase of any periodic protocol, as the whole held-out set."""
+    out = np.random.default_rng(VALIDATION_SEED).random(len(data.episodes)) < 0.2
+    held = [e for e, o in zip(data.episodes, out) if o]
+    rest = [e for e, o in zip(data.episodes, out) if not o]
+    if not held or not rest:
+        return None
+    return (PrefixTree.from_episodes(EpisodeSet(data.observations, data.actions, rest), depth),
+            PrefixTree.from_episodes(EpisodeSet(data.observations, data.actions, held), depth))

@@ -53,7 +53,7 @@ def measure(names, sizes, trials: int, with_bw: bool) -> list[dict]:
                 acc.setdefault("default", []).append(score(learner.model_))
                 acc.setdefault("core", []).append(learner.rank_)
                 acc.setdefault("kb", []).append(len(json.dumps(learner.model_.to_json())) / 1024)
-                acc.setdefault("counting", []).append(score(PPRLearner(refine=False).fit(train.data).model_))
+                acc.setdefault("counting", []).append(score(PPRLearner(refine=False, merge=False).fit(train.data).model_))
                 acc.setdefault("algorithm1", []).append(score(PPRLearner(epsilon=0.9).fit(train.data).model_))
                 if with_bw:
                     k = teacher.n_states * train.data.n_observations

@@ -1,5 +1,6 @@
 """The default PPR learner on the whole pathfinding route (one model, no --segment), per segment
-against the learner-view floor (scripts/floor.py), with Algorithm 1 (epsilon 0.9) alongside.
+against the learner-view floor (scripts/floor.py), with the default without merged histories
+(``merge=False``) and Algorithm 1 (epsilon 0.9) alongside.
 
 Targets (issue 11): within 0.02 of the floor from 20 repetitions on A..E, E -> F at most 0.05 at
 20 repetitions; model file at most 20 MB. Each model is scored on ``--tests`` fresh traversals.
@@ -40,7 +41,8 @@ def main(argv: list[str] | None = None) -> int:
         for seed in args.seeds:
             train = pathfinding_protocol(reps, seed, world, route)
             test = pathfinding_protocol(args.tests, seed + 1000, world, route)
-            for method, make in (("default", PPRLearner), ("algorithm1", lambda: PPRLearner(epsilon=0.9))):
+            for method, make in (("default", PPRLearner), ("no-merge", lambda: PPRLearner(merge=False)),
+                                 ("algorithm1", lambda: PPRLearner(epsilon=0.9))):
                 start = time.perf_counter()
                 model = make().fit(train.data).model_
                 seconds = time.perf_counter() - start
@@ -53,7 +55,7 @@ def main(argv: list[str] | None = None) -> int:
                     scores.setdefault((method, name), []).append(evaluate(model, eps, truth)["rmsd"])
                     if method == "default":
                         scores.setdefault(("floor", name), []).append(evaluate(floors[name], eps, truth)["rmsd"])
-        for method in ("default", "algorithm1", "floor"):
+        for method in ("default", "no-merge", "algorithm1", "floor"):
             cells = " ".join(f"{np.mean(scores[(method, n)]):>7.3f}" for n in names)
             extra = (f" {np.mean(scores[(method, 'MB')]):>6.2f} {np.mean(scores[(method, 's')]):>6.1f}"
                      if method != "floor" else "")

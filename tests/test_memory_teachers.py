@@ -72,7 +72,7 @@ def _scores(name: str, steps: int) -> dict:
 
         out.setdefault("oracle", []).append(score(oracle(teacher, train)))
         out.setdefault("default", []).append(score(PPRLearner().fit(train.data).model_))
-        out.setdefault("counting", []).append(score(PPRLearner(refine=False).fit(train.data).model_))
+        out.setdefault("counting", []).append(score(PPRLearner(refine=False, merge=False).fit(train.data).model_))
         bw = BaumWelch(n_states=teacher.n_states * train.data.n_observations, n_restarts=3, max_iter=300,
                        seed=trial).fit(train.data)
         out.setdefault("baum_welch", []).append(score(bw.model_))
@@ -119,7 +119,7 @@ def test_refinement_gradient_is_the_derivative_of_the_likelihood():
     from learning.ppr_refine import TreeFilter
 
     train = sample(FAMILY["flip"](), 2000, seed=3)
-    learner = PPRLearner(refine=False).fit(train.data)
+    learner = PPRLearner(refine=False, merge=False).fit(train.data)
     model = learner.model_
     f = TreeFilter(learner.tree_)
     rng = np.random.default_rng(0)
@@ -149,8 +149,8 @@ def test_refined_model_is_a_ppr_that_runs_and_is_more_likely(tmp_path):
     from learning.ppr_learn import PPRLearner
 
     train = sample(FAMILY["flip"](), 3000, seed=5)
-    refined = PPRLearner().fit(train.data)
-    counted = PPRLearner(refine=False).fit(train.data)
+    refined = PPRLearner(merge=False).fit(train.data)  # the merged histories would win here
+    counted = PPRLearner(refine=False, merge=False).fit(train.data)
     assert refined.rank_ >= 2 and refined.refine_iterations_ > 0
     eps = train.data.episodes
     assert refined.model_.log_likelihood(eps) > counted.model_.log_likelihood(eps)

@@ -389,10 +389,10 @@ def test_rank_is_cut_to_what_held_out_episodes_support():
     import sim.rollout as rollout
     train = rollout.pathfinding_protocol(20, seed=20).data
     tests = [rollout.pathfinding_protocol(1, seed=100 + i) for i in range(3)]
-    # without the refinement (it is not what is tested here); the uncut learner proposes at the
-    # level the cut one proposes at, so both see the same discovered tests
-    cut = PPRLearner(refine=False).fit(train)
-    uncut = PPRLearner(select_rank=False, refine=False, alpha=cut.candidate_alpha).fit(train)
+    # without the refinement and the merged histories (they are not what is tested here); the
+    # uncut learner proposes at the level the cut one proposes at, so both see the same tests
+    cut = PPRLearner(refine=False, merge=False).fit(train)
+    uncut = PPRLearner(select_rank=False, refine=False, merge=False, alpha=cut.candidate_alpha).fit(train)
     assert len(cut.discovered_tests_) == uncut.rank_ > cut.rank_
     assert cut.rank_ == int(np.argmax(cut.validation_scores_)) + 1
     assert cut.core_tests_ == cut.discovered_tests_[: cut.rank_]

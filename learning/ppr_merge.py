@@ -1,0 +1,231 @@
+"""Merged histories: a structural PPR estimator for teachers whose memory is a finite state
+machine of the history (docs/ppr.md, "Merged histories").
+
+Counting (paper section 5.2) estimates every entry Pr(t | h) from the episodes that reach the
+history h; refined by maximum likelihood, a linear PPR with N core tests still carries
+|O||A|N^2 free parameters. When the teacher's memory is a *deterministic* function of the
+history (a mode flipped by its turns, the observation two steps back), two histories that lead
+to the same memory state predict the same future, and all the counts of the histories of one
+state can be pooled: the estimate is then counting per (state, observation), with the variance
+of the teacher's own number of parameters.
+
+The states are found by merging the nodes of the prefix tree whose predictions are
+statistically equal (state merging in the red-blue order of ALERGIA, Carrasco and Oncina 1994,
+with the causal-state test of CSSR, Shalizi and Klinkner 2004, adapted to a policy: the
+compared distributions are Pr(a | h, o), one per observation, the observations being inputs).
+Two nodes are merged when a pooled Pearson chi-square test over every pair of their
+corresponding descendants does not reject equality at level ``alpha``. The machine found is
+then written as a linear PPR, exactly: its core tests are found by Algorithm 1 run on the
+machine's exact policy matrix (one row per state), and eq. 4 and 5 of that PPR reproduce the
+machine's predictions (:func:`machine_to_ppr`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.special import chdtrc
+
+from learning.counting import PrefixTree
+
+#: Relative residual below which a column of the machine's policy matrix counts as dependent.
+RANK_TOLERANCE = 1e-9
+
+
+@dataclass
+class StateMachine:
+    """A deterministic policy machine: in state s, perceiving o, act a ~ ``pi[s, o, a]``, then
+    move to ``delta[s, o, a]``; state 0 at every reset."""
+
+    pi: np.ndarray
+    delta: np.ndarray
+
+    @property
+    def n_states(self) -> int:
+        return len(self.pi)
+
+
+class _Folded:
+    """The prefix tree as mutable per-node tables (trials per o, successes and children per
+    (o, a)), into which merged nodes are folded."""
+
+    def __init__(self, tree: PrefixTree) -> None:
+        n = tree.n_nodes
+        self.trials: list[dict] = [dict() for _ in range(n)]
+        self.acts: list[dict] = [dict() for _ in range(n)]
+        self.kids: list[dict] = [dict() for _ in range(n)]
+        for h, o, t in zip(tree.on_node.tolist(), tree.on_obs.tolist(), tree.trials.tolist()):
+            self.trials[h][o] = float(t)
+        for c, (h, o, a, k) in enumerate(zip(tree.parent.tolist(), tree.obs.tolist(), tree.act.tolist(),
+                                             tree.count.tolist())):
+            if c == 0:
+                continue
+            self.acts[h][(o, a)] = float(k)
+            self.kids[h][(o, a)] = c
+        self.size = [sum(t.values()) for t in self.trials]
+
+    def statistic(self, x: int, y: int, n_act: int) -> tuple[float, int]:
+        """Pooled Pearson chi-square (and its degrees of freedom) of the hypothesis that the
+        nodes x and y, and all their corresponding descendants, predict the same actions.
+
+        Each 2 x |A| table is scaled by (n - 1) / n, which makes its mean under the hypothesis
+        exactly its degrees of freedom however small its counts (the many sparse tables of deep
+        histories would otherwise add up to a false rejection)."""
+        stat, dof = 0.0, 0
+        stack = [(x, y)]
+        trials, acts, kids = self.trials, self.acts, self.kids
+        while stack:
+            x, y = stack.pop()
+            tx, ty, ax, ay = trials[x], trials[y], acts[x], acts[y]
+            for o, n2 in ty.items():
+                n1 = tx.get(o)
+                if not n1:
+                    continue
+                n = n1 + n2
+                s, d = 0.0, -1
+                for a in range(n_act):
+                    c1 = ax.get((o, a), 0.0)
+                    c2 = ay.get((o, a), 0.0)
+                    c = c1 + c2
+                    if c <= 0.0:
+                        continue
+                    d += 1
+                    e1 = n1 * c / n
+                    e2 = n2 * c / n
+                    s += (c1 - e1) ** 2 / e1 + (c2 - e2) ** 2 / e2
+                if d > 0 and n > 1:
+                    stat += s * (n - 1) / n
+                    dof += d
+            kx = kids[x]
+            for key, yk in kids[y].items():
+                xk = kx.get(key)
+                if xk is not None:
+                    stack.append((xk, yk))
+        return stat, dof
+
+    def fold(self, x: int, y: int) -> None:
+        """Add y's counts and subtree into x's."""
+        stack = [(x, y)]
+        trials, acts, kids = self.trials, self.acts, self.kids
+        while stack:
+            x, y = stack.pop()
+            if x == y:
+                continue
+            tx, ax, kx = trials[x], acts[x], kids[x]
+            for o, t in trials[y].items():
+                tx[o] = tx.get(o, 0.0) + t
+            for key, c in acts[y].items():
+                ax[key] = ax.get(key, 0.0) + c
+            self.size[x] += self.size[y]
+            for key, yk in kids[y].items():
+                xk = kx.get(key)
+                if xk is None:
+                    kx[key] = yk
+                else:
+                    stack.append((xk, yk))
+
+
+def merge_states(tree: PrefixTree, alpha: float = 0.01) -> StateMachine:
+    """The state machine of ``tree``'s episodes by red-blue state merging (module docstring).
+
+    The blue node with the most trials is taken first; it is merged into the red state whose
+    pooled test gives the highest p-value if that is at least ``alpha``, else it becomes red.
+    An (o, a) a state never saw keeps the state (no evidence of a change); an (s, o) never seen
+    predicts the plain frequencies of the actions after o.
+    """
+    n_obs, n_act = tree.n_observations, tree.n_actions
+    f = _Folded(tree)
+    red = [0]
+    is_red = {0}
+    parent_of: dict[int, tuple[int, tuple[int, int]]] = {}
+
+    def blues():
+        out = []
+        for r in red:
+            for key, k in f.kids[r].items():
+                if k not in is_red:
+                    parent_of[k] = (r, key)
+                    out.append(k)
+        return out
+
+    while True:
+        fringe = blues()
+        if not fringe:
+            break
+        b = max(fringe, key=lambda k: (f.size[k], -k))
+        best, best_p = None, -1.0
+        for r in red:
+            stat, dof = f.statistic(r, b, n_act)
+            p = 1.0 if dof == 0 else float(chdtrc(dof, stat))  # chi-square upper tail
+            if p > best_p:
+                best, best_p = r, p
+        if best is not None and best_p >= alpha:
+            r, key = parent_of[b]
+            f.kids[r][key] = best
+            f.fold(best, b)
+        else:
+            red.append(b)
+            is_red.add(b)
+    index = {r: i for i, r in enumerate(red)}
+    K = len(red)
+    pi = np.empty((K, n_obs, n_act))
+    delta = np.empty((K, n_obs, n_act), dtype=np.int64)
+    pooled = np.asarray(tree.pooled, dtype=np.float64)
+    for i, r in enumerate(red):
+        counts = np.zeros((n_obs, n_act))
+        for (o, a), c in f.acts[r].items():
+            counts[o, a] = c
+        tot = counts.sum(axis=1, keepdims=True)
+        pi[i] = np.where(tot > 0, counts / np.where(tot > 0, tot, 1.0), pooled)
+        delta[i] = i
+        for (o, a), k in f.kids[r].items():
+            delta[i, o, a] = index[k]
+    return StateMachine(pi, delta)
+
+
+def machine_to_ppr(machine: StateMachine):
+    """A linear PPR (core tests, initial, m_oa, m_oaq) whose eq. 4 and 5 give exactly the
+    machine's predictions.
+
+    The rows of the machine's policy matrix are its states: a test o a q succeeds from state s
+    with probability ``pi[s, o, a] * P(q | delta[s, o, a])``. Algorithm 1 on that exact matrix
+    (extensions of each core test in breadth-first order, kept when they raise the rank) gives
+    the core tests and the ``(K, N)`` matrix ``U = P(Q | s)``. The PPR's state after h is
+    ``U[s(h)]``, and every parameter solves ``U m = column``: ``m_oa[o][a]`` for the column of
+    the one-step test (o, a), ``m_oaq[o][a][i]`` for that of o a q_i. Both columns are extensions
+    that Algorithm 1 found dependent (or kept), so the solutions are exact.
+    """
+    pi, delta = machine.pi, machine.delta
+    K, n_obs, n_act = pi.shape
+    tests: list[tuple] = [()]
+    cols = [np.ones(K)]
+    basis = [np.ones(K) / np.sqrt(K)]  # orthonormal basis of the span of the core columns
+    queue = [0]
+    while queue and len(tests) < K:
+        q = queue.pop(0)
+        for o in range(n_obs):
+            for a in range(n_act):
+                if len(tests) >= K:
+                    break
+                col = pi[:, o, a] * cols[q][delta[:, o, a]]
+                r = col.copy()
+                for _ in range(2):  # Gram-Schmidt, twice for stability
+                    for e in basis:
+                        r -= (e @ r) * e
+                norm = float(np.linalg.norm(r))
+                if norm > RANK_TOLERANCE * max(float(np.linalg.norm(col)), 1.0) and norm > 1e-12:
+                    tests.append(((o, a),) + tests[q])
+                    cols.append(col)
+                    basis.append(r / norm)
+                    queue.append(len(tests) - 1)
+    U = np.stack(cols, axis=1)  # (K, N)
+    N = U.shape[1]
+    pinv = np.linalg.pinv(U)
+    m_oaq = np.empty((n_obs, n_act, N, N))
+    for o in range(n_obs):
+        for a in range(n_act):
+            ext = pi[:, o, a][:, None] * U[delta[:, o, a]]  # (K, N): columns o a q_i
+            m_oaq[o, a] = (pinv @ ext).T
+    m_oa = m_oaq[:, :, 0].copy()
+    return [list(t) for t in tests], U[0].copy(), m_oa, m_oaq

@@ -1,0 +1,101 @@
+"""Merged histories (learning/ppr_merge.py): the machine's PPR is exact, the merging finds the
+teacher's states, and the default learner keeps it only where held-out episodes prefer it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from learning.counting import PrefixTree
+from learning.ppr import PPRModel
+from learning.ppr_merge import StateMachine, machine_to_ppr, merge_states
+from sim.memory_teachers import FAMILY, sample
+
+
+def _random_machine(rng, K, n_obs, n_act, zeros=False) -> StateMachine:
+    pi = rng.dirichlet(np.ones(n_act), size=(K, n_obs))
+    if zeros:  # some actions impossible in some states
+        pi = np.where(rng.random(pi.shape) < 0.2, 0.0, pi)
+        pi[..., 0] += 1e-3
+        pi /= pi.sum(axis=-1, keepdims=True)
+    delta = rng.integers(K, size=(K, n_obs, n_act))
+    return StateMachine(pi, delta)
+
+
+@pytest.mark.parametrize("seed, K, n_obs, n_act, zeros", [
+    (0, 1, 3, 3, False), (1, 2, 3, 3, False), (2, 5, 2, 3, True), (3, 7, 4, 2, False), (4, 12, 3, 4, True),
+])
+def test_machine_ppr_predicts_exactly_what_the_machine_predicts(seed, K, n_obs, n_act, zeros):
+    """Eq. 4 and 5 of the PPR written from a machine give the machine's Pr(a | s(h), o) along
+    long random histories (random machines, some with equivalent states and impossible actions)."""
+    rng = np.random.default_rng(seed)
+    m = _random_machine(rng, K, n_obs, n_act, zeros)
+    tests, initial, m_oa, m_oaq = machine_to_ppr(m)
+    assert len(tests) <= K and tests[0] == []
+    model = PPRModel([f"o{i}" for i in range(n_obs)], [f"a{i}" for i in range(n_act)], tests, initial, m_oa, m_oaq)
+    for _ in range(5):
+        model.reset()
+        s = 0
+        for _ in range(60):
+            o = int(rng.integers(n_obs))
+            np.testing.assert_allclose(model.predict(o), m.pi[s, o], atol=1e-9)
+            a = int(rng.choice(n_act, p=m.pi[s, o]))
+            model.update(o, a)
+            s = int(m.delta[s, o, a])
+
+
+def test_equivalent_states_need_fewer_core_tests():
+    """Two states that predict the same future are one PPR state: rank 1 for a machine whose
+    states all share their policy."""
+    rng = np.random.default_rng(5)
+    pi = np.broadcast_to(rng.dirichlet(np.ones(3), size=3), (4, 3, 3)).copy()
+    m = StateMachine(pi, rng.integers(4, size=(4, 3, 3)))
+    assert len(machine_to_ppr(m)[0]) == 1
+
+
+@pytest.mark.parametrize("name, states", [("flip", 2), ("two-back", 4), ("three-mode", 3), ("grid-flip", 2)])
+def test_merging_finds_the_teachers_states(name, states):
+    """From 30000 steps at the strictest level the merged machine has the teacher's number of
+    modes and its Pr(a | s, o) is within 0.05 of the teacher's (up to the order of the states)."""
+    teacher = FAMILY[name]()
+    train = sample(teacher, 30_000, seed=11)
+    machine = merge_states(PrefixTree.from_episodes(train.data), 1e-6)
+    assert machine.n_states == states
+    for s in range(states):  # each learned state is one of the teacher's
+        err = np.abs(teacher.pi - machine.pi[s][None]).max(axis=(1, 2))
+        assert err.min() < 0.05
+
+
+def test_merging_of_reactive_data_is_one_state():
+    """A teacher without memory: every history merges into the root, whose counts are the
+    per-observation frequencies."""
+    from sim.rollout import obstacle_protocol
+
+    data = obstacle_protocol(3000, [3, 0]).data
+    tree = PrefixTree.from_episodes(data)
+    m = merge_states(tree, 1e-3)
+    assert m.n_states == 1
+    np.testing.assert_allclose(m.pi[0], tree.pooled)
+
+
+@pytest.mark.slow
+def test_default_keeps_the_machine_only_when_held_out_episodes_prefer_it():
+    """On a deterministic-mode teacher the held-out fifth prefers the machine (its RMSD is then
+    the oracle's: the same counts per state) in most training sets (in the others the two
+    score within a fraction of a nat); on random-switch (a mode that is not a function of the
+    history) it keeps the refined PPR. ``merge=False`` and a fixed epsilon never merge."""
+    from learning.ppr_learn import PPRLearner
+
+    kept = []
+    for seed in range(4):
+        flip = sample(FAMILY["flip"](), 6000, seed=seed).data
+        learner = PPRLearner().fit(flip)
+        kept.append(learner.n_states_ == 2)
+        if learner.n_states_ is not None:
+            assert max(learner.merge_scores_.values()) >= max(learner.validation_scores_)
+    assert sum(kept) >= 3
+    assert PPRLearner(merge=False).fit(flip).n_states_ is None
+    assert PPRLearner(epsilon=0.9).fit(flip).n_states_ is None
+    switched = [PPRLearner().fit(sample(FAMILY["random-switch"](), 6000, seed=seed).data).n_states_
+                for seed in range(4)]
+    assert switched.count(None) >= 3
