@@ -699,11 +699,18 @@ class PPRLearner:
     false-discovery level of the noise cutoff over all candidates of one round.
     ``refit_iterations`` bounds the refit on the model's own states; ``select_rank`` (None: on
     when ``epsilon`` is None) cuts the core tests found to the number that best predicts a fixed
-    held-out fifth of the episodes.
+    held-out fifth of the episodes. ``refine`` (None: on with the noise cutoff) ends with the
+    likelihood refinement (learning/ppr_refine.py). ``merge`` (None: on with the noise cutoff)
+    also learns the merged-histories machine (learning/ppr_merge.py) at each level of
+    ``MERGE_ALPHAS`` when discovery proposes more than one core test, and keeps it, written as
+    a linear PPR, where it predicts the held-out fifth better than the refined PPR.
 
     Learned attributes: ``model_`` (a :class:`~learning.ppr.PPRModel`), ``core_tests_``, ``rank_``,
     ``pivots_``, ``discovered_tests_`` (before the cut), ``validation_scores_`` (held-out
-    log-likelihood per number of core tests), ``tree_`` (the counts), ``n_steps_``.
+    log-likelihood per number of core tests), ``tree_`` (the counts), ``n_steps_``;
+    ``merge_scores_`` (held-out log-likelihood per merge level tried), ``merge_alpha_`` and
+    ``n_states_`` (the level and number of states of the machine kept, None when the refined
+    PPR is kept).
     """
 
     def __init__(

@@ -16,8 +16,8 @@ compared distributions are Pr(a | h, o), one per observation, the observations b
 Two nodes are merged when a pooled Pearson chi-square test over every pair of their
 corresponding descendants does not reject equality at level ``alpha``. The machine found is
 then written as a linear PPR, exactly: its core tests are found by Algorithm 1 run on the
-machine's exact policy matrix (one row per state), and eq. 4 and 5 of that PPR reproduce the
-machine's predictions (:func:`machine_to_ppr`).
+machine's exact policy matrix (one row per state, the conversion the context variant uses),
+and eq. 4 and 5 of that PPR reproduce the machine's predictions (:func:`machine_to_ppr`).
 """
 
 from __future__ import annotations
@@ -28,9 +28,7 @@ import numpy as np
 from scipy.special import chdtrc
 
 from learning.counting import PrefixTree
-
-#: Relative residual below which a column of the machine's policy matrix counts as dependent.
-RANK_TOLERANCE = 1e-9
+from learning.ppr_variants import LinearPolicy, linear_to_ppr
 
 
 @dataclass
@@ -188,44 +186,17 @@ def machine_to_ppr(machine: StateMachine):
     """A linear PPR (core tests, initial, m_oa, m_oaq) whose eq. 4 and 5 give exactly the
     machine's predictions.
 
-    The rows of the machine's policy matrix are its states: a test o a q succeeds from state s
-    with probability ``pi[s, o, a] * P(q | delta[s, o, a])``. Algorithm 1 on that exact matrix
-    (extensions of each core test in breadth-first order, kept when they raise the rank) gives
-    the core tests and the ``(K, N)`` matrix ``U = P(Q | s)``. The PPR's state after h is
-    ``U[s(h)]``, and every parameter solves ``U m = column``: ``m_oa[o][a]`` for the column of
-    the one-step test (o, a), ``m_oaq[o][a][i]`` for that of o a q_i. Both columns are extensions
-    that Algorithm 1 found dependent (or kept), so the solutions are exact.
+    The machine is a linear policy over the one-hot state vector x(h) = e_s(h): a test o a q
+    succeeds from state s with probability ``pi[s, o, a] * P(q | delta[s, o, a])``, so the
+    column of o a q is ``A_oa' u_q`` with ``(A_oa' u)[s] = pi[s, o, a] u[delta[s, o, a]]``. The
+    exact conversion of :func:`learning.ppr_variants.linear_to_ppr` (Algorithm 1 on that exact
+    policy matrix, one row per state) gives the core tests and parameters; at most K core tests.
     """
     pi, delta = machine.pi, machine.delta
     K, n_obs, n_act = pi.shape
-    tests: list[tuple] = [()]
-    cols = [np.ones(K)]
-    basis = [np.ones(K) / np.sqrt(K)]  # orthonormal basis of the span of the core columns
-    queue = [0]
-    while queue and len(tests) < K:
-        q = queue.pop(0)
-        for o in range(n_obs):
-            for a in range(n_act):
-                if len(tests) >= K:
-                    break
-                col = pi[:, o, a] * cols[q][delta[:, o, a]]
-                r = col.copy()
-                for _ in range(2):  # Gram-Schmidt, twice for stability
-                    for e in basis:
-                        r -= (e @ r) * e
-                norm = float(np.linalg.norm(r))
-                if norm > RANK_TOLERANCE * max(float(np.linalg.norm(col)), 1.0) and norm > 1e-12:
-                    tests.append(((o, a),) + tests[q])
-                    cols.append(col)
-                    basis.append(r / norm)
-                    queue.append(len(tests) - 1)
-    U = np.stack(cols, axis=1)  # (K, N)
-    N = U.shape[1]
-    pinv = np.linalg.pinv(U)
-    m_oaq = np.empty((n_obs, n_act, N, N))
-    for o in range(n_obs):
-        for a in range(n_act):
-            ext = pi[:, o, a][:, None] * U[delta[:, o, a]]  # (K, N): columns o a q_i
-            m_oaq[o, a] = (pinv @ ext).T
-    m_oa = m_oaq[:, :, 0].copy()
-    return [list(t) for t in tests], U[0].copy(), m_oa, m_oaq
+
+    def apply_t(o: int, a: int, u: np.ndarray) -> np.ndarray:
+        return pi[:, o, a] * u[delta[:, o, a]]
+
+    tests, initial, m_oa, m_oaq = linear_to_ppr(LinearPolicy(n_obs, n_act, np.eye(K)[0], apply_t))
+    return [list(t) for t in tests], initial, m_oa, m_oaq

@@ -14,6 +14,12 @@ of core tests, and two yardsticks of the floor itself:
   reset distribution rather than the one of the episode's own position in the stream (a learner
   that treats the episodes as exchangeable can do no better than this).
 
+With ``--shrinkage`` it also prints the bound of shrinkage on the counting estimator: the
+per-reading action counts shrunk toward the pooled action frequencies (an additive Dirichlet
+prior of strength lambda), for each lambda of a grid, and the best mean gap over the grid. The
+best lambda is chosen on the *truth* of the test streams, so no shrinkage strength chosen from
+the data (held-out episodes, empirical Bayes) can do better than that line.
+
     python scripts/sensor_gap.py [--sensor SENSOR.json] [--sizes 600 3000 100000] [--trials 10]
 """
 
@@ -38,6 +44,10 @@ LEARNERS = {
     "context": lambda: ContextPPRLearner(),
     "oracle": lambda: ActionCounts(),
 }
+
+
+#: Strengths of the additive prior toward the pooled action frequencies (``--shrinkage``).
+SHRINKAGE = [0.0, 1.0, 3.0, 10.0, 30.0, 100.0, 300.0]
 
 
 def mean_reset_floor(floor, episodes, distributions) -> dict:
@@ -70,6 +80,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--trials", type=int, default=10)
     parser.add_argument("--learners", nargs="+", default=list(LEARNERS), choices=list(LEARNERS))
     parser.add_argument("--seed", type=int, default=14_000)
+    parser.add_argument("--shrinkage", action="store_true",
+                        help="also the gap of counting shrunk toward the pooled frequencies, best strength")
     args = parser.parse_args(argv)
     world = GridWorld()
     if args.sensor in (None, "ideal", "realistic"):
@@ -85,6 +97,7 @@ def main(argv: list[str] | None = None) -> None:
         t0 = time.process_time()
         res = {name: [] for name in args.learners}
         ranks, floors, reacts, mixed = [], [], [], []
+        shrunk = {lam: [] for lam in SHRINKAGE}
         for trial in range(args.trials):
             seed = args.seed + 1000 * trial
             train = obstacle_protocol(size, [seed, size, 0], world=world, sensor=sensor)
@@ -93,6 +106,13 @@ def main(argv: list[str] | None = None) -> None:
             floors.append(f)
             reacts.append(evaluate(reactive, test.data.episodes, test.distributions)["rmsd"] - f)
             mixed.append(mean_reset_floor(floor, test.data.episodes, test.distributions)["rmsd"] - f)
+            if args.shrinkage:
+                counts = ActionCounts().fit(train.data).counts_
+                pooled = counts.sum(axis=0) / counts.sum()
+                for lam in SHRINKAGE:
+                    table = (counts + lam * pooled) / (counts.sum(axis=1, keepdims=True) + lam)
+                    model = ReactivePolicy(train.data.observations, train.data.actions, table)
+                    shrunk[lam].append(evaluate(model, test.data.episodes, test.distributions)["rmsd"] - f)
             for name in args.learners:
                 learner = LEARNERS[name]().fit(train.data)
                 res[name].append(evaluate(learner.model_, test.data.episodes, test.distributions)["rmsd"] - f)
@@ -105,6 +125,11 @@ def main(argv: list[str] | None = None) -> None:
         line.append(f"position-unknown floor gap {np.mean(mixed):+.4f}")
         if ranks:
             line.append(f"PPR core tests {np.mean(ranks):.1f} (min {min(ranks)}, max {max(ranks)})")
+        if args.shrinkage:
+            best = min(SHRINKAGE, key=lambda lam: np.mean(shrunk[lam]))
+            line.append("shrinkage gap by lambda " + ", ".join(f"{lam:g}: {np.mean(v):+.4f}" for lam, v in shrunk.items()))
+            line.append(f"best shrinkage (lambda {best:g}, chosen on the truth) gap {np.mean(shrunk[best]):+.4f} "
+                        f"+- {se(shrunk[best]):.4f}")
         print("; ".join(line) + f"  [{time.process_time() - t0:.0f} s CPU]", flush=True)
 
 
