@@ -52,12 +52,9 @@ TRIALS = 2  # means over two training sets per size; the tolerances below come f
 
 
 @functools.cache
-def _scores(name: str, steps: int) -> dict:
-    """Mean RMSD over TRIALS training sets (seeds fixed) on 3000 fresh steps: the default
-    learner, the counting model alone (refine=False), the oracle and Baum-Welch with the
-    teacher's number of controller states (modes x observations: an fsc-model acts from its
-    state alone, so it needs the current observation in its state)."""
-    from learning.baum_welch import BaumWelch
+def _learned(name: str, steps: int) -> dict:
+    """Per training set (TRIALS, seeds fixed), RMSD on 3000 fresh steps of the default learner,
+    the counting model alone (refine=False, merge=False) and the oracle."""
     from learning.ppr_learn import PPRLearner
 
     teacher = FAMILY[name]()
@@ -73,9 +70,27 @@ def _scores(name: str, steps: int) -> dict:
         out.setdefault("oracle", []).append(score(oracle(teacher, train)))
         out.setdefault("default", []).append(score(PPRLearner().fit(train.data).model_))
         out.setdefault("counting", []).append(score(PPRLearner(refine=False, merge=False).fit(train.data).model_))
-        bw = BaumWelch(n_states=teacher.n_states * train.data.n_observations, n_restarts=3, max_iter=300,
-                       seed=trial).fit(train.data)
-        out.setdefault("baum_welch", []).append(score(bw.model_))
+    return out
+
+
+@functools.cache
+def _scores(name: str, steps: int, baum_welch: bool = True) -> dict:
+    """Means over TRIALS of :func:`_learned`, and of Baum-Welch with the teacher's number of
+    controller states (modes x observations: an fsc-model acts from its state alone, so it
+    needs the current observation in its state)."""
+    from learning.baum_welch import BaumWelch
+
+    out = dict(_learned(name, steps))
+    if baum_welch:
+        teacher = FAMILY[name]()
+        world = teacher.world()
+        test = sample(teacher, 3000, seed=999, world=world)
+        for trial in range(TRIALS):
+            train = sample(teacher, steps, seed=1000 * trial + steps, world=world)
+            bw = BaumWelch(n_states=teacher.n_states * train.data.n_observations, n_restarts=3, max_iter=300,
+                           seed=trial).fit(train.data)
+            out.setdefault("baum_welch", []).append(
+                evaluate(bw.model_, test.data.episodes, test.distributions)["rmsd"])
     return {k: float(np.mean(v)) for k, v in out.items()}
 
 
