@@ -99,3 +99,21 @@ def test_default_keeps_the_machine_only_when_held_out_episodes_prefer_it():
     switched = [PPRLearner().fit(sample(FAMILY["random-switch"](), 6000, seed=seed).data).n_states_
                 for seed in range(4)]
     assert switched.count(None) >= 3
+
+
+def test_merging_cannot_learn_a_mode_that_is_not_a_function_of_the_history():
+    """random-switch (the mode switches at random): the posterior over modes takes ever new
+    values, no finite machine holds it, and the merged machine stays far from the oracle at
+    every level (30000 steps: 16 to 21 times its RMSD at the levels tried); this is why the
+    default keeps the refined PPR there and stays 2.7 to 3 times the oracle (docs/ppr.md)."""
+    from learning.metrics import evaluate
+    from sim.memory_teachers import oracle
+
+    teacher = FAMILY["random-switch"]()
+    train, test = sample(teacher, 30_000, seed=30_000), sample(teacher, 3000, seed=999)
+    best = evaluate(oracle(teacher, train), test.data.episodes, test.distributions)["rmsd"]
+    tree = PrefixTree.from_episodes(train.data)
+    for alpha in (1e-2, 1e-4, 1e-6):
+        tests, initial, m_oa, m_oaq = machine_to_ppr(merge_states(tree, alpha))
+        model = PPRModel(train.data.observations, train.data.actions, tests, initial, m_oa, m_oaq)
+        assert evaluate(model, test.data.episodes, test.distributions)["rmsd"] > 5 * best
