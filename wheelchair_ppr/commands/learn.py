@@ -88,7 +88,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the model file to write (written only if learning succeeds)")
     parser.add_argument("--method", choices=sorted(METHODS), default="ppr",
                         help="ppr: Algorithm 1 with Gauss-Jordan discovery, then a maximum-likelihood "
-                             "refinement (default; with --epsilon, Algorithm 1 alone); ppr-svd: "
+                             "refinement or a machine of merged histories, whichever predicts held-out "
+                             "episodes better (default; with --epsilon, Algorithm 1 alone); ppr-svd: "
                              "core tests from the singular values of the policy matrix; ppr-context: a "
                              "finite-memory controller counted from the data, converted exactly to a PPR "
                              "(docs/ppr-variants.md); fsc: Baum-Welch on a finite-state controller")
