@@ -792,7 +792,6 @@ class PPRLearner:
         self._held_out_log_probs: dict = {}
         self._merge_sizes: dict = {}
         split = _split(data, depth) if held_out and (select or refine_on or merge_on) else None
-        self._split_cache = split
         if held_out and (select or refine_on):
             keep, self.validation_scores_, its = self._select_rank(data, depth, tests, select, refine_on, split)
             tests, columns = tests[:keep], columns[:keep]
@@ -805,6 +804,7 @@ class PPRLearner:
             self.merge_scores_ = self._merge_scores(data, split)
             alpha_merge = self._choose(split, tree.n_observations, tree.n_actions, len(tests))
         self.merge_alpha_ = alpha_merge
+        self._held_out_log_probs = {}  # scratch of the choice: not kept with the learner
         if alpha_merge is not None:
             machine = self._final_machine(tree, alpha_merge)
             tests, initial, m_oa, m_oaq = machine_to_ppr(machine)
@@ -913,14 +913,14 @@ class PPRLearner:
         ``rank`` core tests: the candidate with the highest held-out log-likelihood (of equal
         scores, the one with the fewest free parameters: |O| |A| N^2 for the PPR,
         K |O| (|A| - 1) for a machine of K states)."""
-        cands = []
-        if ("ppr", rank) in self._held_out_log_probs:
-            lp = self._held_out_log_probs[("ppr", rank)]
-            cands.append((float((split[1].count * lp).sum()), -n_obs * n_act * rank * rank, None))
+        if ("ppr", rank) not in self._held_out_log_probs:
+            return None  # the PPR was not scored (no rank selection, no refinement): no judge
+        lp = self._held_out_log_probs[("ppr", rank)]
+        cands = [(float((split[1].count * lp).sum()), -n_obs * n_act * rank * rank, None)]
         for a, K in self._merge_sizes.items():
             lp = self._held_out_log_probs[("merge", a)]
             cands.append((float((split[1].count * lp).sum()), -K * n_obs * (n_act - 1), a))
-        return max(cands, key=lambda c: c[:2])[2] if cands else None
+        return max(cands, key=lambda c: c[:2])[2]
 
     def _final_machine(self, tree: PrefixTree, alpha: float):
         """The machine of all the episodes with as many states as the held-out fifth chose: the
