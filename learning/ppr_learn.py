@@ -658,6 +658,27 @@ def training_log_likelihood(tree: PrefixTree, m_oa, P, chunk: int = 4096, floor:
     return float((tree.count * node_log_probs(tree, m_oa, P, chunk, floor)).sum())
 
 
+def _fewest_within_one_se(counts: np.ndarray, log_probs: list[np.ndarray]) -> int:
+    """The number of core tests to keep: the fewest whose held-out log-likelihood is within one
+    standard error of the best's (the one-standard-error rule of cross-validation). The error
+    is of the summed per-step difference to the best, the steps taken as independent. A
+    difference the held-out fifth cannot tell from noise does not buy a core test: an extra
+    test learned from few data can extrapolate badly to histories the data hardly hold (a
+    reactive teacher at 600 steps: 0.15 nats better on the fifth, 14 times the oracle's RMSD on
+    a fresh stream)."""
+    w = counts.astype(np.float64)
+    totals = [float((w * lp).sum()) for lp in log_probs]
+    best = int(np.argmax(totals))
+    n = w.sum()
+    for r in range(best):
+        d = log_probs[best] - log_probs[r]
+        mean = float((w * d).sum()) / n
+        se = float(np.sqrt((w * (d - mean) ** 2).sum()))
+        if totals[best] - totals[r] <= se:
+            return r + 1
+    return best + 1
+
+
 def node_log_probs(tree: PrefixTree, m_oa, P, chunk: int = 4096, floor: float = 1e-12) -> np.ndarray:
     """log Pr(a | h, o) of the step into every node h o a (eq. 5 from the parent's state in
     ``P``, probabilities floored at ``floor``); 0 at the root."""
@@ -879,7 +900,8 @@ class PPRLearner:
                 break  # two losses in a row: more core tests only fit noise (saves the time)
         if not select:
             return len(tests), scores, its
-        return int(np.argmax(scores)) + 1, scores, its
+        return _fewest_within_one_se(val_tree.count, [self._held_out_log_probs[("ppr", r)]
+                                                      for r in range(1, len(scores) + 1)]), scores, its
 
     def _merge_scores(self, data: EpisodeSet, split) -> dict[float, float]:
         """Held-out log-likelihood of the merged-histories PPR learned on the other four fifths,
