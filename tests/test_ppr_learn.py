@@ -401,3 +401,24 @@ def test_rank_is_cut_to_what_held_out_episodes_support():
     # a fixed epsilon is Algorithm 1 as the paper runs it: nothing is cut
     fixed = PPRLearner(epsilon=0.9).fit(train)
     assert fixed.rank_ == len(fixed.discovered_tests_) and fixed.validation_scores_ == []
+
+
+def test_a_reactive_teacher_keeps_one_core_test_when_the_second_is_noise():
+    """A 600-step obstacle stream (seed 80060013 of the sim figure) where discovery proposes a
+    second core test that the held-out fifth prefers by a fraction of a nat: the one-standard-
+    error rule keeps one, and the model is the per-observation oracle (before the rule the
+    second test's model gave 14 times the oracle's RMSD on a fresh stream)."""
+    from learning.metrics import evaluate
+    from learning.reactive import ActionCounts
+    from sim.rollout import obstacle_protocol
+    from sim.world import GridWorld
+
+    world = GridWorld()
+    train = obstacle_protocol(600, 80060013 * 10, world=world)
+    test = obstacle_protocol(100, 80060013 * 10 + 1, world=world)
+    learner = PPRLearner().fit(train.data)
+    assert len(learner.validation_scores_) >= 2  # the second test was proposed and scored
+    assert learner.rank_ == 1
+    ppr = evaluate(learner.model_, test.data.episodes, test.distributions)["rmsd"]
+    oracle = evaluate(ActionCounts().fit(train.data).model_, test.data.episodes, test.distributions)["rmsd"]
+    assert ppr == pytest.approx(oracle, abs=1e-9)
