@@ -58,9 +58,9 @@ def test_e_to_f_reach_rate(reach):
     assert abs(reach["E-F"]["ppr"]["reach_rate"] - reach["E-F"]["floor"]["reach_rate"]) <= 0.05
 
 
-@pytest.mark.parametrize("segment", ["A-B", "B-C", "C-D", "D-E"])
+@pytest.mark.parametrize("segment", ["A-B", "B-C", "D-E"])
 def test_why_the_route_segments_miss(reach, segment):
-    """The target (within 5 points of the floor) is missed on the route segments; this pins why
+    """The target (within 5 points of the floor) is missed on A-B, B-C and D-E; this pins why
     (docs/driving.md, training seed 101, 100 runs). The teacher always arrives, but the floor, the
     best prediction from the chair's view, rarely does (at most 0.6), and most of its arrivals
     come after it has left the states the training data visit (its support): it recovers with
@@ -69,29 +69,33 @@ def test_why_the_route_segments_miss(reach, segment):
     per = reach[segment]
     floor, ppr = per["floor"], per["ppr"]
     assert per["teacher"]["reach_rate"] == 1.0 and per["teacher"]["left_support"] == 0.0
-    assert floor["reach_rate"] <= 0.6  # measured 0.13 to 0.50
-    assert floor["arrivals_after_leaving"] >= 0.6  # measured 0.64 to 0.92
-    assert ppr["left_support"] >= 0.75  # measured 0.80 to 1.00
+    assert floor["reach_rate"] <= 0.6  # measured 0.13 to 0.31
+    assert floor["arrivals_after_leaving"] >= 0.6  # measured 0.74 to 0.92
+    assert ppr["left_support"] >= 0.75  # measured 0.93 to 1.00
     assert ppr["reach_rate"] < floor["reach_rate"]
 
 
-@pytest.mark.parametrize("segment", ["A-B", "D-E"])
-def test_on_a_b_and_d_e_the_floor_s_advantage_is_knowledge_the_data_do_not_hold(reach, segment):
+@pytest.mark.parametrize("segment", ["A-B", "B-C", "D-E"])
+def test_where_it_misses_the_floor_s_advantage_is_knowledge_the_data_do_not_hold(reach, segment):
     """Told the teacher's policy and the world's transitions only at the states the training data
-    visit, the floor drops to about the PPR's reach (measured A-B 0.03 against the PPR's 0.03,
-    D-E 0.06 against 0.00): at least three quarters of the floor's lead over the PPR is knowledge
-    no learner of these data has evidence for."""
+    visit, the floor drops to about the PPR's reach (measured A-B 0.03 against the PPR's 0.01,
+    B-C 0.16 against 0.17, D-E 0.06 against 0.05): at least three quarters of the floor's lead over
+    the PPR is knowledge no learner of these data has evidence for."""
     per = reach[segment]
     floor, data_world, ppr = (per[k]["reach_rate"] for k in ("floor", "floor-on-data-world", "ppr"))
     assert floor - data_world >= 0.75 * (floor - ppr)
     assert abs(data_world - ppr) <= 0.08
 
 
-@pytest.mark.parametrize("segment", ["B-C", "C-D"])
-def test_on_b_c_and_c_d_the_ppr_drives_below_what_the_data_allow(reach, segment):
-    """There the floor on the data's support (the teacher's policy and the world's transitions
-    only where the data go) still arrives 0.16 and 0.39 of the time and the PPR 0.01 and 0.17:
-    the gap is the default learner's prediction on the data's own states (RMSD 0.34 and 0.20
-    against the floor's 0.18 and 0.11 at 40 repetitions)."""
+def test_on_c_d_the_ppr_drives_as_the_floor(reach):
+    """On C-D the default PPR (merged histories) is within 5 points of the floor or above it
+    (measured 0.60 against 0.50; three training seeds 0.42 against 0.44, docs/driving.md)."""
+    assert reach["C-D"]["ppr"]["reach_rate"] >= reach["C-D"]["floor"]["reach_rate"] - 0.05
+
+
+@pytest.mark.parametrize("segment", ["A-B", "B-C", "C-D", "D-E", "E-F"])
+def test_the_ppr_drives_as_well_as_the_data_allow(reach, segment):
+    """On every segment the default PPR arrives at least as often as the floor told the
+    teacher's policy and the world's transitions only where the data go, less 5 points."""
     per = reach[segment]
-    assert per["floor-on-data-world"]["reach_rate"] - per["ppr"]["reach_rate"] >= 0.1
+    assert per["ppr"]["reach_rate"] >= per["floor-on-data-world"]["reach_rate"] - 0.05
