@@ -170,7 +170,11 @@ class LearnerViewFilter(PolicyModel):
         b = self._conditioned(observation) * self.policy[:, action]
         total = b.sum()
         b = b / total if total > 0 else self._conditioned(observation)
-        self.belief = np.asarray(self._transposed[action] @ b).ravel()
+        self.belief = self._advance(b, action)
+
+    def _advance(self, b: np.ndarray, action: int) -> np.ndarray:
+        """The belief after the world's move under ``action``: b' = T_a^T b."""
+        return np.asarray(self._transposed[action] @ b).ravel()
 
     def to_json(self) -> dict:
         """The floor has no file format: it is rebuilt from the world's exact model each time."""

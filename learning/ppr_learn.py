@@ -694,22 +694,6 @@ def node_log_probs(tree: PrefixTree, m_oa, P, chunk: int = 4096, floor: float = 
     return out
 
 
-def episode_log_likelihoods(tree: PrefixTree, log_probs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per episode of ``tree``, its log-likelihood from the per-node ``log_probs``: the value at
-    every node where episodes end and how many end there (``count[h]`` minus its children's)."""
-    order = np.argsort(tree.depth, kind="stable")
-    cum = np.zeros(tree.n_nodes)
-    # depth by depth: a node's sum is its parent's plus its own step
-    bounds = np.searchsorted(tree.depth[order], np.arange(int(tree.depth.max()) + 2))
-    for d in range(1, len(bounds) - 1):
-        idx = order[bounds[d]: bounds[d + 1]]
-        cum[idx] = cum[tree.parent[idx]] + log_probs[idx]
-    ends = tree.count.astype(np.float64).copy()
-    np.subtract.at(ends, tree.parent[1:], tree.count[1:].astype(np.float64))
-    keep = ends > 0
-    return cum[keep], ends[keep]
-
-
 class PPRLearner:
     """Estimator of a PPR from episodes (scikit-learn style: ``fit(data)`` returns ``self``).
 
@@ -791,6 +775,7 @@ class PPRLearner:
         number that best predicts held-out episodes (a fixed fifth, learned on the others).
         """
         self._check()
+        # By default only with the noise cutoff: a fixed epsilon is the paper's Algorithm 1 as is.
         select = self.epsilon is None if self.select_rank is None else self.select_rank
         alpha = self.alpha
         if (select and self.candidate_alpha is not None and data is not None and not tree.exact
@@ -803,8 +788,6 @@ class PPRLearner:
         tests, columns = list(found.core_tests), list(found.columns)
         self.discovered_tests_ = [list(t) for t in tests]
         self.validation_scores_: list[float] = []
-        # By default only with the noise cutoff: a fixed epsilon is the paper's Algorithm 1 as is.
-        select = self.epsilon is None if self.select_rank is None else self.select_rank
         refine_on = (self.epsilon is None if self.refine is None else self.refine) and self.refine_iterations > 0
         held_out = data is not None and not tree.exact and len(tests) > 1 and len(data.episodes) >= 10
         iterations = 0
@@ -959,6 +942,7 @@ class PPRLearner:
                 if m.n_states == K:
                     return m
         return chosen
+
 
 def _split(data: EpisodeSet, depth) -> tuple[PrefixTree, PrefixTree] | None:
     """The prefix trees of the four fifths learned on and the fifth held out (None when either

@@ -110,12 +110,9 @@ class _DataWorldFilter(LearnerViewFilter):
         super().__init__(*args)
         self.known = np.asarray(known, dtype=bool)
 
-    def update(self, observation: int, action: int) -> None:
-        b = self._conditioned(observation) * self.policy[:, action]
-        total = b.sum()
-        b = b / total if total > 0 else self._conditioned(observation)
+    def _advance(self, b: np.ndarray, action: int) -> np.ndarray:
         lost = float(b[~self.known].sum())
-        self.belief = np.asarray(self._transposed[action] @ np.where(self.known, b, 0.0)).ravel() + lost / len(b)
+        return super()._advance(np.where(self.known, b, 0.0), action) + lost / len(b)
 
 
 def floor_on_support(filt: LearnerViewFilter, world_of: np.ndarray, support: np.ndarray,
