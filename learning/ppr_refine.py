@@ -46,7 +46,7 @@ class TreeFilter:
             key = tree.obs[idx] * self.n_act + tree.act[idx]
             n = len(idx)
             to_parent = sparse.csr_matrix((np.ones(n), (parent, np.arange(n))), shape=(tree.n_nodes, n))
-            self.levels.append((idx, parent, key, to_parent, None))
+            self.levels.append((idx, parent, key, to_parent))
         self.all_parent = np.concatenate([lv[1] for lv in self.levels]) if self.levels else np.zeros(0, np.int64)
         all_key = np.concatenate([lv[2] for lv in self.levels]) if self.levels else np.zeros(0, np.int64)
         n_all = len(all_key)
@@ -79,7 +79,7 @@ class TreeFilter:
         P = np.empty((self.tree.n_nodes, k))
         P[0] = initial
         saved = []
-        for idx, parent, key, _, _ in self.levels:
+        for idx, parent, key, _ in self.levels:
             Pp = P[parent]
             num = np.einsum("nij,nj->ni", flat[key], Pp)
             den = num[:, 0]
@@ -135,7 +135,7 @@ class TreeFilter:
         np.add.at(dP, tree.on_node, contrib)
         d_init = np.zeros(k)
         grads = []
-        for (idx, _parent, key, to_parent, _), (ok, u, den) in zip(reversed(self.levels), reversed(saved)):
+        for (idx, _parent, key, to_parent), (ok, u, den) in zip(reversed(self.levels), reversed(saved)):
             g = dP[idx] * ((u > 0.0) & (u < 1.0))
             g[:, 0] = 0.0
             if not ok.all():

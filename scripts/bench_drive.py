@@ -112,7 +112,7 @@ def main(argv=None) -> None:
                             f"reach rate per segment, 40 repetitions, {len(seeds)} x {runs} runs, 200-step limit")
     if args.rmsd_trials:
         t0 = time.perf_counter()
-        r = pathfinding_rmsd(world, 40, args.rmsd_trials)
+        r = pathfinding_rmsd(40, args.rmsd_trials)
         print(f"\n2b. pathfinding RMSD at 40 repetitions, Figure 7's protocol, {args.rmsd_trials} trials (mean +- se)"
               f"  [{time.perf_counter() - t0:.0f} s]")
         for name, per in r.items():

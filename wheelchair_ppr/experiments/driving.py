@@ -143,25 +143,18 @@ def pathfinding_reach(world: GridWorld, repetitions: int = 40, train_seeds=(101,
     return out
 
 
-def pathfinding_rmsd(world: GridWorld, repetitions: int = 40, trials: int = 4, learners: dict | None = None) -> dict:
-    """Figure 7's protocol at one size (trial k: seed ``seed_of(7, repetitions, k)``, training on
-    its stream 0, one fresh traversal from its stream 1): RMSD per segment of each learner
-    (per-segment model, as ``drive`` uses) and of the floor, mean and standard error over trials."""
-    from learning.metrics import evaluate
-    from wheelchair_ppr.experiments.common import rng
-    from wheelchair_ppr.experiments.pathfinding import pathfinding_setup
+def pathfinding_rmsd(repetitions: int = 40, trials: int = 4, learners: dict | None = None) -> dict:
+    """Figure 7's protocol at one size (:func:`wheelchair_ppr.experiments.pathfinding.segment_scores`,
+    trials 0 .. ``trials`` - 1): RMSD per segment of each learner (per-segment model, as ``drive``
+    uses) and of the floor, mean and standard error over trials, on the default world."""
+    from wheelchair_ppr.experiments.pathfinding import segment_scores
 
     learners = learners if learners is not None else {"ppr": lambda d: PPRLearner().fit(d)}
-    route, floors, _ = pathfinding_setup()
+    fits = {method: (lambda d, name, seed, fit=fit: fit(d).model_) for method, fit in learners.items()}
     scores: dict = {}
     for trial in range(trials):
-        seed = seed_of(7, repetitions, trial)
-        train = pathfinding_protocol(repetitions, rng(seed, 0), world, route)
-        test = pathfinding_protocol(1, rng(seed, 1), world, route)
-        for name, episode, truth in zip(test.data.meta["segments"], test.data.episodes, test.distributions):
-            models = {method: fit(select(train.data, name)).model_ for method, fit in learners.items()}
-            for method, model in {**models, "floor": floors[name]}.items():
-                scores.setdefault(name, {}).setdefault(method, []).append(evaluate(model, [episode], [truth])["rmsd"])
+        for name, method, _, score in segment_scores(repetitions, trial, fits):
+            scores.setdefault(name, {}).setdefault(method, []).append(score)
     return {name: {m: {"mean": float(np.mean(v)), "se": float(np.std(v) / np.sqrt(len(v)))} for m, v in per.items()}
             for name, per in scores.items()}
 

@@ -54,28 +54,37 @@ def select(data: EpisodeSet, name: str) -> EpisodeSet:
     return EpisodeSet(data.observations, data.actions, [e for e, n in zip(data.episodes, names) if n == name])
 
 
-def pathfinding_trial(task: tuple[int, int]) -> list[dict]:
-    """Figure 7: per segment, RMSD on a fresh traversal after ``size`` repetitions of the route."""
-    size, trial = task
+def segment_scores(size: int, trial: int, fits: dict) -> list[tuple[str, str, int, float]]:
+    """Figure 7's protocol for one size and trial: ``size`` repetitions of the route from seed
+    ``seed_of(7, size, trial)`` (its stream 0), one fresh traversal (its stream 1); per segment of
+    that traversal, ``(segment, method, seed, rmsd)`` of each model ``fits[method](data, segment,
+    seed)`` learns from the segment's training episodes, and of the floor."""
     world = default_world()
-    route, floors, states = pathfinding_setup()
+    route, floors, _ = pathfinding_setup()
     seed = seed_of(7, size, trial)
     train = pathfinding_protocol(size, rng(seed, 0), world, route)
     test = pathfinding_protocol(1, rng(seed, 1), world, route)
     out = []
     for name, episode, truth in zip(test.data.meta["segments"], test.data.episodes, test.distributions):
         data = select(train.data, name)
-        models = {
-            "ppr": PPRLearner().fit(data).model_,
-            "ppr-eps0.1": PPRLearner(epsilon=0.1).fit(data).model_,
-            "ppr-context": ContextPPRLearner().fit(data).model_,
-            "fsc": fit_fsc_compact(BaumWelch(n_states=states[name], seed=seed, **FSC_PATHFINDING), data),
-            "floor": floors[name],
-        }
+        models = {method: fit(data, name, seed) for method, fit in fits.items()} | {"floor": floors[name]}
         for method, model in models.items():
-            score = evaluate(model, [episode], [truth])
-            out.append(row(7, method, size, trial, seed, f"rmsd_{name}", score["rmsd"]))
+            out.append((name, method, seed, evaluate(model, [episode], [truth])["rmsd"]))
     return out
+
+
+def pathfinding_trial(task: tuple[int, int]) -> list[dict]:
+    """Figure 7: per segment, RMSD on a fresh traversal after ``size`` repetitions of the route."""
+    size, trial = task
+    states = pathfinding_setup()[2]
+    fits = {
+        "ppr": lambda d, name, seed: PPRLearner().fit(d).model_,
+        "ppr-eps0.1": lambda d, name, seed: PPRLearner(epsilon=0.1).fit(d).model_,
+        "ppr-context": lambda d, name, seed: ContextPPRLearner().fit(d).model_,
+        "fsc": lambda d, name, seed: fit_fsc_compact(BaumWelch(n_states=states[name], seed=seed, **FSC_PATHFINDING), d),
+    }
+    return [row(7, method, size, trial, seed, f"rmsd_{name}", score)
+            for name, method, seed, score in segment_scores(size, trial, fits)]
 
 
 def plot7(rows, path) -> None:
