@@ -1,5 +1,5 @@
 """The default PPR learner on the whole pathfinding route (one model, no --segment), per segment
-against the learner-view floor (scripts/floor.py), with the default without merged histories
+against the learner-view floor (sim/floor.py), with the default without merged histories
 (``merge=False``) and Algorithm 1 (epsilon 0.9) alongside.
 
 Targets (issue 11): within 0.02 of the floor from 20 repetitions on A..E, E -> F at most 0.05 at
@@ -13,11 +13,8 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from pathlib import Path
 
 import numpy as np
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -64,5 +61,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-
     raise SystemExit(main())
