@@ -295,3 +295,55 @@ def oracle(teacher: MemoryTeacher, train: Sample) -> BeliefPolicy:
     tot = counts.sum(axis=2, keepdims=True)
     pi = np.where(tot > 0, counts / np.maximum(tot, 1), fallback[None])
     return BeliefPolicy(train.data.observations, train.data.actions, pi, teacher.T, teacher.b0)
+
+
+def teacher_as_fsc(teacher: MemoryTeacher, observations, actions):
+    """The teacher as an ``fsc-model`` of modes x observations states, (s, o) -> index s |O| + o:
+    it emits pi[s, o] and moves to (s', o') with probability T[s, o, a, s'] (o' being what the
+    world shows next), so its predictions are the truth's (the start of ``em_controller_class``)."""
+    from learning.fsc import FSCModel
+
+    K, n_obs, n_act = teacher.pi.shape
+    initial = np.zeros((n_obs, K * n_obs))
+    psi = teacher.pi.reshape(K * n_obs, n_act)
+    eta = np.zeros((K * n_obs, n_act, n_obs, K * n_obs))
+    for s in range(K):
+        for o in range(n_obs):
+            initial[o, s * n_obs + o] = teacher.b0[s]
+            for o2 in range(n_obs):
+                eta[s * n_obs + o, :, o2, o2::n_obs] = teacher.T[s, o]
+    return FSCModel(observations, actions, initial, psi, eta)
+
+
+def em_controller_class(teacher, data, max_iter: int = 2000, tol: float = 1e-10):
+    """The maximum-likelihood controller of the family's form (K modes, pi[s, o, a] and
+    T[s, o, a, s'] free, the teacher's b0) on ``data``, by EM started at the teacher's own
+    (pi, T), as an ``fsc-model`` (``teacher_as_fsc``'s layout). Given the teacher's number of
+    modes and a start at the truth, it is the best a learner that knows no more of the teacher's
+    structure can expect (scripts/memory_bound.py). The E-step is the baseline's
+    forward-backward; the M-step ties the transition counts over the next observation, which
+    the mode's move does not depend on."""
+    from learning.forward_backward import forward_backward, prepare_groups
+    from learning.fsc import FSCModel
+
+    K, n_obs, n_act = teacher.pi.shape
+    fsc = teacher_as_fsc(teacher, data.observations, data.actions)
+    groups = prepare_groups(data, True, fsc.n_states)
+    initial, psi, eta = fsc.initial, fsc.psi.copy(), fsc.eta.copy()
+    last = -np.inf
+    for _ in range(max_iter):
+        st = forward_backward(initial, psi, eta, groups)
+        tot = st.psi.sum(axis=1, keepdims=True)
+        psi = np.where(tot > 0, st.psi / np.where(tot > 0, tot, 1.0), psi)
+        # counts of (s, o) a -> s', summed over the next observation o'
+        c = st.eta.reshape(K, n_obs, n_act, n_obs, K, n_obs).sum(axis=(3, 5))
+        tot = c.sum(axis=3, keepdims=True)
+        old = eta.reshape(K, n_obs, n_act, n_obs, K, n_obs)[:, :, :, 0, :, 0]
+        T = np.where(tot > 0, c / np.where(tot > 0, tot, 1.0), old)
+        eta = np.zeros_like(eta)
+        for o2 in range(n_obs):
+            eta[:, :, o2, o2::n_obs] = T.reshape(K * n_obs, n_act, K)
+        if st.log_likelihood - last <= tol * abs(st.log_likelihood):
+            break
+        last = st.log_likelihood
+    return FSCModel(data.observations, data.actions, initial, psi, eta)

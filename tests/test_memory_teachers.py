@@ -8,7 +8,14 @@ import numpy as np
 import pytest
 
 from learning.metrics import evaluate
-from sim.memory_teachers import FAMILY, BeliefPolicy, oracle, sample
+from sim.memory_teachers import (
+    FAMILY,
+    BeliefPolicy,
+    em_controller_class,
+    oracle,
+    sample,
+    teacher_as_fsc,
+)
 
 
 @pytest.mark.parametrize("name", sorted(FAMILY))
@@ -44,6 +51,45 @@ def test_sampling_is_reproducible():
     a, b = (sample(FAMILY["random-switch"](), 1200, seed=7) for _ in range(2))
     assert all(np.array_equal(x, y) for x, y in zip(a.data.episodes, b.data.episodes))
     assert a.data.n_steps == 1200
+
+
+@pytest.mark.parametrize("name", sorted(FAMILY))
+def test_teacher_as_fsc_predicts_the_truth(name):
+    """The teacher written as an fsc-model of modes x observations states is the truth (the start
+    of the controller-class bound below)."""
+    teacher = FAMILY[name]()
+    test = sample(teacher, 600, seed=3)
+    fsc = teacher_as_fsc(teacher, test.data.observations, test.data.actions)
+    assert evaluate(fsc, test.data.episodes, test.distributions)["rmsd"] < 1e-12
+
+
+def _class_bound(name: str, steps: int) -> tuple[float, float]:
+    """Means over TRIALS (the bench's seeds) of the oracle's RMSD and of the maximum-likelihood
+    controller of the family's form started at the truth (scripts/memory_bound.py)."""
+    teacher = FAMILY[name]()
+    world = teacher.world()
+    test = sample(teacher, 3000, seed=999, world=world)
+    got = []
+    for trial in range(TRIALS):
+        train = sample(teacher, steps, seed=1000 * trial + steps, world=world)
+        got.append([evaluate(m, test.data.episodes, test.distributions)["rmsd"]
+                    for m in (oracle(teacher, train), em_controller_class(teacher, train.data))])
+    return tuple(np.mean(got, axis=0))
+
+
+def test_random_switch_is_over_twice_the_oracle_even_in_the_true_class_from_the_truth():
+    """Why issue 11's 2x target is not met on random-switch: its mode is not a function of the
+    history, so the learner's data hold less than the oracle's, which counts at the true modes.
+    The maximum-likelihood controller of the family's own form, given the number of modes and
+    started at the truth, is 2.42x, 2.12x, 2.08x, 2.32x the oracle at 1000, 3000, 6000, 30000
+    steps (means over 6 training sets, scripts/memory_bound.py --trials 6). Here: 6000 steps,
+    the bench's 2 training sets, ratio of the mean RMSDs 2.57 (3.6 and 1.9 each), asserted
+    above 2. On flip, whose mode is a function of the history, the same estimator is the oracle
+    (EM keeps the truth's zeros)."""
+    oracle_rmsd, bound = _class_bound("random-switch", 6000)
+    assert bound > 2.0 * oracle_rmsd
+    oracle_rmsd, bound = _class_bound("flip", 3000)
+    assert bound == pytest.approx(oracle_rmsd, rel=1e-6)
 
 
 # -- the default learner on the family (docs/ppr.md, scripts/bench_memory_teachers.py) ---------

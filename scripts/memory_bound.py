@@ -1,0 +1,107 @@
+"""How close to the oracle can a learner of a memory teacher's data come? A bound, by measurement.
+
+The oracle of sim/memory_teachers.py counts Pr(a | s, o) at the teacher's *true* modes. A learner
+sees only (o, a). Where the mode is a function of the history the two see the same thing; where
+it is not (``random-switch``: the mode switches at random) the learner's data hold less than the
+oracle's, and an efficient estimator's error stays above the oracle's by the missing
+information. This script measures that gap with two estimators that are *given* what no learner
+has, the teacher's number of states and a start at the truth (so no local optimum is in the way):
+
+- ``controller class``: the maximum-likelihood controller of the family's own form (K modes,
+  a ~ pi[s, o], s' ~ T[s, o, a, s'], pi and T free, b0 the teacher's as the oracle has it), by
+  EM started at the truth. The E-step is the baseline's forward-backward
+  (``learning.forward_backward``) on the teacher written as an ``fsc-model`` of modes x
+  observations states (``sim.memory_teachers.em_controller_class``); the M-step ties the transition
+  counts over the next observation (the mode's move does not depend on it). The class holds
+  every teacher of the family; a learner that is not told more of the teacher's structure than
+  that cannot expect to do better.
+- ``PPR class``: the linear PPR of the truth (exact: Algorithm 1 on the true policy matrix),
+  refined on the training episodes by maximum likelihood (``learning.ppr_refine.refine``, with a
+  small ridge ``--ridge`` towards the start) from there: the best of the PPRs of the truth's
+  rank, the class of the default learner's refined PPR.
+
+Both are scored as scripts/bench_memory_teachers.py scores the default learner (RMSD on 3000
+fresh steps, the bench's training seeds, mean over ``--trials``), with the ratio to the oracle.
+On the deterministic teachers EM from the truth keeps the truth's zeros, so the controller class
+is the oracle there (the merged machine's case); the bound says something on ``random-switch``.
+
+    .venv/bin/python scripts/memory_bound.py                          # random-switch and flip
+    .venv/bin/python scripts/memory_bound.py --teachers random-switch --sizes 3000,30000
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+
+def truth_as_ppr(teacher):
+    """The teacher's learner-view policy as a linear PPR: state x = the belief over modes, the
+    test o a q succeeds from mode s with probability pi[s, o, a] * sum_s' T[s, o, a, s'] u_q(s')."""
+    from learning.ppr_variants import LinearPolicy, linear_to_ppr
+
+    pi, T = teacher.pi, teacher.T
+    K, n_obs, n_act = pi.shape
+
+    def apply_t(o: int, a: int, u: np.ndarray) -> np.ndarray:
+        return pi[:, o, a] * (T[:, o, a, :] @ u)
+
+    return linear_to_ppr(LinearPolicy(n_obs, n_act, teacher.b0, apply_t))
+
+
+def bounds(teacher, train, test, ridge: float) -> dict[str, float]:
+    """RMSD on ``test`` of the oracle and of the two estimators started at the truth."""
+    from learning.counting import PrefixTree
+    from learning.metrics import evaluate
+    from learning.ppr import PPRModel
+    from learning.ppr_refine import refine
+    from sim.memory_teachers import em_controller_class, oracle
+
+    d = train.data
+
+    def score(model):
+        return evaluate(model, test.data.episodes, test.distributions)["rmsd"]
+
+    tests, initial, _, m_oaq = truth_as_ppr(teacher)
+    r = refine(PrefixTree.from_episodes(d), initial, m_oaq, max_iter=500, ridge=ridge)
+    ppr = PPRModel(d.observations, d.actions, [list(t) for t in tests], r.initial,
+                   r.m_oaq[:, :, 0].copy(), r.m_oaq)
+    return {"oracle": score(oracle(teacher, train)), "controller class": score(em_controller_class(teacher, d)),
+            "PPR class": score(ppr), "rank": len(tests)}
+
+
+def measure(names, sizes, trials: int, ridge: float) -> list[dict]:
+    from sim.memory_teachers import FAMILY, sample
+
+    rows = []
+    for name in names:
+        teacher = FAMILY[name]()
+        world = teacher.world()
+        test = sample(teacher, 3000, seed=999, world=world)  # the bench's test stream
+        for steps in sizes:
+            got = [bounds(teacher, sample(teacher, steps, seed=1000 * trial + steps, world=world), test, ridge)
+                   for trial in range(trials)]  # the bench's training seeds
+            row = {"teacher": name, "steps": steps}
+            row.update({k: float(np.mean([g[k] for g in got])) for k in got[0]})
+            rows.append(row)
+            parts = "  ".join(f"{k} {row[k]:.4f} ({row[k] / row['oracle']:.2f}x)"
+                              for k in ("controller class", "PPR class"))
+            print(f"{name:14s} {steps:6d}  oracle {row['oracle']:.4f}  {parts}", flush=True)
+    return rows
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--teachers", default="random-switch,flip")
+    p.add_argument("--sizes", default="1000,3000,6000,30000")
+    p.add_argument("--trials", type=int, default=2)
+    p.add_argument("--ridge", type=float, default=1e-3,
+                   help="ridge of the PPR-class refinement towards its start, the truth (small)")
+    a = p.parse_args(argv)
+    measure(a.teachers.split(","), [int(s) for s in a.sizes.split(",")], a.trials, a.ridge)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
