@@ -659,13 +659,10 @@ def training_log_likelihood(tree: PrefixTree, m_oa, P, chunk: int = 4096, floor:
 
 
 def _fewest_within_one_se(counts: np.ndarray, log_probs: list[np.ndarray]) -> int:
-    """The number of core tests to keep: the fewest whose held-out log-likelihood is within one
-    standard error of the best's (the one-standard-error rule of cross-validation). The error
-    is of the summed per-step difference to the best, the steps taken as independent. A
-    difference the held-out fifth cannot tell from noise does not buy a core test: an extra
-    test learned from few data can extrapolate badly to histories the data hardly hold (a
-    reactive teacher at 600 steps: 0.15 nats better on the fifth, 14 times the oracle's RMSD on
-    a fresh stream)."""
+    """The fewest core tests whose held-out log-likelihood is within one standard error of the
+    best's (the one-standard-error rule of cross-validation): the error is of the summed
+    per-step difference to the best, the steps taken as independent. Below the best, the
+    fixed fifth cannot tell the two numbers apart (see ``PPRLearner._select_rank``)."""
     w = counts.astype(np.float64)
     totals = [float((w * lp).sum()) for lp in log_probs]
     best = int(np.argmax(totals))
@@ -712,7 +709,9 @@ class PPRLearner:
 
     Learned attributes: ``model_`` (a :class:`~learning.ppr.PPRModel`), ``core_tests_``, ``rank_``,
     ``pivots_``, ``discovered_tests_`` (before the cut), ``validation_scores_`` (held-out
-    log-likelihood per number of core tests), ``tree_`` (the counts), ``n_steps_``;
+    log-likelihood per number of core tests), ``cross_validation_scores_`` (the same summed over
+    five folds, when the fifth alone could not tell: empty otherwise), ``tree_`` (the counts),
+    ``n_steps_``;
     ``merge_scores_`` (held-out log-likelihood per merge level tried), ``merge_alpha_`` and
     ``n_states_`` (the level and number of states of the machine kept, None when the refined
     PPR is kept).
@@ -788,6 +787,7 @@ class PPRLearner:
         tests, columns = list(found.core_tests), list(found.columns)
         self.discovered_tests_ = [list(t) for t in tests]
         self.validation_scores_: list[float] = []
+        self.cross_validation_scores_: list[float] = []
         refine_on = (self.epsilon is None if self.refine is None else self.refine) and self.refine_iterations > 0
         held_out = data is not None and not tree.exact and len(tests) > 1 and len(data.episodes) >= 10
         iterations = 0
@@ -883,8 +883,26 @@ class PPRLearner:
                 break  # two losses in a row: more core tests only fit noise (saves the time)
         if not select:
             return len(tests), scores, its
-        return _fewest_within_one_se(val_tree.count, [self._held_out_log_probs[("ppr", r)]
-                                                      for r in range(1, len(scores) + 1)]), scores, its
+        best = int(np.argmax(scores)) + 1
+        lps = [self._held_out_log_probs[("ppr", r)] for r in range(1, len(scores) + 1)]
+        if _fewest_within_one_se(val_tree.count, lps) < best:
+            # the fifth cannot tell: the other four fifths are held out in turn and the sum of
+            # the five folds' log-likelihoods decides (a 600-step reactive stream: +0.15 nats on
+            # the fifth for a spurious second test, -32 nats over the five folds; docs/ppr.md)
+            totals = np.array(scores)
+            for fit_k, val_k in _other_folds(data, depth):
+                columns_k = columns_for(fit_k, tests)
+                for r in range(1, len(scores) + 1):
+                    initial, m_oa, m_oaq = self._parameters(fit_k, columns_k[:r], min(self.refit_iterations, 5))
+                    if refine_on and r > 1:
+                        ref = self._refine(fit_k, columns_k[:r], initial, m_oaq)
+                        initial, m_oaq = ref.initial, ref.m_oaq
+                        m_oa = m_oaq[:, :, 0]
+                    P = filter_states(val_k, initial, m_oa, m_oaq)
+                    totals[r - 1] += float((val_k.count * node_log_probs(val_k, m_oa, P, floor=1e-6)).sum())
+            self.cross_validation_scores_ = [float(t) for t in totals]
+            best = int(np.argmax(totals)) + 1
+        return best, scores, its
 
     def _merge_scores(self, data: EpisodeSet, split) -> dict[float, float]:
         """Held-out log-likelihood of the merged-histories PPR learned on the other four fifths,
@@ -944,14 +962,35 @@ class PPRLearner:
         return chosen
 
 
-def _split(data: EpisodeSet, depth) -> tuple[PrefixTree, PrefixTree] | None:
-    """The prefix trees of the four fifths learned on and the fifth held out (None when either
-    is empty). A fixed pseudo-random fifth: a rule such as every fifth episode could pick one
-    segment of a route, or one phase of any periodic protocol, as the whole held-out set."""
-    out = np.random.default_rng(VALIDATION_SEED).random(len(data.episodes)) < 0.2
-    held = [e for e, o in zip(data.episodes, out) if o]
-    rest = [e for e, o in zip(data.episodes, out) if not o]
+def _folds(n_episodes: int) -> np.ndarray:
+    """Fold 0 to 4 of each episode: fold 0 is the fixed pseudo-random fifth (a rule such as every
+    fifth episode could pick one segment of a route, or one phase of any periodic protocol, as
+    the whole held-out set), the rest drawn into folds 1 to 4."""
+    held = np.random.default_rng(VALIDATION_SEED).random(n_episodes) < 0.2
+    rest = np.random.default_rng(VALIDATION_SEED + 1).integers(1, 5, n_episodes)
+    return np.where(held, 0, rest)
+
+
+def _fold_trees(data: EpisodeSet, depth, fold: np.ndarray, k: int) -> tuple[PrefixTree, PrefixTree] | None:
+    held = [e for e, f in zip(data.episodes, fold) if f == k]
+    rest = [e for e, f in zip(data.episodes, fold) if f != k]
     if not held or not rest:
         return None
     return (PrefixTree.from_episodes(EpisodeSet(data.observations, data.actions, rest), depth),
             PrefixTree.from_episodes(EpisodeSet(data.observations, data.actions, held), depth))
+
+
+def _split(data: EpisodeSet, depth) -> tuple[PrefixTree, PrefixTree] | None:
+    """The prefix trees of the four fifths learned on and the fixed fifth held out (fold 0 of
+    ``_folds``; None when either is empty)."""
+    return _fold_trees(data, depth, _folds(len(data.episodes)), 0)
+
+
+def _other_folds(data: EpisodeSet, depth):
+    """The (learned on, held out) trees of folds 1 to 4 (empty ones skipped): with the fifth,
+    five-fold cross-validation."""
+    fold = _folds(len(data.episodes))
+    for k in range(1, 5):
+        pair = _fold_trees(data, depth, fold, k)
+        if pair is not None:
+            yield pair

@@ -405,9 +405,10 @@ def test_rank_is_cut_to_what_held_out_episodes_support():
 
 def test_a_reactive_teacher_keeps_one_core_test_when_the_second_is_noise():
     """A 600-step obstacle stream (seed 80060013 of the sim figure) where discovery proposes a
-    second core test that the held-out fifth prefers by a fraction of a nat: the one-standard-
-    error rule keeps one, and the model is the per-observation oracle (before the rule the
-    second test's model gave 14 times the oracle's RMSD on a fresh stream)."""
+    second core test that the held-out fifth prefers by a fraction of a nat (0.15, within one
+    standard error): five-fold cross-validation then decides and keeps one (32 nats better over
+    the five folds), and the model is the per-observation oracle (the second test's model gave
+    14 times the oracle's RMSD on a fresh stream)."""
     from learning.metrics import evaluate
     from learning.reactive import ActionCounts
     from sim.rollout import obstacle_protocol
@@ -418,7 +419,33 @@ def test_a_reactive_teacher_keeps_one_core_test_when_the_second_is_noise():
     test = obstacle_protocol(100, 80060013 * 10 + 1, world=world)
     learner = PPRLearner().fit(train.data)
     assert len(learner.validation_scores_) >= 2  # the second test was proposed and scored
+    assert learner.validation_scores_[1] > learner.validation_scores_[0]  # the fifth alone: two
+    assert learner.cross_validation_scores_[0] > learner.cross_validation_scores_[1]  # five folds: one
     assert learner.rank_ == 1
     ppr = evaluate(learner.model_, test.data.episodes, test.distributions)["rmsd"]
     oracle = evaluate(ActionCounts().fit(train.data).model_, test.data.episodes, test.distributions)["rmsd"]
     assert ppr == pytest.approx(oracle, abs=1e-9)
+
+
+@pytest.mark.parametrize("name, steps, seed", [("flip", 1000, 2000), ("random-switch", 3000, 3000)])
+def test_five_folds_keep_a_real_second_core_test_the_fifth_cannot_tell(name, steps, seed):
+    """Teachers with memory (tests/test_memory_teachers.py's training sets) where the fifth
+    prefers two core tests by less than one standard error (flip: 5.7 nats, SE 18;
+    random-switch: 7.5, SE 16): the five folds prefer two by 96 and 155 nats, and the model
+    keeps the memory (measured 0.039 against the oracle's 0.029 on flip, 0.034 against 0.009 on
+    random-switch, whose bound is above 2x: test_memory_teachers; one core test gives 0.21 and
+    0.14)."""
+    from learning.metrics import evaluate
+    from sim.memory_teachers import FAMILY, oracle, sample
+
+    teacher = FAMILY[name]()
+    world = teacher.world()
+    test = sample(teacher, 3000, seed=999, world=world)
+    train = sample(teacher, steps, seed=seed, world=world)
+    learner = PPRLearner().fit(train.data)
+    assert learner.cross_validation_scores_, "the fifth was expected to be unsure"
+    assert learner.cross_validation_scores_[1] > learner.cross_validation_scores_[0]
+    assert learner.rank_ == 2
+    ppr = evaluate(learner.model_, test.data.episodes, test.distributions)["rmsd"]
+    best = evaluate(oracle(teacher, train), test.data.episodes, test.distributions)["rmsd"]
+    assert ppr < 4.0 * best and ppr < 0.05
