@@ -658,20 +658,24 @@ def training_log_likelihood(tree: PrefixTree, m_oa, P, chunk: int = 4096, floor:
     return float((tree.count * node_log_probs(tree, m_oa, P, chunk, floor)).sum())
 
 
+def _within_one_se(counts: np.ndarray, best: np.ndarray, other: np.ndarray) -> bool:
+    """Whether the held-out log-likelihood of ``other`` (per node, ``node_log_probs``) is within
+    one standard error of ``best``'s: the error of the summed per-step difference, the steps
+    taken as independent."""
+    w = counts.astype(np.float64)
+    d = best - other
+    mean = float((w * d).sum()) / w.sum()
+    return float((w * d).sum()) <= float(np.sqrt((w * (d - mean) ** 2).sum()))
+
+
 def _fewest_within_one_se(counts: np.ndarray, log_probs: list[np.ndarray]) -> int:
     """The fewest core tests whose held-out log-likelihood is within one standard error of the
-    best's (the one-standard-error rule of cross-validation): the error is of the summed
-    per-step difference to the best, the steps taken as independent. Below the best, the
-    fixed fifth cannot tell the two numbers apart (see ``PPRLearner._select_rank``)."""
+    best's (the one-standard-error rule of cross-validation). Below the best, the fixed fifth
+    cannot tell the two numbers apart (see ``PPRLearner._select_rank``)."""
     w = counts.astype(np.float64)
-    totals = [float((w * lp).sum()) for lp in log_probs]
-    best = int(np.argmax(totals))
-    n = w.sum()
+    best = int(np.argmax([float((w * lp).sum()) for lp in log_probs]))
     for r in range(best):
-        d = log_probs[best] - log_probs[r]
-        mean = float((w * d).sum()) / n
-        se = float(np.sqrt((w * (d - mean) ** 2).sum()))
-        if totals[best] - totals[r] <= se:
+        if _within_one_se(counts, log_probs[best], log_probs[r]):
             return r + 1
     return best + 1
 
@@ -795,6 +799,7 @@ class PPRLearner:
         merge_on = self.epsilon is None if self.merge is None else self.merge
         self._held_out_log_probs: dict = {}
         self._merge_sizes: dict = {}
+        self._fold_totals: dict = {}
         split = _split(data, depth) if held_out and (select or refine_on or merge_on) else None
         if held_out and (select or refine_on):
             keep, self.validation_scores_, its = self._select_rank(data, depth, tests, select, refine_on, split)
@@ -808,7 +813,7 @@ class PPRLearner:
             self.merge_scores_ = self._merge_scores(data, split)
             alpha_merge = self._choose(split, tree.n_observations, tree.n_actions, len(tests))
         self.merge_alpha_ = alpha_merge
-        self._held_out_log_probs = {}  # scratch of the choice: not kept with the learner
+        self._held_out_log_probs, self._fold_totals = {}, {}  # scratch of the choice: not kept
         if alpha_merge is not None:
             machine = self._final_machine(tree, alpha_merge)
             tests, initial, m_oa, m_oaq = machine_to_ppr(machine)
@@ -889,20 +894,36 @@ class PPRLearner:
             # the fifth cannot tell: the other four fifths are held out in turn and the sum of
             # the five folds' log-likelihoods decides (a 600-step reactive stream: +0.15 nats on
             # the fifth for a spurious second test, -32 nats over the five folds; docs/ppr.md)
-            totals = np.array(scores)
-            for fit_k, val_k in _other_folds(data, depth):
-                columns_k = columns_for(fit_k, tests)
-                for r in range(1, len(scores) + 1):
-                    initial, m_oa, m_oaq = self._parameters(fit_k, columns_k[:r], min(self.refit_iterations, 5))
-                    if refine_on and r > 1:
-                        ref = self._refine(fit_k, columns_k[:r], initial, m_oaq)
-                        initial, m_oaq = ref.initial, ref.m_oaq
-                        m_oa = m_oaq[:, :, 0]
-                    P = filter_states(val_k, initial, m_oa, m_oaq)
-                    totals[r - 1] += float((val_k.count * node_log_probs(val_k, m_oa, P, floor=1e-6)).sum())
+            totals = [scores[r - 1] + self._fold_total(data, depth, ("ppr", r), tests, refine_on)
+                      for r in range(1, len(scores) + 1)]
             self.cross_validation_scores_ = [float(t) for t in totals]
             best = int(np.argmax(totals)) + 1
         return best, scores, its
+
+    def _candidate(self, tree: PrefixTree, key, tests, refine_on: bool):
+        """(initial, m_oa, m_oaq) of candidate ``("ppr", r)`` learned on ``tree``: the PPR of the
+        first r core tests, refined as the fifth scores it."""
+        arg = key[1]
+        columns = columns_for(tree, tests[:arg])
+        initial, m_oa, m_oaq = self._parameters(tree, columns, min(self.refit_iterations, 5))
+        if refine_on and arg > 1:
+            ref = self._refine(tree, columns, initial, m_oaq)
+            initial, m_oaq = ref.initial, ref.m_oaq
+            m_oa = m_oaq[:, :, 0]
+        return initial, m_oa, m_oaq
+
+    def _fold_total(self, data: EpisodeSet, depth, key, tests, refine_on: bool) -> float:
+        """The held-out log-likelihood of candidate ``key`` summed over folds 1 to 4 (each learned
+        on the other four; with the fifth's score, five-fold cross-validation). Cached per
+        candidate for one fit."""
+        if key not in self._fold_totals:
+            total = 0.0
+            for fit_k, val_k in _other_folds(data, depth):
+                initial, m_oa, m_oaq = self._candidate(fit_k, key, tests, refine_on)
+                P = filter_states(val_k, initial, m_oa, m_oaq)
+                total += float((val_k.count * node_log_probs(val_k, m_oa, P, floor=1e-6)).sum())
+            self._fold_totals[key] = total
+        return self._fold_totals[key]
 
     def _merge_scores(self, data: EpisodeSet, split) -> dict[float, float]:
         """Held-out log-likelihood of the merged-histories PPR learned on the other four fifths,
@@ -935,7 +956,9 @@ class PPRLearner:
         """The level of the merge test whose machine to keep, or None for the refined PPR of
         ``rank`` core tests: the candidate with the highest held-out log-likelihood (of equal
         scores, the one with the fewest free parameters: |O| |A| N^2 for the PPR,
-        K |O| (|A| - 1) for a machine of K states)."""
+        K |O| (|A| - 1) for a machine of K states). (Five folds where the fifth cannot tell, as
+        for the rank, were tried here: on the memory teachers they changed no choice, at up to
+        five times the cost; docs/ppr.md.)"""
         if ("ppr", rank) not in self._held_out_log_probs:
             return None  # the PPR was not scored (no rank selection, no refinement): no judge
         lp = self._held_out_log_probs[("ppr", rank)]
