@@ -99,7 +99,19 @@ def main(argv=None) -> int:
     p.add_argument("--ridge", type=float, default=1e-3,
                    help="ridge of the PPR-class refinement towards its start, the truth (small)")
     a = p.parse_args(argv)
-    measure(a.teachers.split(","), [int(s) for s in a.sizes.split(",")], a.trials, a.ridge)
+    from sim.memory_teachers import FAMILY
+
+    names = a.teachers.split(",")
+    unknown = [n for n in names if n not in FAMILY]
+    if unknown:
+        p.error(f"unknown teacher {unknown[0]!r}; the family: {', '.join(FAMILY)}")
+    try:
+        sizes = [int(s) for s in a.sizes.split(",")]
+    except ValueError:
+        p.error(f"--sizes must be comma-separated integers, got {a.sizes!r}")
+    if min(sizes) < 1 or a.trials < 1 or a.ridge < 0:
+        p.error("sizes and --trials must be at least 1, --ridge at least 0")
+    measure(names, sizes, a.trials, a.ridge)
     return 0
 
 
