@@ -1,18 +1,21 @@
-"""Likelihood refinement of a linear PPR: maximum likelihood of the training episodes through
-eq. 4 and eq. 5, with the gradient back-propagated through the filter (docs/ppr.md).
+"""Likelihood refinement of a linear PPR (beyond the paper, after Algorithm 1's parameters):
+maximum likelihood of the training episodes through eq. 4 and eq. 5, with the gradient
+back-propagated through the filter (docs/ppr.md).
 
 The training log-likelihood of a PPR is a sum over the steps of the episodes of
 log Pr(a | h, o), each a prediction of eq. 5 from the state that eq. 4 computed along the
 history. On a :class:`~learning.counting.PrefixTree` every history is one node, weighted by how
 many episodes passed through it, so one forward pass over the nodes (depth by depth, every node
 of a depth at once) gives the whole likelihood, and one backward pass (deepest first) its
-gradient with respect to ``initial`` and ``m_oaq`` (``m_oa`` is ``m_oaq[:, :, 0]``). The clipping
+gradient with respect to ``initial`` and ``m_oaq`` (``m_oa`` is ``m_oaq[:, :, 0]``). The forward
+pass is the shared one of :mod:`learning.tree_filter`; the backward pass is this module's. The clipping
 of eq. 4 and the floor of the denominator are part of the function (their derivative is 0 where
 they act), so the model optimised is exactly the model that runs.
 
 The optimiser is L-BFGS (scipy) started from the counting model, with a small ridge toward it,
 run to convergence; the learner chooses the number of core tests by the held-out likelihood of
-refined models (:meth:`learning.ppr_learn.PPRLearner._select_rank`).
+refined models (:func:`learning.ppr_select.select_rank`). :func:`refine_from_two_starts` is
+what the learner runs: the refinement from the counting model and from the plain least squares.
 """
 
 from __future__ import annotations
@@ -24,31 +27,27 @@ from scipy import sparse
 from scipy.optimize import minimize
 
 from learning.counting import PrefixTree
-from learning.ppr import DENOMINATOR_FLOOR
+from learning.policy_matrix import Column
+from learning.ppr_parameters import fit_parameters
+from learning.tree_filter import TreeFilter
 
 #: Share of the uniform distribution mixed into eq. 5 in the likelihood optimised (an action the
 #: model calls impossible costs about log(1e-6), not infinity).
 LIKELIHOOD_FLOOR = 1e-6
 
 
-class TreeFilter:
-    """Eq. 4 and eq. 5 over every node of a prefix tree, with the gradient of the likelihood."""
+class TreeLikelihood:
+    """The training log-likelihood of a PPR on a prefix tree (eq. 5 at the observation nodes, from
+    the states of the shared forward pass :class:`~learning.tree_filter.TreeFilter`) and its
+    gradient by the backward pass through eq. 4."""
 
     def __init__(self, tree: PrefixTree) -> None:
         self.tree = tree
+        self.filter = TreeFilter.of(tree)
         self.n_obs, self.n_act = tree.n_observations, tree.n_actions
-        order = np.argsort(tree.depth, kind="stable")
-        bounds = np.searchsorted(tree.depth[order], np.arange(int(tree.depth.max()) + 2))
-        self.levels = []
-        for d in range(1, len(bounds) - 1):
-            idx = order[bounds[d]: bounds[d + 1]]
-            parent = tree.parent[idx]
-            key = tree.obs[idx] * self.n_act + tree.act[idx]
-            n = len(idx)
-            to_parent = sparse.csr_matrix((np.ones(n), (parent, np.arange(n))), shape=(tree.n_nodes, n))
-            self.levels.append((idx, parent, key, to_parent))
-        self.all_parent = np.concatenate([lv[1] for lv in self.levels]) if self.levels else np.zeros(0, np.int64)
-        all_key = np.concatenate([lv[2] for lv in self.levels]) if self.levels else np.zeros(0, np.int64)
+        levels = self.filter.levels
+        self.all_parent = np.concatenate([lv[1] for lv in levels]) if levels else np.zeros(0, np.int64)
+        all_key = np.concatenate([lv[2] for lv in levels]) if levels else np.zeros(0, np.int64)
         n_all = len(all_key)
         self.all_to_key = sparse.csr_matrix((np.ones(n_all), (all_key, np.arange(n_all))),
                                             shape=(self.n_obs * self.n_act, n_all))
@@ -60,41 +59,18 @@ class TreeFilter:
         self.n_steps = float(self.trials.sum())
 
     @classmethod
-    def of(cls, tree: PrefixTree) -> TreeFilter:
-        """The filter of ``tree``, built once per tree (its level tables depend on the tree only)."""
-        f = getattr(tree, "_tree_filter", None)
+    def of(cls, tree: PrefixTree) -> TreeLikelihood:
+        """The likelihood of ``tree``, built once per tree (its tables depend on the tree only)."""
+        f = getattr(tree, "_tree_likelihood", None)
         if f is None:
             f = cls(tree)
-            tree._tree_filter = f
+            tree._tree_likelihood = f
         return f
-
-    # -- eq. 4 over the nodes ---------------------------------------------------------------
-
-    def states(self, initial, m_oaq) -> np.ndarray:
-        return self._forward(initial, m_oaq)[0]
-
-    def _forward(self, initial, m_oaq):
-        k = len(initial)
-        flat = m_oaq.reshape(-1, k, k)
-        P = np.empty((self.tree.n_nodes, k))
-        P[0] = initial
-        saved = []
-        for idx, parent, key, _ in self.levels:
-            Pp = P[parent]
-            num = np.einsum("nij,nj->ni", flat[key], Pp)
-            den = num[:, 0]
-            ok = den > DENOMINATOR_FLOOR
-            u = np.where(ok[:, None], num / np.where(ok, den, 1.0)[:, None], initial[None, :])
-            new = np.clip(u, 0.0, 1.0)
-            new[:, 0] = 1.0
-            P[idx] = new
-            saved.append((ok, u, den))
-        return P, saved
 
     # -- eq. 5 at the observation nodes, the likelihood ----------------------------------------
 
     def log_likelihood(self, initial, m_oaq) -> float:
-        P = self.states(initial, m_oaq)
+        P = self.filter.states(initial, m_oaq)
         return -self._loss(m_oaq[:, :, 0], P)[0]
 
     def _loss(self, m_oa, P):
@@ -124,7 +100,7 @@ class TreeFilter:
         tree = self.tree
         k = len(initial)
         flat = m_oaq.reshape(-1, k, k)
-        P, saved = self._forward(initial, m_oaq)
+        P, saved = self.filter.forward(initial, m_oaq)
         m_oa = m_oaq[:, :, 0]
         loss, dR, Ph = self._loss(m_oa, P)
         d_oaq = np.zeros_like(m_oaq)
@@ -135,7 +111,7 @@ class TreeFilter:
         np.add.at(dP, tree.on_node, contrib)
         d_init = np.zeros(k)
         grads = []
-        for (idx, _parent, key, to_parent), (ok, u, den) in zip(reversed(self.levels), reversed(saved)):
+        for (idx, _parent, key, to_parent), (ok, u, den) in zip(reversed(self.filter.levels), reversed(saved)):
             g = dP[idx] * ((u > 0.0) & (u < 1.0))
             g[:, 0] = 0.0
             if not ok.all():
@@ -171,7 +147,7 @@ def refine(tree: PrefixTree, initial, m_oaq, max_iter: int = 200, ridge: float =
     them. L-BFGS runs until the relative gain of an iteration is below ``tol`` or ``max_iter``.
     """
     k = len(initial)
-    f = TreeFilter.of(tree)
+    f = TreeLikelihood.of(tree)
     used = np.zeros(tree.n_observations, bool)
     used[tree.on_obs] = True  # parameters of an observation never perceived are left alone
     x0_init = np.asarray(initial, float)
@@ -199,3 +175,18 @@ def refine(tree: PrefixTree, initial, m_oaq, max_iter: int = 200, ridge: float =
     ini = np.clip(ini, 0.0, 1.0)
     ini[0] = 1.0
     return Refinement(ini, m, int(res.nit), f.log_likelihood(ini, m))
+
+
+def refine_from_two_starts(tree: PrefixTree, columns: list[Column], initial, m_oaq, max_history: int | None,
+                           max_iter: int) -> Refinement:
+    """The likelihood refinement from two starts, the counting model after its refit
+    (``initial``, ``m_oaq``) and the plain least squares before it (the likelihood has local
+    optima and either can be the better start: docs/ppr.md), keeping the one with the higher
+    training likelihood."""
+    best = refine(tree, initial, m_oaq, max_iter=max_iter)
+    lsq_initial, _, lsq_m_oaq = fit_parameters(tree, columns, max_history)
+    if not np.allclose(lsq_m_oaq, m_oaq):
+        other = refine(tree, lsq_initial, lsq_m_oaq, max_iter=max_iter)
+        if other.train_ll > best.train_ll:
+            best = other
+    return best

@@ -137,12 +137,12 @@ def test_refinement_gradient_is_the_derivative_of_the_likelihood():
     """The back-propagation through eq. 4 and eq. 5 (learning/ppr_refine.py) against central
     differences, at a model away from the optimum where clipping is not active."""
     from learning.ppr_learn import PPRLearner
-    from learning.ppr_refine import TreeFilter
+    from learning.ppr_refine import TreeLikelihood
 
     train = sample(FAMILY["flip"](), 2000, seed=3)
     learner = PPRLearner(refine=False, merge=False).fit(train.data)
     model = learner.model_
-    f = TreeFilter(learner.tree_)
+    f = TreeLikelihood(learner.tree_)
     rng = np.random.default_rng(0)
     m = model.m_oaq + 0.01 * rng.standard_normal(model.m_oaq.shape)
     ini = model.initial.copy()

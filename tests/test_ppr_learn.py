@@ -10,7 +10,8 @@ import pytest
 
 from learning.counting import PrefixTree
 from learning.episodes import EpisodeSet
-from learning.ppr_learn import PPRLearner, filter_states
+from learning.ppr_learn import PPRLearner
+from learning.tree_filter import filter_states
 
 METHODS = ["gauss-jordan", "svd"]
 

@@ -1,0 +1,103 @@
+"""Eq. 4 and eq. 5 over every node of a prefix tree at once: the model's states Pr(Q | h) at
+every history of the data, and the log-probability of every step taken.
+
+On a :class:`~learning.counting.PrefixTree` every history is one node, weighted by how many
+episodes passed through it, so one forward pass over the nodes (depth by depth, every node of a
+depth at once) filters every episode of the data. Used by the parameters' refit
+(learning/ppr_parameters.py), the model selection on held-out episodes (learning/ppr_select.py)
+and, with its backward pass, the likelihood refinement (learning/ppr_refine.py).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import sparse
+
+from learning.counting import PrefixTree
+from learning.ppr import DENOMINATOR_FLOOR
+
+
+class TreeFilter:
+    """Eq. 4 over every node of a prefix tree, one depth at a time.
+
+    ``levels`` holds, per depth, the nodes ``idx``, their parents, the flat key ``o * |A| + a``
+    of their step and the sparse ``(M, n)`` sum of a level's rows into their parents (for the
+    backward pass of the refinement).
+    """
+
+    def __init__(self, tree: PrefixTree) -> None:
+        self.tree = tree
+        self.n_obs, self.n_act = tree.n_observations, tree.n_actions
+        order = np.argsort(tree.depth, kind="stable")
+        bounds = np.searchsorted(tree.depth[order], np.arange(int(tree.depth.max()) + 2))
+        self.levels = []
+        for d in range(1, len(bounds) - 1):
+            idx = order[bounds[d]: bounds[d + 1]]
+            parent = tree.parent[idx]
+            key = tree.obs[idx] * self.n_act + tree.act[idx]
+            n = len(idx)
+            to_parent = sparse.csr_matrix((np.ones(n), (parent, np.arange(n))), shape=(tree.n_nodes, n))
+            self.levels.append((idx, parent, key, to_parent))
+
+    @classmethod
+    def of(cls, tree: PrefixTree) -> TreeFilter:
+        """The filter of ``tree``, built once per tree (its level tables depend on the tree only)."""
+        f = getattr(tree, "_tree_filter", None)
+        if f is None:
+            f = cls(tree)
+            tree._tree_filter = f
+        return f
+
+    def states(self, initial, m_oaq) -> np.ndarray:
+        """``(M, N)``: the state at every node from ``initial`` at the root."""
+        return self.forward(initial, m_oaq)[0]
+
+    def forward(self, initial, m_oaq):
+        """The states and, per level, what the backward pass needs: whether the denominator of
+        eq. 4 passed its floor, the state before clipping and the denominator."""
+        k = len(initial)
+        flat = m_oaq.reshape(-1, k, k)
+        P = np.empty((self.tree.n_nodes, k))
+        P[0] = initial
+        saved = []
+        for idx, parent, key, _ in self.levels:
+            Pp = P[parent]
+            num = np.einsum("nij,nj->ni", flat[key], Pp)
+            den = num[:, 0]
+            ok = den > DENOMINATOR_FLOOR
+            u = np.where(ok[:, None], num / np.where(ok, den, 1.0)[:, None], initial[None, :])
+            new = np.clip(u, 0.0, 1.0)
+            new[:, 0] = 1.0
+            P[idx] = new
+            saved.append((ok, u, den))
+        return P, saved
+
+
+def filter_states(tree: PrefixTree, initial, m_oa, m_oaq) -> np.ndarray:
+    """``(M, N)``: the model's state Pr(Q | h) at every node, by eq. 4 with the model's clipping
+    (:class:`TreeFilter`, cached on the tree)."""
+    m = np.array(m_oaq, dtype=np.float64)
+    m[:, :, 0] = m_oa  # the denominator of eq. 4 is m_oa . p
+    return TreeFilter.of(tree).states(np.asarray(initial, dtype=np.float64), m)
+
+
+
+def node_log_probs(tree: PrefixTree, m_oa, P, chunk: int = 4096, floor: float = 1e-12) -> np.ndarray:
+    """log Pr(a | h, o) of the step into every node h o a (eq. 5 from the parent's state in
+    ``P``, probabilities floored at ``floor``); 0 at the root."""
+    out = np.zeros(tree.n_nodes)
+    n_act = tree.n_actions
+    for start in range(1, tree.n_nodes, chunk):
+        idx = np.arange(start, min(start + chunk, tree.n_nodes))
+        r = np.einsum("nak,nk->na", m_oa[tree.obs[idx]], P[tree.parent[idx]])
+        r = np.maximum(r, 0.0)
+        s = r.sum(axis=1)
+        p = np.where(s > 0, r[np.arange(len(idx)), tree.act[idx]] / np.where(s > 0, s, 1.0), 1.0 / n_act)
+        out[idx] = np.log(np.maximum(p, floor))
+    return out
+
+
+def training_log_likelihood(tree: PrefixTree, m_oa, P, chunk: int = 4096, floor: float = 1e-12) -> float:
+    """Sum over the steps of the episodes of log Pr(a | h, o) (eq. 5 with the model's clipping), from
+    the states ``P`` at the nodes: each node's step weighted by how many episodes took it."""
+    return float((tree.count * node_log_probs(tree, m_oa, P, chunk, floor)).sum())
