@@ -1,9 +1,13 @@
 """The linear Predictive Policy Representation (paper section 4, docs/spec.md section 4).
 
 The state is p = Pr(Q | h), the success probabilities of the N core tests after the history h
-(``p[0]`` is the empty test, always 1). ``predict`` is eq. 5 and ``update`` eq. 4, with the clipping
-and the fall-back that docs/spec.md fixes so that a learned (hence slightly wrong) model can run for ever
-without producing an invalid distribution or a non-finite state.
+(``p[0]`` is the empty test, always 1). Eq. 5 (:func:`eq5_predict`) and eq. 4
+(:func:`eq4_update`) are written once, for a batch of states, with the clipping and the
+fall-back that docs/spec.md fixes so that a learned (hence slightly wrong) model can run for ever
+without producing an invalid distribution or a non-finite state. :meth:`PPRModel.predict` and
+:meth:`PPRModel.update` run them on a batch of one; the learner runs them over every history of
+the data at once (learning/tree_filter.py) and the refinement back-propagates through them
+(learning/ppr_refine.py).
 """
 
 from __future__ import annotations
@@ -30,6 +34,49 @@ VERSION = 1
 DENOMINATOR_FLOOR = 1e-9
 
 
+def eq5_predict(m_oa_rows: np.ndarray, states: np.ndarray, parts: bool = False):
+    """Eq. 5: Pr(a | h, o) from the state p(h), ``(..., |A|)``, for one state or a batch.
+
+    ``m_oa_rows`` ``(..., |A|, N)`` holds ``m_oa[o]`` of each state's observation, ``states``
+    ``(..., N)`` the states p(h) (no leading axis: one state, the model's own step). The scores
+    r_a = m_oa[o][a] . p are clipped at 0 (negatives and NaN, an overflow, count as 0) and
+    divided by their sum; where the sum is 0 or not finite the prediction is uniform. With
+    ``parts`` also the clipped scores and their sums (for a gradient through eq. 5).
+    """
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # guarded below
+        r = np.einsum("...ak,...k->...a", m_oa_rows, states)
+        r = np.where(r > 0.0, r, 0.0)
+        total = r.sum(axis=-1)
+        probs = r / total[..., None]
+    ok = (total > 0.0) & (total < np.inf)
+    if not ok.all():
+        probs[~ok] = 1.0 / r.shape[-1]
+    return (probs, r, total) if parts else probs
+
+
+def eq4_update(m_oaq_rows: np.ndarray, states: np.ndarray, initial: np.ndarray, parts: bool = False):
+    """Eq. 4: the next state p(h o a) = M p(h) / (m_oa . p(h)), ``(..., N)``, for one state or a
+    batch.
+
+    ``m_oaq_rows`` ``(..., N, N)`` holds ``m_oaq[o, a]`` of each state's step; its row 0 is
+    ``m_oa[o, a]``, so the denominator is the first entry of ``M p``. Where the denominator is
+    at most ``DENOMINATOR_FLOOR`` (a step the model thinks impossible) or the quotient is not
+    finite (an overflow), the state starts afresh at ``initial``; then the state is clipped to
+    [0, 1] and ``p[0]`` set to 1. With ``parts`` also what a backward pass needs: whether each
+    state's quotient was used, the state before clipping and the denominators.
+    """
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # guarded below
+        num = np.einsum("...ij,...j->...i", m_oaq_rows, states)
+        den = num[..., 0]
+        u = num / den[..., None]
+    ok = (den > DENOMINATOR_FLOOR) & np.isfinite(u).all(axis=-1)
+    if not ok.all():
+        u[~ok] = initial
+    new = np.clip(u, 0.0, 1.0)
+    new[..., 0] = 1.0
+    return (new, ok, u, den) if parts else new
+
+
 class PPRModel(PolicyModel):
     """A linear PPR over observation ids ``0..|O|-1`` and action ids ``0..|A|-1``.
 
@@ -54,6 +101,8 @@ class PPRModel(PolicyModel):
             raise ValueError(f"m_oa has shape {self.m_oa.shape}, expected {(n_obs, n_act, n)}")
         if self.m_oaq.shape != (n_obs, n_act, n, n):
             raise ValueError(f"m_oaq has shape {self.m_oaq.shape}, expected {(n_obs, n_act, n, n)}")
+        if not np.array_equal(self.m_oaq[:, :, 0], self.m_oa, equal_nan=True):
+            raise ValueError("m_oaq[:, :, 0] must equal m_oa (the first core test is the empty test)")
         self._p = self.initial.copy()
 
     # -- the filter -------------------------------------------------------------------------
@@ -71,29 +120,14 @@ class PPRModel(PolicyModel):
         self._p = self.initial.copy()
 
     def predict(self, observation: int) -> np.ndarray:
-        with np.errstate(over="ignore", invalid="ignore"):  # an overflow is guarded below
-            r = self.m_oa[self._check_obs(observation)] @ self._p
-            r = np.where(r > 0.0, r, 0.0)  # negatives and NaN (an overflow of m_oa @ p) count as 0
-            total = r.sum()
-        if 0.0 < total < np.inf:
-            return r / total
-        return np.full(self.n_actions, 1.0 / self.n_actions)
+        o = self._check_obs(observation)
+        return eq5_predict(self.m_oa[o], self._p)
 
     def update(self, observation: int, action: int) -> None:
         o = self._check_obs(observation)
         if not 0 <= action < self.n_actions:
             raise ValueError(f"action id {action} is out of range 0..{self.n_actions - 1}")
-        with np.errstate(over="ignore", invalid="ignore"):  # an overflow is guarded below
-            denominator = float(self.m_oa[o, action] @ self._p)
-            if denominator > DENOMINATOR_FLOOR:
-                p = (self.m_oaq[o, action] @ self._p) / denominator
-            else:  # an (o, a) the model thinks impossible: start afresh rather than divide by ~0
-                p = self.initial.copy()
-        if not np.isfinite(p).all():  # an overflow (values near 1e308): start afresh as above
-            p = self.initial.copy()
-        p = np.clip(p, 0.0, 1.0)
-        p[0] = 1.0
-        self._p = p
+        self._p = eq4_update(self.m_oaq[o, action], self._p, self.initial)
 
     def _check_obs(self, observation: int) -> int:
         if not 0 <= observation < self.n_observations:

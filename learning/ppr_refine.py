@@ -28,6 +28,7 @@ from scipy.optimize import minimize
 
 from learning.counting import PrefixTree
 from learning.policy_matrix import Column
+from learning.ppr import eq5_predict
 from learning.ppr_parameters import fit_parameters
 from learning.tree_filter import TreeFilter
 
@@ -76,9 +77,7 @@ class TreeLikelihood:
     def _loss(self, m_oa, P):
         tree = self.tree
         Ph = P[tree.on_node]
-        R = np.einsum("pak,pk->pa", m_oa[tree.on_obs], Ph)
-        pos = np.maximum(R, 0.0)
-        S = pos.sum(axis=1)
+        _, pos, S = eq5_predict(m_oa[tree.on_obs], Ph, parts=True)  # the model's eq. 5
         good = S > 0
         Ssafe = np.where(good, S, 1.0)
         n = self.success
@@ -92,7 +91,7 @@ class TreeLikelihood:
         nq = n / q
         inner = (nq * pos).sum(axis=1) / Ssafe
         dpos = -(1 - delta) / Ssafe[:, None] * (nq - inner[:, None])
-        dR = np.where(good[:, None] & (R > 0), dpos, 0.0)
+        dR = np.where(good[:, None] & (pos > 0), dpos, 0.0)
         return loss, dR, Ph
 
     def loss_and_grad(self, initial, m_oaq):

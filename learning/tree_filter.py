@@ -14,7 +14,7 @@ import numpy as np
 from scipy import sparse
 
 from learning.counting import PrefixTree
-from learning.ppr import DENOMINATOR_FLOOR
+from learning.ppr import eq4_update, eq5_predict
 
 
 class TreeFilter:
@@ -53,21 +53,16 @@ class TreeFilter:
         return self.forward(initial, m_oaq)[0]
 
     def forward(self, initial, m_oaq):
-        """The states and, per level, what the backward pass needs: whether the denominator of
-        eq. 4 passed its floor, the state before clipping and the denominator."""
+        """The states and, per level, what the backward pass needs: whether the quotient of eq. 4
+        was used, the state before clipping and the denominator (the model's own eq. 4,
+        :func:`~learning.ppr.eq4_update`)."""
         k = len(initial)
         flat = m_oaq.reshape(-1, k, k)
         P = np.empty((self.tree.n_nodes, k))
         P[0] = initial
         saved = []
         for idx, parent, key, _ in self.levels:
-            Pp = P[parent]
-            num = np.einsum("nij,nj->ni", flat[key], Pp)
-            den = num[:, 0]
-            ok = den > DENOMINATOR_FLOOR
-            u = np.where(ok[:, None], num / np.where(ok, den, 1.0)[:, None], initial[None, :])
-            new = np.clip(u, 0.0, 1.0)
-            new[:, 0] = 1.0
+            new, ok, u, den = eq4_update(flat[key], P[parent], initial, parts=True)
             P[idx] = new
             saved.append((ok, u, den))
         return P, saved
@@ -86,13 +81,9 @@ def node_log_probs(tree: PrefixTree, m_oa, P, chunk: int = 4096, floor: float = 
     """log Pr(a | h, o) of the step into every node h o a (eq. 5 from the parent's state in
     ``P``, probabilities floored at ``floor``); 0 at the root."""
     out = np.zeros(tree.n_nodes)
-    n_act = tree.n_actions
     for start in range(1, tree.n_nodes, chunk):
         idx = np.arange(start, min(start + chunk, tree.n_nodes))
-        r = np.einsum("nak,nk->na", m_oa[tree.obs[idx]], P[tree.parent[idx]])
-        r = np.maximum(r, 0.0)
-        s = r.sum(axis=1)
-        p = np.where(s > 0, r[np.arange(len(idx)), tree.act[idx]] / np.where(s > 0, s, 1.0), 1.0 / n_act)
+        p = eq5_predict(m_oa[tree.obs[idx]], P[tree.parent[idx]])[np.arange(len(idx)), tree.act[idx]]
         out[idx] = np.log(np.maximum(p, floor))
     return out
 

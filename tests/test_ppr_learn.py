@@ -238,6 +238,20 @@ def test_exact_persistence_teacher_model_is_linear_in_the_last_turn():
         np.testing.assert_allclose(got, want, atol=1e-12)
 
 
+def test_the_tree_filter_runs_the_models_own_equations():
+    """The learner's batched eq. 4 and 5 over every node of the prefix tree give the training
+    log-likelihood that the model gives stepping through the episodes one state at a time."""
+    from learning.tree_filter import training_log_likelihood
+
+    data = sample_stream(persistence_teacher(), 3000, 10, seed=11)[0]
+    learner = PPRLearner(refine=False, merge=False, select_rank=False).fit(data)
+    model = learner.model_
+    assert model.n_core_tests >= 2
+    P = filter_states(learner.tree_, model.initial, model.m_oa, model.m_oaq)
+    batched = training_log_likelihood(learner.tree_, model.m_oa, P)
+    assert batched == pytest.approx(model.log_likelihood(data.episodes, floor=1e-12), rel=1e-12)
+
+
 # -- sampled data ----------------------------------------------------------------------------
 
 

@@ -55,7 +55,7 @@ def test_vanishing_denominator_falls_back_to_initial_and_state_is_clipped():
     model.m_oaq[0, 0, 1] = [5.0, 5.0]  # p1' would be 7.5 / 0.8: clipped to 1
     model.update(0, 0)
     np.testing.assert_allclose(model.state, [1.0, 1.0])
-    model.m_oaq[0, 0] = -1.0  # p' would be -2.5: clipped to 0, the empty test set to 1
+    model.m_oaq[0, 0, 1] = -1.0  # p1' would be -2 / 0.8: clipped to 0
     model.update(0, 0)
     np.testing.assert_allclose(model.state, [1.0, 0.0])
 
@@ -155,3 +155,40 @@ def test_unreadable_model_files(tmp_path):
     (tmp_path / "x.json").write_text("{not json")
     with pytest.raises(UserInputError, match="not JSON"):
         PPRModel.load(tmp_path / "x.json")
+
+
+def test_m_oaq_row_0_must_be_m_oa():
+    """Eq. 4's denominator m_oa . p is row 0 of m_oaq p (one kernel, learning.ppr.eq4_update)."""
+    model = two_test_model()
+    m_oaq = model.m_oaq.copy()
+    m_oaq[1, 2, 0, 1] += 1e-3
+    with pytest.raises(ValueError, match="m_oaq"):
+        PPRModel(OBS, ACTS, model.core_tests, model.initial, model.m_oa, m_oaq)
+
+
+def test_the_batched_equations_are_the_models_steps():
+    """eq5_predict and eq4_update over a batch of states give, row for row and to the bit, what
+    the model's predict and update give one state at a time (including the clipped, the
+    impossible and the overflowing steps)."""
+    from learning.ppr import eq4_update, eq5_predict
+
+    rng = np.random.default_rng(3)
+    n = 3
+    m_oa = rng.normal(size=(3, 3, n))
+    m_oaq = rng.normal(size=(3, 3, n, n)) * 3.0
+    m_oaq[:, :, 0] = m_oa
+    m_oa[0, 0] = m_oaq[0, 0, 0] = 0.0  # a zero denominator
+    m_oa[1, 2] = m_oaq[1, 2, 0] = 1e308  # an overflow
+    model = PPRModel(OBS, ACTS, [[], [(0, 1)], [(1, 2)]], [1.0, 0.3, 0.6], m_oa, m_oaq)
+    states, obs, act, want_p, want_next = [], [], [], [], []
+    for _ in range(300):
+        o, a = int(rng.integers(3)), int(rng.integers(3))
+        states.append(model.state)
+        obs.append(o)
+        act.append(a)
+        want_p.append(model.predict(o))
+        model.update(o, a)
+        want_next.append(model.state)
+    S, o, a = np.array(states), np.array(obs), np.array(act)
+    np.testing.assert_array_equal(eq5_predict(model.m_oa[o], S), np.array(want_p))
+    np.testing.assert_array_equal(eq4_update(model.m_oaq[o, a], S, model.initial), np.array(want_next))
