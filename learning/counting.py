@@ -14,9 +14,10 @@ The tree is built one depth at a time with numpy: a prefix's id at depth d is th
 over steps and no dense (|O||A|)^k table is ever made.
 
 The same structure holds an *exact* policy (``PrefixTree.from_policy``): then ``cond`` are the true
-Pr(a | h, o), the trials are weights of one, and there is no sampling noise. The discovery and
-fitting code in :mod:`learning.ppr_learn` works on either, which is how the tests check it against
-an analytically known teacher.
+Pr(a | h, o), the trials are weights of one, and there is no sampling noise. The policy matrix,
+discovery and parameters (:mod:`learning.policy_matrix`, :mod:`learning.ppr_discovery`,
+:mod:`learning.ppr_parameters`) work on either, which is how the tests check them against an
+analytically known teacher.
 """
 
 from __future__ import annotations

@@ -43,8 +43,9 @@ class PPRLearner:
     held-out fifth of the episodes. ``refine`` (None: on with the noise cutoff) ends with the
     likelihood refinement (learning/ppr_refine.py). ``merge`` (None: on with the noise cutoff)
     also learns the merged-histories machine (learning/ppr_merge.py) at each level of
-    ``MERGE_ALPHAS`` when discovery proposes more than one core test, and keeps it, written as
-    a linear PPR, where it predicts the held-out fifth better than the refined PPR.
+    ``learning.ppr_select.MERGE_ALPHAS`` when discovery proposes more than one core test, and
+    keeps it, written as a linear PPR, where it predicts the held-out fifth better than the
+    refined PPR.
 
     Learned attributes: ``model_`` (a :class:`~learning.ppr.PPRModel`), ``core_tests_``, ``rank_``,
     ``pivots_``, ``discovered_tests_`` (before the cut), ``validation_scores_`` (held-out

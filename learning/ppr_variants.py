@@ -1,7 +1,7 @@
 """PPR learning through a finite-memory controller, converted exactly into a PPR.
 
-The counting estimator of :mod:`learning.ppr_learn` estimates P(t | h) for every history h of the
-prefix tree; on long episodes (pathfinding: 20 to 40 steps, every history after the first few steps
+The counting estimator of :mod:`learning.policy_matrix` estimates P(t | h) for every history h of
+the prefix tree; on long episodes (pathfinding: 20 to 40 steps, every history after the first few steps
 unique) almost every row of that matrix comes from one sample. This variant estimates the policy
 through a model with few parameters instead, then writes that model *exactly* as a PPR:
 
