@@ -17,7 +17,7 @@ KL_FLOOR = 1e-6
 
 def predictions(model: PolicyModel, episodes: Sequence[np.ndarray]) -> np.ndarray:
     """The model's Pr(a | h_i, o_i) at every step, ``(L, |A|)``, episodes concatenated."""
-    parts = [model.predict_episode(e) for e in episodes if len(e)]
+    parts = model.predict_episodes([e for e in episodes if len(e)])
     return np.concatenate(parts) if parts else np.zeros((0, model.n_actions))
 
 

@@ -66,17 +66,20 @@ class PolicyModel(ABC):
             self.update(int(o), int(a))
         return out
 
+    def predict_episodes(self, episodes: Iterable[np.ndarray]) -> list[np.ndarray]:
+        """:meth:`predict_episode` of each episode, each from a reset (a model may run them all at
+        once: :class:`~learning.ppr.PPRModel` does)."""
+        return [self.predict_episode(e) for e in episodes]
+
     def log_likelihood(self, episodes: Iterable[np.ndarray], floor: float = 1e-300) -> float:
         """Sum over episodes and steps of log Pr(a_i | h_i, o_i); each episode starts at a reset.
 
         Probabilities are floored at ``floor`` so that an impossible action gives a large but
         finite penalty rather than ``-inf``.
         """
+        episodes = [np.asarray(e, dtype=np.int64).reshape(-1, 2) for e in episodes]
+        episodes = [e for e in episodes if len(e)]
         total = 0.0
-        for episode in episodes:
-            episode = np.asarray(episode, dtype=np.int64).reshape(-1, 2)
-            if len(episode) == 0:
-                continue
-            p = self.predict_episode(episode)
+        for episode, p in zip(episodes, self.predict_episodes(episodes)):
             total += float(np.log(np.maximum(p[np.arange(len(episode)), episode[:, 1]], floor)).sum())
         return total

@@ -129,6 +129,37 @@ class PPRModel(PolicyModel):
             raise ValueError(f"action id {action} is out of range 0..{self.n_actions - 1}")
         self._p = eq4_update(self.m_oaq[o, action], self._p, self.initial)
 
+    def predict_episodes(self, episodes) -> list[np.ndarray]:
+        """Predictions along each episode from a reset, all episodes at once: one batched eq. 5
+        and eq. 4 per step index over the episodes still running (the same numbers as
+        :meth:`predict_episode` episode by episode). The model is left at a reset."""
+        eps = [np.asarray(e, dtype=np.int64).reshape(-1, 2) for e in episodes]
+        lengths = np.array([len(e) for e in eps], dtype=np.int64)
+        out = [np.empty((n, self.n_actions)) for n in lengths]
+        self.reset()
+        if not len(eps) or lengths.max() == 0:
+            return out
+        steps = np.concatenate(eps)
+        for values, n, what in ((steps[:, 0], self.n_observations, "observation"),
+                                (steps[:, 1], self.n_actions, "action")):
+            bad = (values < 0) | (values >= n)
+            if bad.any():
+                raise ValueError(f"{what} id {int(values[bad][0])} is out of range 0..{n - 1}")
+        starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+        order = np.argsort(-lengths, kind="stable")  # the episodes running at step t: a prefix
+        negative = -lengths[order]  # ascending
+        pred = np.empty((len(steps), self.n_actions))
+        P = np.broadcast_to(self.initial, (len(eps), self.n_core_tests)).copy()
+        for t in range(int(lengths.max())):
+            alive = int(np.searchsorted(negative, -t, side="left"))  # episodes longer than t
+            rows = starts[order[:alive]] + t
+            o, a = steps[rows, 0], steps[rows, 1]
+            pred[rows] = eq5_predict(self.m_oa[o], P[:alive])
+            P[:alive] = eq4_update(self.m_oaq[o, a], P[:alive], self.initial)
+        for i, (s, n) in enumerate(zip(starts, lengths)):
+            out[i][:] = pred[s: s + n]
+        return out
+
     def _check_obs(self, observation: int) -> int:
         if not 0 <= observation < self.n_observations:
             raise ValueError(

@@ -192,3 +192,28 @@ def test_the_batched_equations_are_the_models_steps():
     S, o, a = np.array(states), np.array(obs), np.array(act)
     np.testing.assert_array_equal(eq5_predict(model.m_oa[o], S), np.array(want_p))
     np.testing.assert_array_equal(eq4_update(model.m_oaq[o, a], S, model.initial), np.array(want_next))
+
+
+def test_predict_episodes_runs_all_episodes_at_once_with_the_same_numbers():
+    """The batched predictions over many episodes of different lengths (empty ones too) are,
+    to the bit, the step-by-step ones, and the log-likelihood built on them is unchanged."""
+    from learning.policy import PolicyModel
+
+    rng = np.random.default_rng(8)
+    n = 3
+    m_oa = rng.normal(size=(3, 3, n))
+    m_oaq = rng.normal(size=(3, 3, n, n)) * 2.0
+    m_oaq[:, :, 0] = m_oa
+    model = PPRModel(OBS, ACTS, [[], [(0, 1)], [(1, 2)]], [1.0, 0.3, 0.6], m_oa, m_oaq)
+    episodes = [rng.integers(0, 3, size=(int(L), 2)) for L in rng.integers(0, 40, size=60)]
+    batched = model.predict_episodes(episodes)
+    assert [len(p) for p in batched] == [len(e) for e in episodes]
+    for e, p in zip(episodes, batched):
+        np.testing.assert_array_equal(p, model.predict_episode(e))
+    expected = sum(float(np.log(np.maximum(model.predict_episode(e)[np.arange(len(e)), e[:, 1]], 1e-300)).sum())
+                   for e in episodes if len(e))
+    assert PolicyModel.log_likelihood(model, episodes) == expected
+    with pytest.raises(ValueError, match="observation id 3"):
+        model.predict_episodes([np.array([[0, 0], [3, 1]])])
+    with pytest.raises(ValueError, match="action id -1"):
+        model.predict_episodes([np.array([[0, -1]])])
