@@ -68,11 +68,16 @@ def eq4_update(m_oaq_rows: np.ndarray, states: np.ndarray, initial: np.ndarray, 
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # guarded below
         num = np.einsum("...ij,...j->...i", m_oaq_rows, states)
         den = num[..., 0]
+        ok = den > DENOMINATOR_FLOOR
         u = num / den[..., None]
-    ok = (den > DENOMINATOR_FLOOR) & np.isfinite(u).all(axis=-1)
     if not ok.all():
         u[~ok] = initial
-    new = np.clip(u, 0.0, 1.0)
+    if not np.isfinite(u).all():  # rare: one reduction tells whether to look row by row
+        bad = ~np.isfinite(u).all(axis=-1)
+        ok = ok & ~bad
+        u[bad] = initial
+    new = np.maximum(u, 0.0)  # the clipping to [0, 1] (np.clip costs more on small arrays)
+    np.minimum(new, 1.0, out=new)
     new[..., 0] = 1.0
     return (new, ok, u, den) if parts else new
 

@@ -5,7 +5,10 @@ covers the interpreter, the simulated data and the learning. The time is that of
 ``PPRLearner.fit`` alone (counting, discovery, parameters, refinement). Targets (issues 3 and 11):
 10^5 obstacle steps in under 2 s, 10^6 in under 20 s, pathfinding 40 repetitions in under 10 s,
 peak memory under 2 GB; ``method`` "algorithm1" is ``PPRLearner(epsilon=0.9)`` (the paper's
-Algorithm 1, no refinement), the baseline measured in the same run.
+Algorithm 1, no refinement), the baseline measured in the same run. ``step us`` and ``batch us``
+are the learned model's prediction time per step along the first 20,000 training steps, one
+episode and one step at a time (``predict_episode``) and every episode at once
+(``predict_episodes``, what ``learning.metrics.evaluate`` runs).
 
     .venv/bin/python scripts/bench_ppr.py            # every case
     .venv/bin/python scripts/bench_ppr.py --quick    # the small ones
@@ -40,11 +43,25 @@ def one(task: str, size: int, method: str) -> dict:
     start = time.perf_counter()
     learner = (PPRLearner(epsilon=0.9) if method == "algorithm1" else PPRLearner(method=method)).fit(data)
     seconds = time.perf_counter() - start
+    episodes, total = [], 0
+    for e in data.episodes:  # the first 20,000 steps
+        if total >= 20_000:
+            break
+        episodes.append(e)
+        total += len(e)
+    model = learner.model_
+    start = time.perf_counter()
+    for e in episodes:
+        model.predict_episode(e)
+    step_us = (time.perf_counter() - start) / total * 1e6
+    start = time.perf_counter()
+    model.predict_episodes(episodes)
+    batch_us = (time.perf_counter() - start) / total * 1e6
     return {
         "task": task, "size": size, "method": method, "steps": data.n_steps,
         "episodes": len(data.episodes), "nodes": learner.tree_.n_nodes, "core_tests": learner.rank_,
         "seconds": seconds, "model_mb": len(json.dumps(learner.model_.to_json())) / 2**20, "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-        "data_mb": rss_data,
+        "data_mb": rss_data, "step_us": step_us, "batch_us": batch_us,
     }
 
 
@@ -57,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(one(args.one[0], int(args.one[1]), args.one[2])))
         return 0
     print(f"{'data':<22} {'method':<13} {'steps':>9} {'nodes':>9} {'core':>5} {'learn s':>8} "
-          f"{'model MB':>8} {'peak MB':>8} {'(data MB)':>9}")
+          f"{'model MB':>8} {'peak MB':>8} {'(data MB)':>9} {'step us':>8} {'batch us':>8}")
     ok = True
     for task, size in QUICK if args.quick else CASES:
         for method in ("gauss-jordan", "svd", "algorithm1"):
@@ -71,7 +88,8 @@ def main(argv: list[str] | None = None) -> int:
             r = json.loads(proc.stdout.strip().splitlines()[-1])
             label = f"{task} {size:,}" + (" reps" if task == "pathfinding" else " steps")
             print(f"{label:<22} {method:<13} {r['steps']:>9,} {r['nodes']:>9,} {r['core_tests']:>5} "
-                  f"{r['seconds']:>8.2f} {r['model_mb']:>8.2f} {r['peak_mb']:>8.0f} {r['data_mb']:>9.0f}", flush=True)
+                  f"{r['seconds']:>8.2f} {r['model_mb']:>8.2f} {r['peak_mb']:>8.0f} {r['data_mb']:>9.0f} "
+                  f"{r['step_us']:>8.1f} {r['batch_us']:>8.2f}", flush=True)
             if task == "obstacle":
                 limit = 2.0 if r["steps"] <= 100_000 else 20.0
             else:
