@@ -38,6 +38,9 @@ from learning.ppr_regression import PIVOT_TOLERANCE, Candidate, Design, regress
 
 @dataclass
 class DiscoveryResult:
+    """The core tests found (the empty test first, each test after its tail), their columns and
+    the pivot with which each entered."""
+
     core_tests: list[tuple[tuple[int, int], ...]]
     columns: list[Column]
     pivots: list[float]  # the pivot (or singular value) with which each core test entered

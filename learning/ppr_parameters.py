@@ -118,7 +118,6 @@ def _persist(m_oaq, o: int, a: int, i: int, m_oa) -> None:
     m_oaq[o, a, i, i] = m_oa[o, a, 0] + m_oa[o, a, i]
 
 
-
 def refit(
     tree: PrefixTree, cores: list[Column], initial, m_oa, m_oaq, max_history: int | None = None,
     iterations: int = 20, tol: float = 1e-6,

@@ -47,8 +47,9 @@ class Candidate:
 
     @property
     def pivot(self) -> float:
+        """The Gauss-Jordan pivot ``sqrt(RSS / sum w y^2)``: 0 in the span of the core columns,
+        1 orthogonal to it (Algorithm 1's eigenvalue compared with epsilon)."""
         return float(np.sqrt(max(self.rss, 0.0) / self.yy)) if self.yy > 0 else 0.0
-
 
 
 class Design:

@@ -76,7 +76,6 @@ def filter_states(tree: PrefixTree, initial, m_oa, m_oaq) -> np.ndarray:
     return TreeFilter.of(tree).states(np.asarray(initial, dtype=np.float64), m)
 
 
-
 def node_log_probs(tree: PrefixTree, m_oa, P, chunk: int = 4096, floor: float = 1e-12) -> np.ndarray:
     """log Pr(a | h, o) of the step into every node h o a (eq. 5 from the parent's state in
     ``P``, probabilities floored at ``floor``); 0 at the root."""
