@@ -1,0 +1,245 @@
+"""Model selection on a held-out fifth of the episodes (beyond the paper: the default learner's
+choice of how many of Algorithm 1's core tests to keep, and whether the merged-histories machine
+predicts better than the refined PPR).
+
+A fixed pseudo-random fifth of the episodes is held out (:func:`held_out_split`); models learned
+on the other four fifths are scored by the log-likelihood of the fifth's steps (eq. 5 along
+eq. 4, :func:`held_out_log_probs`). :func:`select_rank` scores the first r discovered core tests
+for each r and keeps the best; where a smaller r is within one standard error of it
+(:func:`fewest_within_one_se`) the fifth cannot tell, and five folds decide
+(:func:`other_folds`); :func:`merge_candidates` scores the merged-histories machine
+(learning/ppr_merge.py) at each level of ``MERGE_ALPHAS``; :func:`choose` picks the level to keep,
+or None for the PPR; :func:`final_machine` relearns the chosen machine on all the episodes.
+docs/ppr.md gives the reasons and the measurements.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from learning.counting import PrefixTree
+from learning.episodes import EpisodeSet
+from learning.policy_matrix import columns_for
+from learning.ppr_merge import StateMachine, machine_to_ppr, merge_states
+from learning.ppr_parameters import counting_parameters
+from learning.ppr_refine import refine_from_two_starts
+from learning.tree_filter import filter_states, node_log_probs
+
+#: Seed of the fixed split of episodes used to choose the number of core tests.
+VALIDATION_SEED = 0
+#: Levels of the merge test tried as candidates of the merged-histories learner (the held-out
+#: fifth chooses among them and the refined PPR: docs/ppr.md, "Merged histories").
+MERGE_ALPHAS = (1e-2, 1e-3, 1e-4, 1e-5, 1e-6)
+#: A merged machine is a candidate only if its PPR has at most this many parameters
+#: (|O| |A| N^2; about 5 MB of ppr-model JSON).
+MAX_MERGED_PARAMETERS = 250_000
+#: Probabilities of held-out steps are floored here: an action a model calls impossible costs
+#: log(1e-6), not infinity.
+HELD_OUT_FLOOR = 1e-6
+
+
+def _folds(n_episodes: int) -> np.ndarray:
+    """Fold 0 to 4 of each episode: fold 0 is the fixed pseudo-random fifth (a rule such as every
+    fifth episode could pick one segment of a route, or one phase of any periodic protocol, as
+    the whole held-out set), the others drawn into folds 1 to 4."""
+    held = np.random.default_rng(VALIDATION_SEED).random(n_episodes) < 0.2
+    rest = np.random.default_rng(VALIDATION_SEED + 1).integers(1, 5, n_episodes)
+    return np.where(held, 0, rest)
+
+
+def _fold_split(data: EpisodeSet, depth, fold: np.ndarray, k: int) -> tuple[PrefixTree, PrefixTree] | None:
+    held = [e for e, f in zip(data.episodes, fold) if f == k]
+    rest = [e for e, f in zip(data.episodes, fold) if f != k]
+    if not held or not rest:
+        return None
+    return (PrefixTree.from_episodes(EpisodeSet(data.observations, data.actions, rest), depth),
+            PrefixTree.from_episodes(EpisodeSet(data.observations, data.actions, held), depth))
+
+
+def held_out_split(data: EpisodeSet, depth) -> tuple[PrefixTree, PrefixTree] | None:
+    """The prefix trees of the four fifths learned on and the fixed fifth held out (fold 0 of
+    five; None when either is empty)."""
+    return _fold_split(data, depth, _folds(len(data.episodes)), 0)
+
+
+def other_folds(data: EpisodeSet, depth):
+    """The (learned on, held out) trees of folds 1 to 4, empty ones skipped: with the fixed
+    fifth, five-fold cross-validation."""
+    fold = _folds(len(data.episodes))
+    for k in range(1, 5):
+        pair = _fold_split(data, depth, fold, k)
+        if pair is not None:
+            yield pair
+
+
+def held_out_log_probs(val_tree: PrefixTree, initial, m_oa, m_oaq) -> np.ndarray:
+    """log Pr(a | h, o) of the step into every node of the held-out tree (eq. 5 from the states
+    of eq. 4, floored at ``HELD_OUT_FLOOR``)."""
+    P = filter_states(val_tree, initial, m_oa, m_oaq)
+    return node_log_probs(val_tree, m_oa, P, floor=HELD_OUT_FLOOR)
+
+
+def within_one_se(counts: np.ndarray, best: np.ndarray, other: np.ndarray) -> bool:
+    """Whether the held-out log-likelihood of ``other`` (per node, :func:`held_out_log_probs`) is
+    within one standard error of ``best``'s: the error of the summed per-step difference, the
+    steps taken as independent."""
+    w = counts.astype(np.float64)
+    d = best - other
+    mean = float((w * d).sum()) / w.sum()
+    return float((w * d).sum()) <= float(np.sqrt((w * (d - mean) ** 2).sum()))
+
+
+def fewest_within_one_se(counts: np.ndarray, log_probs: list[np.ndarray]) -> int:
+    """The fewest core tests whose held-out log-likelihood is within one standard error of the
+    best's (the one-standard-error rule of cross-validation). Below the best, the fixed fifth
+    cannot tell the two numbers apart (see :func:`select_rank`)."""
+    w = counts.astype(np.float64)
+    best = int(np.argmax([float((w * lp).sum()) for lp in log_probs]))
+    for r in range(best):
+        if within_one_se(counts, log_probs[best], log_probs[r]):
+            return r + 1
+    return best + 1
+
+
+@dataclass
+class RankSelection:
+    """What :func:`select_rank` found: the number of core tests to keep, the held-out
+    log-likelihood per number scored, per number the refinement's iterations (0: none), the
+    held-out log-probabilities per node of each number scored and, when the fifth could not
+    tell, the log-likelihoods summed over five folds."""
+
+    keep: int
+    scores: list[float]
+    iterations: list[int]
+    log_probs: dict[int, np.ndarray] = field(default_factory=dict)
+    cross_validation_scores: list[float] = field(default_factory=list)
+
+
+def _rank_candidate(fit_tree: PrefixTree, columns, r: int, max_history, refit_iterations: int,
+                    refine_iterations: int, refine_on: bool):
+    """(initial, m_oa, m_oaq, refinement iterations) of the PPR of the first r core tests learned
+    on ``fit_tree``, refined when ``refine_on`` (rank 1: the counts are already the likelihood's
+    maximum). A shorter refit: ranks are compared, the final fit comes after on all the data."""
+    initial, m_oa, m_oaq = counting_parameters(fit_tree, columns[:r], max_history, min(refit_iterations, 5))
+    if refine_on and r > 1:
+        ref = refine_from_two_starts(fit_tree, columns[:r], initial, m_oaq, max_history, refine_iterations)
+        return ref.initial, ref.m_oaq[:, :, 0], ref.m_oaq, max(ref.iterations, 1)
+    return initial, m_oa, m_oaq, 0
+
+
+def select_rank(split: tuple[PrefixTree, PrefixTree] | None, tests, max_history: int | None,
+                refit_iterations: int, refine_iterations: int, select: bool = True,
+                refine_on: bool = False, data: EpisodeSet | None = None, depth=None) -> RankSelection:
+    """How many of the discovered core tests (in their order of discovery, each test's tail
+    comes before it) give the best log-likelihood of held-out episodes, and for each number
+    the refinement iterations after which the held-out likelihood was best (0: none).
+
+    The fixed fifth decides unless a smaller number is within one standard error of its best
+    (:func:`fewest_within_one_se`): then, given the episodes ``data``, the other four folds are
+    held out in turn and the sum over the five decides (a 600-step reactive stream: +0.15 nats
+    on the fifth for a spurious second core test, -32 over five folds; a 1000-step flip teacher:
+    +5.7 on the fifth, standard error 18, for a real one, +96 over five folds; docs/ppr.md).
+    Without ``select`` only the full number is scored (for the refinement's stopping point).
+    """
+    if split is None:
+        return RankSelection(len(tests), [], [0] * len(tests))
+    fit_tree, val_tree = split
+    columns = columns_for(fit_tree, tests)
+    scores: list[float] = []
+    its = [0] * len(tests)
+    log_probs: dict[int, np.ndarray] = {}
+    ranks = range(1, len(tests) + 1) if select else [len(tests)]
+    for r in ranks:
+        initial, m_oa, m_oaq, its[r - 1] = _rank_candidate(fit_tree, columns, r, max_history, refit_iterations,
+                                                           refine_iterations, refine_on)
+        lp = held_out_log_probs(val_tree, initial, m_oa, m_oaq)
+        log_probs[r] = lp
+        scores.append(float((val_tree.count * lp).sum()))
+        if len(scores) >= 3 and scores[-1] < scores[-2] < scores[-3]:
+            break  # two losses in a row: more core tests only fit noise (saves the time)
+    if not select:
+        return RankSelection(len(tests), scores, its, log_probs)
+    keep = int(np.argmax(scores)) + 1
+    cv: list[float] = []
+    if data is not None and fewest_within_one_se(val_tree.count, [log_probs[r] for r in range(1, len(scores) + 1)]) < keep:
+        cv = list(scores)
+        for fit_k, val_k in other_folds(data, depth):
+            columns_k = columns_for(fit_k, tests)
+            for r in range(1, len(scores) + 1):
+                initial, m_oa, m_oaq, _ = _rank_candidate(fit_k, columns_k, r, max_history, refit_iterations,
+                                                          refine_iterations, refine_on)
+                cv[r - 1] += float((val_k.count * held_out_log_probs(val_k, initial, m_oa, m_oaq)).sum())
+        keep = int(np.argmax(cv)) + 1
+    return RankSelection(keep, scores, its, log_probs, cv)
+
+
+@dataclass
+class MergeCandidates:
+    """Per level of the merge test scored: the held-out log-likelihood, the log-probabilities per
+    node and the machine's number of states."""
+
+    scores: dict[float, float] = field(default_factory=dict)
+    log_probs: dict[float, np.ndarray] = field(default_factory=dict)
+    sizes: dict[float, int] = field(default_factory=dict)
+
+
+def merge_candidates(split: tuple[PrefixTree, PrefixTree], max_core_tests: int) -> MergeCandidates:
+    """Held-out log-likelihood of the merged-histories PPR learned on the other four fifths,
+    per level of the merge test in ``MERGE_ALPHAS`` (levels giving the same machine size are
+    scored once; machines too large for ``max_core_tests`` or ``MAX_MERGED_PARAMETERS`` are
+    left out)."""
+    fit_tree, val_tree = split
+    out = MergeCandidates()
+    seen: set = set()
+    for a in sorted(MERGE_ALPHAS):  # of equal machines the strictest level is kept
+        machine = merge_states(fit_tree, a)
+        key = (machine.n_states, machine.delta.tobytes())
+        if key in seen:
+            continue
+        seen.add(key)
+        K = machine.n_states
+        if K == 1:
+            continue  # one state is the PPR of rank 1, which the rank selection scored
+        if K > max_core_tests or fit_tree.n_observations * fit_tree.n_actions * K * K > MAX_MERGED_PARAMETERS:
+            continue
+        _, initial, m_oa, m_oaq = machine_to_ppr(machine)
+        lp = held_out_log_probs(val_tree, initial, m_oa, m_oaq)
+        out.scores[a] = float((val_tree.count * lp).sum())
+        out.log_probs[a] = lp
+        out.sizes[a] = K
+    return out
+
+
+def choose(val_tree: PrefixTree, ppr_log_probs: np.ndarray | None, merged: MergeCandidates,
+           rank: int) -> float | None:
+    """The level of the merge test whose machine to keep, or None for the refined PPR of
+    ``rank`` core tests: the candidate with the highest held-out log-likelihood (of equal
+    scores, the one with the fewest free parameters: |O| |A| N^2 for the PPR,
+    K |O| (|A| - 1) for a machine of K states). None also when the PPR was not scored (no rank
+    selection, no refinement: no judge)."""
+    if ppr_log_probs is None:
+        return None
+    n_obs, n_act = val_tree.n_observations, val_tree.n_actions
+    cands = [(float((val_tree.count * ppr_log_probs).sum()), -n_obs * n_act * rank * rank, None)]
+    for a, K in merged.sizes.items():
+        lp = merged.log_probs[a]
+        cands.append((float((val_tree.count * lp).sum()), -K * n_obs * (n_act - 1), a))
+    return max(cands, key=lambda c: c[:2])[2]
+
+
+def final_machine(tree: PrefixTree, alpha: float, n_states: int) -> StateMachine:
+    """The machine of all the episodes with as many states as the held-out fifth chose: the
+    number of states is what the fifth judged, and a level that splits the four fifths
+    into K states can split more data into more (on a teacher whose memory is not finite
+    state the machine grows with data). The level chosen when no level gives K states."""
+    chosen = merge_states(tree, alpha)
+    if chosen.n_states == n_states:
+        return chosen
+    for a in sorted(MERGE_ALPHAS):
+        if a != alpha:
+            m = merge_states(tree, a)
+            if m.n_states == n_states:
+                return m
+    return chosen
