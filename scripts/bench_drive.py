@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 
 from learning.ppr_learn import PPRLearner
 from learning.ppr_variants import ContextPPRLearner
@@ -46,6 +47,14 @@ def main(argv=None) -> None:
                         help="also the pathfinding RMSD per segment of the default PPR and the floor at 40 "
                              "repetitions, Figure 7's protocol, trials 0..N-1 (about a minute each)")
     args = parser.parse_args(argv)
+    if args.rmsd_trials < 0:
+        parser.error(f"--rmsd-trials must be at least 0, got {args.rmsd_trials}")
+    if args.pictures:
+        # made before the long runs: a missing folder must not cost the measurements
+        try:
+            Path(args.pictures).mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            parser.error(f"--pictures {args.pictures}: {e.strerror}")
     world = default_world()
     q = args.quick
     if "obstacle" not in args.skip:
@@ -102,8 +111,6 @@ def main(argv=None) -> None:
         print("   the floor taking its own actions as interventions (no Psi factor in its update): "
               + ", ".join(f"{name} {rate:.2f}" for name, rate in own.items()))
         if args.pictures:
-            from pathlib import Path
-
             from wheelchair_ppr.plotting import reach_rate_bars
 
             rates = {k: {name: per[k]["reach_rate"] for name, per in r.items()}
