@@ -236,29 +236,41 @@ def discretise(free: np.ndarray, heading: int) -> Reading:
     return Reading(heading=int(h[0]), neighbors=int(neighbors[0]), ahead=bool(ahead[0]), near=bool(near[0]))
 
 
+def _window_cells(ox: int, oy: int, k: int) -> tuple[int, int, int]:
+    """Flat window indices of the cells that block a forward move of heading ``k`` from offset
+    ``(ox, oy)``: the target cell and, for a diagonal, the two cells whose corner it cuts (for a
+    straight move the target three times, so that or-ing the three changes nothing)."""
+    size = 2 * WINDOW + 1
+    dx, dy = (int(v) for v in HEADING_STEPS[k])
+
+    def at(x: int, y: int) -> int:
+        return (WINDOW + y) * size + (WINDOW + x)
+
+    target = at(ox + dx, oy + dy)
+    if dx and dy:
+        return target, at(ox + dx, oy), at(ox, oy + dy)
+    return target, target, target
+
+
+#: Per heading k: the window cell of neighbour k, and the cells that block a forward move from
+#: the chair's cell (``ahead``) and from the next cell (``near``).
+_NEIGHBOUR_CELLS = np.array([_window_cells(0, 0, k)[0] for k in range(N_HEADINGS)])
+_AHEAD_CELLS = np.array([_window_cells(0, 0, k) for k in range(N_HEADINGS)])
+_NEAR_CELLS = np.array([_window_cells(int(HEADING_STEPS[k][0]), int(HEADING_STEPS[k][1]), k)
+                        for k in range(N_HEADINGS)])
+_NEIGHBOUR_BITS = 1 << np.arange(N_HEADINGS, dtype=np.int64)
+
+
 def discretise_batch(free: np.ndarray, heading: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """:func:`discretise` of ``B`` windows (B, 5, 5) read with ``heading`` (B,): the arrays
     ``heading``, ``neighbors``, ``ahead`` (forward blocked: the target cell is a wall, or a
     diagonal move cuts a wall corner) and ``near`` (not ahead, and forward would be blocked from
-    the next cell)."""
+    the next cell). Table lookups into the flattened window: a single scan (the chair's every
+    primitive) costs a few numpy calls, not one per heading."""
     heading = np.asarray(heading, dtype=np.int64)
-
-    def wall(dx: int, dy: int) -> np.ndarray:
-        return ~free[:, WINDOW + dy, WINDOW + dx]
-
-    def blocked(ox: int, oy: int, k: int) -> np.ndarray:
-        dx, dy = (int(v) for v in HEADING_STEPS[k])
-        out = wall(ox + dx, oy + dy)
-        if dx and dy:
-            out = out | wall(ox + dx, oy) | wall(ox, oy + dy)
-        return out
-
-    neighbors = np.zeros(len(free), dtype=np.int64)
-    for k, (dx, dy) in enumerate(HEADING_STEPS):
-        neighbors |= wall(int(dx), int(dy)).astype(np.int64) << k
-    rows = np.arange(len(free))
-    ahead_k = np.stack([blocked(0, 0, k) for k in range(N_HEADINGS)], axis=1)
-    near_k = np.stack([blocked(int(HEADING_STEPS[k][0]), int(HEADING_STEPS[k][1]), k) for k in range(N_HEADINGS)], axis=1)
-    ahead = ahead_k[rows, heading]
-    near = ~ahead & near_k[rows, heading]
+    wall = ~np.asarray(free, dtype=bool).reshape(len(free), -1)
+    neighbors = wall[:, _NEIGHBOUR_CELLS].astype(np.int64) @ _NEIGHBOUR_BITS
+    rows = np.arange(len(free))[:, None]
+    ahead = wall[rows, _AHEAD_CELLS[heading]].any(axis=1)
+    near = ~ahead & wall[rows, _NEAR_CELLS[heading]].any(axis=1)
     return heading, neighbors, ahead, near
