@@ -109,6 +109,14 @@ class PrefixTree:
             self._by_node = (order, bounds)
         return self._by_node
 
+    def derived(self, key: str, build):
+        """A table derived from the tree alone (a filter's level tables, a likelihood's), built
+        by ``build(tree)`` on the first call with ``key`` and kept with the tree."""
+        cache = self.__dict__.setdefault("_derived", {})
+        if key not in cache:
+            cache[key] = build(self)
+        return cache[key]
+
     def child_table(self) -> np.ndarray:
         """``(P, |A|)``: the child ``h o a`` of every observation node, -1 where none (cached)."""
         if getattr(self, "_child_table", None) is None:

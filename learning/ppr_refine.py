@@ -62,11 +62,7 @@ class TreeLikelihood:
     @classmethod
     def of(cls, tree: PrefixTree) -> TreeLikelihood:
         """The likelihood of ``tree``, built once per tree (its tables depend on the tree only)."""
-        f = getattr(tree, "_tree_likelihood", None)
-        if f is None:
-            f = cls(tree)
-            tree._tree_likelihood = f
-        return f
+        return tree.derived(cls.__name__, cls)
 
     # -- eq. 5 at the observation nodes, the likelihood ----------------------------------------
 

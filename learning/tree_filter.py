@@ -42,11 +42,7 @@ class TreeFilter:
     @classmethod
     def of(cls, tree: PrefixTree) -> TreeFilter:
         """The filter of ``tree``, built once per tree (its level tables depend on the tree only)."""
-        f = getattr(tree, "_tree_filter", None)
-        if f is None:
-            f = cls(tree)
-            tree._tree_filter = f
-        return f
+        return tree.derived(cls.__name__, cls)
 
     def states(self, initial, m_oaq) -> np.ndarray:
         """``(M, N)``: the state at every node from ``initial`` at the root."""
