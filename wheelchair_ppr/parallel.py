@@ -223,11 +223,20 @@ def _pool(fn, tasks, jobs, name, retries) -> Iterator[tuple[int, Any]]:
             pool.shutdown(wait=True)
         else:  # Ctrl-C, a failed task, or the caller stopped reading: end the workers now
             processes = list((getattr(pool, "_processes", None) or {}).values())  # gone after shutdown
+            manager = getattr(pool, "_executor_manager_thread", None)
             for process in processes:
                 process.terminate()
             pool.shutdown(wait=False, cancel_futures=True)
             for process in processes:
                 process.join(5)
+                if process.is_alive():
+                    process.kill()
+                    process.join(5)
+            # The pool's manager thread closes its wake-up pipe once it sees the workers gone; the
+            # interpreter's exit hook writes to that pipe without a lock (CPython 3.11), so an exit
+            # while the thread is still closing prints a traceback. Wait for the thread here.
+            if manager is not None:
+                manager.join(10)
 
 
 def _ray(fn, tasks, jobs, address, name, retries) -> Iterator[tuple[int, Any]]:
