@@ -174,9 +174,45 @@ def test_ratio_to_the_oracle_does_not_grow_with_data(name):
     """flip: 1.37 at 6000 steps, 1.43 at 30000; three-mode and grid-flip 1.00 and 1.00 (means of
     2 training sets); the 10% allows for the trial-to-trial spread of a ratio of two small
     RMSDs. two-back goes from 1.00 to 1.57 (in one training set at 30000 the held-out fifth
-    prefers the refined PPR by 4 nats) and is not asserted (docs/ppr.md)."""
+    prefers the refined PPR by 4 nats, even to the teacher itself: the test below) and is not
+    asserted (docs/ppr.md)."""
     late, early = _scores(name, 30_000, baum_welch=False), _scores(name, 6000, baum_welch=False)
     assert late["default"] / late["oracle"] <= 1.1 * early["default"] / early["oracle"]
+
+
+def _log_likelihood(model, episodes) -> float:
+    total = 0.0
+    for e in episodes:
+        model.reset()
+        for o, a in e.tolist():
+            total += float(np.log(max(model.predict(o)[a], 1e-6)))
+            model.update(o, a)
+    return total
+
+
+@pytest.mark.slow
+def test_two_back_choice_at_30000_is_beyond_any_held_out_criterion():
+    """Why two-back's ratio grows to 1.57 at 30000 steps: in the bench's first training set the
+    refined PPR of rank 3 learned on the four fifths is more likely on the held-out fifth than
+    the teacher itself (-4852.1 against -4854.7 nats; the machine, which is the oracle there,
+    -4856.4), so no criterion judged on that fifth can prefer the machine; on fresh steps the
+    PPR is 2.3 times the oracle's RMSD (parameter variance: 54 free parameters against 16)."""
+    from learning.episodes import EpisodeSet
+    from learning.ppr_learn import PPRLearner
+    from learning.ppr_select import _folds
+
+    teacher = FAMILY["two-back"]()
+    world = teacher.world()
+    train = sample(teacher, 30_000, seed=30_000, world=world)
+    data = train.data
+    fold = _folds(len(data.episodes))
+    fit = EpisodeSet(data.observations, data.actions, [e for e, f in zip(data.episodes, fold) if f != 0])
+    held = [e for e, f in zip(data.episodes, fold) if f == 0]
+    truth = BeliefPolicy(data.observations, data.actions, teacher.pi, teacher.T, teacher.b0)
+    ppr = PPRLearner(merge=False, select_rank=False, max_core_tests=3).fit(fit).model_
+    default = PPRLearner().fit(data)
+    assert default.n_states_ is None and len(default.core_tests_) == 3  # the refined PPR was kept
+    assert _log_likelihood(ppr, held) > _log_likelihood(truth, held)
 
 
 def test_refinement_gradient_is_the_derivative_of_the_likelihood():
