@@ -30,6 +30,10 @@ from scipy.special import chdtrc
 from learning.counting import PrefixTree
 from learning.ppr_variants import LinearPolicy, linear_to_ppr
 
+#: Floor of a probability in a log-likelihood that compares alternatives (an action a candidate
+#: gives probability 0 costs -log of it, not -inf); also the held-out fifth's (learning.ppr_select).
+HELD_OUT_FLOOR = 1e-6
+
 
 @dataclass
 class StateMachine:
@@ -167,19 +171,15 @@ def merge_states(tree: PrefixTree, alpha: float = 0.01) -> StateMachine:
             is_red.add(b)
     index = {r: i for i, r in enumerate(red)}
     K = len(red)
-    pi = np.empty((K, n_obs, n_act))
     delta = np.empty((K, n_obs, n_act), dtype=np.int64)
-    pooled = np.asarray(tree.pooled, dtype=np.float64)
+    counts = np.zeros((K, n_obs, n_act))
     for i, r in enumerate(red):
-        counts = np.zeros((n_obs, n_act))
         for (o, a), c in f.acts[r].items():
-            counts[o, a] = c
-        tot = counts.sum(axis=1, keepdims=True)
-        pi[i] = np.where(tot > 0, counts / np.where(tot > 0, tot, 1.0), pooled)
+            counts[i, o, a] = c
         delta[i] = i
         for (o, a), k in f.kids[r].items():
             delta[i, o, a] = index[k]
-    return StateMachine(pi, delta)
+    return StateMachine(_machine_pi(counts, np.asarray(tree.pooled, dtype=np.float64)), delta)
 
 
 def machine_to_ppr(machine: StateMachine):
@@ -200,3 +200,97 @@ def machine_to_ppr(machine: StateMachine):
 
     tests, initial, m_oa, m_oaq = linear_to_ppr(LinearPolicy(n_obs, n_act, np.eye(K)[0], apply_t))
     return [list(t) for t in tests], initial, m_oa, m_oaq
+
+
+def _machine_pi(counts: np.ndarray, pooled: np.ndarray) -> np.ndarray:
+    """Pr(a | s, o) as counted (counts[s, o, a]); an (s, o) never seen predicts the pooled
+    frequencies of the actions after o."""
+    tot = counts.sum(axis=2, keepdims=True)
+    return np.where(tot > 0, counts / np.where(tot > 0, tot, 1.0), pooled[None])
+
+
+def refine_transitions(tree: PrefixTree, machine: StateMachine, max_rounds: int = 50) -> StateMachine:
+    """The machine with each transition re-chosen to maximise the likelihood of the tree's
+    episodes (hard EM over the deterministic transitions, the number of states fixed).
+
+    Merging decides where a node goes from the test of its subtree against each red state, and
+    a small subtree can match the wrong one (on grid-flip at 1000 steps one of six transitions
+    of a 2-state machine kept the mode where the teacher flips it). Here, with
+    L[c, s] the log-likelihood of the steps below node c when c is in state s (one pass up the
+    tree, Pr(a | s, o) fixed), the target of transition (s, o, a) becomes the state s' that
+    maximises the sum of L[c, s'] over the nodes c it leads to; the counts are redone and the
+    round is kept only if the training log-likelihood rises (else the single best change is
+    tried). States no node reaches are dropped. Unseen transitions keep their target.
+    """
+    K, n_obs, n_act = machine.pi.shape
+    if K == 1 or tree.n_nodes <= 1:
+        return machine
+    pooled = np.asarray(tree.pooled, dtype=np.float64)
+    order = np.argsort(tree.depth, kind="stable")
+    nodes = order[order != 0]
+    depth = tree.depth[nodes]
+    cuts = np.flatnonzero(np.diff(depth)) + 1
+    levels = np.split(nodes, cuts)  # by increasing depth
+    parent, obs, act = tree.parent, tree.obs, tree.act
+    w = tree.count.astype(np.float64)
+
+    def assign(delta):
+        state = np.zeros(tree.n_nodes, dtype=np.int64)
+        for lv in levels:
+            state[lv] = delta[state[parent[lv]], obs[lv], act[lv]]
+        return state
+
+    def counted(state):
+        counts = np.zeros((K, n_obs, n_act))
+        np.add.at(counts, (state[parent[nodes]], obs[nodes], act[nodes]), w[nodes])
+        return counts
+
+    def log_likelihood(counts):
+        pi = _machine_pi(counts, pooled)
+        seen = counts > 0
+        return float((counts[seen] * np.log(pi[seen])).sum()), pi
+
+    delta = machine.delta.copy()
+    state = assign(delta)
+    counts = counted(state)
+    ll, pi = log_likelihood(counts)
+    for _ in range(max_rounds):
+        log_pi = np.log(np.maximum(pi, HELD_OUT_FLOOR))
+        below = np.zeros((tree.n_nodes, K))
+        states = np.arange(K)
+        for lv in reversed(levels):
+            o, a = obs[lv], act[lv]
+            step = w[lv, None] * log_pi[:, o, a].T + below[lv[:, None], delta[states[None, :], o[:, None], a[:, None]]]
+            np.add.at(below, parent[lv], step)
+        gain = np.zeros((K, n_obs, n_act, K))
+        np.add.at(gain, (state[parent[nodes]], obs[nodes], act[nodes]), below[nodes])
+        current = np.take_along_axis(gain, delta[..., None], axis=3)[..., 0]
+        best = gain.argmax(axis=3)
+        better = gain.max(axis=3) > current + 1e-9
+        if not better.any():
+            break
+        trial = np.where(better, best, delta)
+        new_counts = counted(assign(trial))
+        new_ll, new_pi = log_likelihood(new_counts)
+        if new_ll <= ll + 1e-9:  # the changes interact: the single best one alone
+            s, o, a = np.unravel_index(np.argmax(np.where(better, gain.max(axis=3) - current, -np.inf)), better.shape)
+            trial = delta.copy()
+            trial[s, o, a] = best[s, o, a]
+            new_counts = counted(assign(trial))
+            new_ll, new_pi = log_likelihood(new_counts)
+            if new_ll <= ll + 1e-9:
+                break
+        delta, ll, pi = trial, new_ll, new_pi
+        state = assign(delta)
+    used = np.unique(np.concatenate([[0], state]))
+    if len(used) < K:  # states no node reaches any more
+        index = np.full(K, -1)
+        index[used] = np.arange(len(used))
+        delta = delta[used]
+        stranded = index[delta] < 0
+        delta = np.where(stranded, np.arange(len(used))[:, None, None], index[delta])
+        state = index[state]
+        K = len(used)
+        counts = counted(state)
+        pi = _machine_pi(counts, pooled)
+    return StateMachine(pi, delta)

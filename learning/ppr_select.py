@@ -22,7 +22,13 @@ import numpy as np
 from learning.counting import PrefixTree
 from learning.episodes import EpisodeSet
 from learning.policy_matrix import columns_for
-from learning.ppr_merge import StateMachine, machine_to_ppr, merge_states
+from learning.ppr_merge import (
+    HELD_OUT_FLOOR,
+    StateMachine,
+    machine_to_ppr,
+    merge_states,
+    refine_transitions,
+)
 from learning.ppr_parameters import counting_parameters
 from learning.ppr_refine import refine_from_two_starts
 from learning.tree_filter import filter_states, node_log_probs
@@ -35,9 +41,6 @@ MERGE_ALPHAS = (1e-2, 1e-3, 1e-4, 1e-5, 1e-6)
 #: A merged machine is a candidate only if its PPR has at most this many parameters
 #: (|O| |A| N^2; about 5 MB of ppr-model JSON).
 MAX_MERGED_PARAMETERS = 250_000
-#: Probabilities of held-out steps are floored here: an action a model calls impossible costs
-#: log(1e-6), not infinity.
-HELD_OUT_FLOOR = 1e-6
 
 
 def _folds(n_episodes: int) -> np.ndarray:
@@ -235,11 +238,11 @@ def final_machine(tree: PrefixTree, alpha: float, n_states: int) -> StateMachine
     into K states can split more data into more (on a teacher whose memory is not finite
     state the machine grows with data). The level chosen when no level gives K states."""
     chosen = merge_states(tree, alpha)
-    if chosen.n_states == n_states:
-        return chosen
-    for a in sorted(MERGE_ALPHAS):
-        if a != alpha:
-            m = merge_states(tree, a)
-            if m.n_states == n_states:
-                return m
-    return chosen
+    if chosen.n_states != n_states:
+        for a in sorted(MERGE_ALPHAS):
+            if a != alpha:
+                m = merge_states(tree, a)
+                if m.n_states == n_states:
+                    chosen = m
+                    break
+    return refine_transitions(tree, chosen)

@@ -157,11 +157,13 @@ DETERMINISTIC = ["flip", "two-back", "three-mode", "grid-flip"]
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name, steps", [(n, 3000) for n in DETERMINISTIC]
-                         + [("flip", 30_000), ("grid-flip", 30_000)])
+                         + [("flip", 30_000), ("grid-flip", 30_000), ("grid-flip", 1000)])
 def test_deterministic_mode_teachers_within_twice_the_oracle(name, steps):
     """The issue's target on every teacher whose mode is a function of the history (measured
     means of the ratio: 1.00 to 1.60; 1.0 where the held-out fifth keeps the merged machine in
-    both training sets, whose counts per state are the oracle's). random-switch is not: its
+    both training sets, whose counts per state are the oracle's). grid-flip at 1000 steps, the
+    one 1000-step cell with the oracle below 0.03 and a mode that is a function of the history:
+    2.12 before the machine's transitions were refitted, 1.00 after. random-switch is not: its
     mode is not a function of the history (docs/ppr.md; test_ppr_merge pins why)."""
     s = _scores(name, steps, baum_welch=False)
     assert s["oracle"] < 0.03

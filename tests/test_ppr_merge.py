@@ -7,8 +7,10 @@ import numpy as np
 import pytest
 
 from learning.counting import PrefixTree
+from learning.episodes import EpisodeSet
 from learning.ppr import PPRModel
-from learning.ppr_merge import StateMachine, machine_to_ppr, merge_states
+from learning.ppr_merge import StateMachine, machine_to_ppr, merge_states, refine_transitions
+from learning.tree_filter import filter_states, training_log_likelihood
 from sim.memory_teachers import FAMILY, sample
 
 
@@ -117,3 +119,70 @@ def test_merging_cannot_learn_a_mode_that_is_not_a_function_of_the_history():
         tests, initial, m_oa, m_oaq = machine_to_ppr(merge_states(tree, alpha))
         model = PPRModel(train.data.observations, train.data.actions, tests, initial, m_oa, m_oaq)
         assert evaluate(model, test.data.episodes, test.distributions)["rmsd"] > 5 * best
+
+
+def _log_likelihood(tree: PrefixTree, machine: StateMachine) -> float:
+    """The training log-likelihood of a machine, through its exact PPR (eq. 4 and 5)."""
+    _, initial, m_oa, m_oaq = machine_to_ppr(machine)
+    return training_log_likelihood(tree, m_oa, filter_states(tree, initial, m_oa, m_oaq))
+
+
+def _machine_episodes(m: StateMachine, rng, n: int, length: int) -> list[np.ndarray]:
+    K, n_obs, n_act = m.pi.shape
+    out = []
+    for _ in range(n):
+        s, steps = 0, []
+        for _ in range(length):
+            o = int(rng.integers(n_obs))
+            a = int(rng.choice(n_act, p=m.pi[s, o]))
+            steps.append((o, a))
+            s = int(m.delta[s, o, a])
+        out.append(np.array(steps))
+    return out
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_refined_transitions_are_at_least_as_likely_as_the_teachers(seed):
+    """Two transitions of a random 3-state machine pointed at the wrong state: re-choosing the
+    transitions by likelihood climbs back to at least the true machine's training likelihood
+    (measured: 4.6 to 8.2 nats above it, the counts refitted; the corrupted machine is 126 to
+    891 nats below it)."""
+    rng = np.random.default_rng(seed)
+    K, n_obs, n_act = 3, 2, 3
+    truth = StateMachine(rng.dirichlet(np.full(n_act, 0.7), size=(K, n_obs)), rng.integers(K, size=(K, n_obs, n_act)))
+    episodes = _machine_episodes(truth, rng, 400, 8)
+    tree = PrefixTree.from_episodes(EpisodeSet([f"o{i}" for i in range(n_obs)], [f"a{i}" for i in range(n_act)], episodes))
+    delta = truth.delta.copy()
+    for _ in range(2):
+        s, o, a = rng.integers(K), rng.integers(n_obs), rng.integers(n_act)
+        delta[s, o, a] = (delta[s, o, a] + 1) % K
+    corrupted = StateMachine(truth.pi, delta)
+    refined = refine_transitions(tree, corrupted)
+    assert _log_likelihood(tree, corrupted) < _log_likelihood(tree, truth) - 50
+    assert _log_likelihood(tree, refined) >= _log_likelihood(tree, truth)
+
+
+def test_refined_transitions_fix_grid_flips_wrong_merge():
+    """The bench's first 1000-step grid-flip training set: the strictest merge sends one of the
+    six transitions of its 2-state machine to the wrong mode (RMSD 3x the oracle's); refined,
+    the machine is the oracle's (the default learner: 2.12 -> 1.00 times the oracle there)."""
+    from learning.metrics import evaluate
+    from sim.memory_teachers import oracle
+
+    teacher = FAMILY["grid-flip"]()
+    world = teacher.world()
+    test = sample(teacher, 3000, seed=999, world=world)
+    train = sample(teacher, 1000, seed=1000, world=world)
+    tree = PrefixTree.from_episodes(train.data)
+    merged = merge_states(tree, 1e-6)
+    refined = refine_transitions(tree, merged)
+
+    def rmsd(machine):
+        tests, initial, m_oa, m_oaq = machine_to_ppr(machine)
+        model = PPRModel(train.data.observations, train.data.actions, tests, initial, m_oa, m_oaq)
+        return evaluate(model, test.data.episodes, test.distributions)["rmsd"]
+
+    best = evaluate(oracle(teacher, train), test.data.episodes, test.distributions)["rmsd"]
+    assert merged.n_states == refined.n_states == 2
+    assert rmsd(merged) > 2 * best
+    assert rmsd(refined) == pytest.approx(best, rel=1e-6)
