@@ -160,8 +160,8 @@ def select_rank(split: tuple[PrefixTree, PrefixTree] | None, tests, max_history:
         lp = held_out_log_probs(val_tree, initial, m_oa, m_oaq)
         log_probs[r] = lp
         scores.append(float((val_tree.count * lp).sum()))
-        if len(scores) >= 3 and scores[-1] < scores[-2] < scores[-3]:
-            break  # two losses in a row: more core tests only fit noise (saves the time)
+        if len(scores) >= 3 and max(scores[-2:]) < max(scores[:-2]):
+            break  # two numbers in a row below the best: more core tests only fit noise (saves the time)
     if not select:
         return RankSelection(len(tests), scores, its, log_probs)
     keep = int(np.argmax(scores)) + 1
