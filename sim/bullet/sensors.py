@@ -37,6 +37,9 @@ WINDOW = 2
 #: Rays per ``rayTestBatch`` call: PyBullet 3.2 answers one ray fewer than asked at its documented
 #: maximum (MAX_RAY_INTERSECTION_BATCH_SIZE, 16384), so batches stay well below it.
 RAY_BATCH = 8192
+#: The corners of a cell, (x, y) offsets from its lower-left one, in the corner beams' order.
+_CORNER_I = np.array([0.0, 0.0, 1.0, 1.0])
+_CORNER_J = np.array([0.0, 1.0, 0.0, 1.0])
 #: Scans processed together by :meth:`RangeScanner.read_batch` (their arrays stay in the cache).
 SCAN_CHUNK = 64
 
@@ -95,6 +98,9 @@ class RangeScanner:
         #: a point closer than this (in cells) to a cell's edge proves nothing: a heading error of
         #: 2 degrees misplaces a point 3.75 m away by 0.1 cell
         self.cell_margin = float(cell_margin)
+        #: cells any beam sample can lie from the chair's cell, either way (the evidence grid of
+        #: :meth:`free_cells_batch` spans them; one more for a floor rounding at a cell edge)
+        self._reach_cells = max(WINDOW, int(math.ceil(self.samples[-1] / cs)) + 1)
 
     def corner_beams(self, x: float, y: float, yaw_read: float) -> np.ndarray:
         """Chair-frame angles of the lidar beams nearest the 4 corners of the cell under
@@ -104,13 +110,11 @@ class RangeScanner:
     def corner_beams_batch(self, xy: np.ndarray, yaw_read: np.ndarray) -> np.ndarray:
         """:meth:`corner_beams` of ``B`` positions ``xy`` (B, 2) at once: (B, 4)."""
         cs = self.world.cell_size
-        x, y = xy[:, 0], xy[:, 1]
-        cx, cy = np.floor(x / cs), np.floor(y / cs)
-        out = np.empty((len(xy), 4))
-        for c, (i, j) in enumerate(((0, 0), (0, 1), (1, 0), (1, 1))):
-            a = np.arctan2((cy + j) * cs - y, (cx + i) * cs - x) - yaw_read
-            out[:, c] = np.round(a / BEAM_RESOLUTION) * BEAM_RESOLUTION
-        return out
+        x, y = xy[:, 0:1], xy[:, 1:2]
+        a = np.arctan2((np.floor(y / cs) + _CORNER_J) * cs - y, (np.floor(x / cs) + _CORNER_I) * cs - x)
+        a -= yaw_read[:, None]
+        a /= BEAM_RESOLUTION
+        return np.round(a, out=a) * BEAM_RESOLUTION
 
     def cast(self, x: float, y: float, yaw: float, beams: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Ranges (m) and whether each beam returned, for a chair at ``(x, y, yaw)``; ``beams``
@@ -124,16 +128,17 @@ class RangeScanner:
         calls as PyBullet's batch limit allows: ranges and hits, (B, n)."""
         poses = np.asarray(poses, dtype=float)
         angles = poses[:, 2:3] + beams
-        r, z = self.max_range, self.height
-        n = angles.size
-        starts = np.empty((n, 3))
-        starts[:, 0] = np.repeat(poses[:, 0], beams.shape[1])
-        starts[:, 1] = np.repeat(poses[:, 1], beams.shape[1])
-        starts[:, 2] = z
+        r = self.max_range
+        b, m = angles.shape
+        n = b * m
+        starts = np.empty((b, m, 3))
+        starts[:, :, 0] = poses[:, 0:1]
+        starts[:, :, 1] = poses[:, 1:2]
+        starts[:, :, 2] = self.height
         ends = starts.copy()
-        flat = angles.ravel()
-        ends[:, 0] += r * np.cos(flat)
-        ends[:, 1] += r * np.sin(flat)
+        ends[:, :, 0] += r * np.cos(angles)
+        ends[:, :, 1] += r * np.sin(angles)
+        starts, ends = starts.reshape(n, 3), ends.reshape(n, 3)
         fractions = np.empty(n)
         for i in range(0, n, RAY_BATCH):
             results = pb.rayTestBatch(starts[i:i + RAY_BATCH].tolist(), ends[i:i + RAY_BATCH].tolist(),
@@ -151,7 +156,8 @@ class RangeScanner:
         rng: np.random.Generator | None = None,
     ) -> Reading:
         """Scan from the pose and discretise; ``noise`` (with ``rng``) perturbs the scan."""
-        heading, neighbors, ahead, near = self.read_batch(np.array([[x, y, yaw]]), noise, rng)
+        # one pose is one chunk of read_batch: the same draws
+        heading, neighbors, ahead, near = self._read_chunk(np.array([[x, y, yaw]]), noise, rng)
         return Reading(heading=int(heading[0]), neighbors=int(neighbors[0]), ahead=bool(ahead[0]),
                        near=bool(near[0]))
 
@@ -175,8 +181,9 @@ class RangeScanner:
         yaw_read = poses[:, 2].copy()
         if noisy and noise.heading_sigma > 0.0:
             yaw_read = yaw_read + noise.heading_sigma * rng.standard_normal(b)
-        beams = np.concatenate([np.broadcast_to(self.offsets, (b, self.n_rays)),
-                                self.corner_beams_batch(poses[:, :2], yaw_read)], axis=1)
+        beams = np.empty((b, self.n_rays + 4))
+        beams[:, :self.n_rays] = self.offsets
+        beams[:, self.n_rays:] = self.corner_beams_batch(poses[:, :2], yaw_read)
         shape = beams.shape
         ranges, hit = self.cast_batch(poses, beams)
         valid = np.ones(shape, dtype=bool)
@@ -206,29 +213,46 @@ class RangeScanner:
         self, xy: np.ndarray, yaw: np.ndarray, ranges: np.ndarray, hit: np.ndarray, valid: np.ndarray,
         beams: np.ndarray,
     ) -> np.ndarray:
-        """:meth:`free_cells` of ``B`` scans: (B, 5, 5)."""
+        """:meth:`free_cells` of ``B`` scans: (B, 5, 5).
+
+        Every beam sample short of its beam's reach is a point ``x + cos(angle) d`` (and ``y +
+        sin``) in cell units; it proves its cell free when it lies more than ``cell_margin``
+        inside the cell. The points of all beams and samples are one dense (B, beams, samples)
+        array and every point's cell goes into a scratch grid of the cells any sample can reach
+        (``_reach_cells`` either side), of which the 5 x 5 window is the middle: no per-point
+        window test, no index arrays (the same floating-point operations per point as a
+        point-by-point evaluation, so the same cells)."""
         cs = self.world.cell_size
-        b, n = ranges.shape
+        b = len(ranges)
+        r = self._reach_cells
+        size = 2 * r + 1
+        e = self.cell_margin
         reach = np.where(hit, ranges - self.free_margin, self.max_range)
         reach[~valid] = 0.0
         angles = yaw[:, None] + beams  # (B, n)
-        scan, beam, sample = np.nonzero(self.samples[None, None, :] < reach[:, :, None])
-        d = self.samples[sample]
-        gx = (xy[scan, 0] + np.cos(angles)[scan, beam] * d) / cs
-        gy = (xy[scan, 1] + np.sin(angles)[scan, beam] * d) / cs
-        fx, fy = np.floor(gx), np.floor(gy)
-        e = self.cell_margin
-        inner = (gx - fx > e) & (gx - fx < 1 - e) & (gy - fy > e) & (gy - fy < 1 - e)
-        scan = scan[inner]
-        cx, cy = np.floor(xy[:, 0] / cs), np.floor(xy[:, 1] / cs)
-        dx = (fx[inner] - cx[scan]).astype(np.int64) + WINDOW
-        dy = (fy[inner] - cy[scan]).astype(np.int64) + WINDOW
-        size = 2 * WINDOW + 1
-        keep = (dx >= 0) & (dx < size) & (dy >= 0) & (dy < size)
-        free = np.zeros((b, size, size), dtype=bool)
-        free[scan[keep], dy[keep], dx[keep]] = True
-        return free
-
+        d = self.samples
+        ok = d < reach[:, :, None]  # (B, n, S): the samples short of the beam's reach
+        test = np.empty(ok.shape, dtype=bool)
+        cells = []
+        for axis, trig in ((0, np.cos), (1, np.sin)):
+            g = trig(angles)[:, :, None] * d
+            g += xy[:, axis, None, None]
+            g /= cs  # the points' coordinate in cell units
+            f = np.floor(g)  # ... their cell
+            g -= f  # ... and their place inside it
+            ok &= np.greater(g, e, out=test)
+            ok &= np.less(g, 1 - e, out=test)
+            cells.append(f)
+        # flat index into the B grids: (row, column) from each grid's corner, whole numbers
+        corner = np.floor(xy / cs) - r
+        cell = cells[1]
+        cell *= size
+        cell += cells[0]
+        cell += (np.arange(b) * float(size * size) - corner[:, 1] * size - corner[:, 0])[:, None, None]
+        grid = np.zeros((b, size, size), dtype=bool)
+        grid.reshape(-1)[cell[ok].astype(np.intp)] = True
+        w = WINDOW
+        return np.ascontiguousarray(grid[:, r - w:r + w + 1, r - w:r + w + 1])
 
 def discretise(free: np.ndarray, heading: int) -> Reading:
     """The observations from the evidence window: a cell is a wall unless proven free."""
