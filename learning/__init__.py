@@ -8,21 +8,34 @@ Only numpy and scipy are used here, and nothing from ``sim``: a policy model see
 
 from __future__ import annotations
 
+import importlib
 from importlib.metadata import PackageNotFoundError, version
 
-from learning.anomaly import BehaviourFilter, alarms, classify, detection_delay
-from learning.baum_welch import BaumWelch
-from learning.episodes import EpisodeSet, read_episodes, write_episodes
-from learning.errors import UserInputError
-from learning.floor import JointModel, LearnerViewFilter, joint_model
-from learning.fsc import FSCModel
-from learning.metrics import evaluate
-from learning.models import load_model
-from learning.policy import PolicyModel
-from learning.ppr import PPRModel
-from learning.ppr_learn import PPRLearner
-from learning.ppr_variants import ContextPPRLearner
-from learning.reactive import ActionCounts, ReactivePolicy
+#: Where each public name lives: imported on first use (PEP 562), so that ``import learning`` (every
+#: ``sim`` and command-line process) does not load the learners' scipy modules until one is used.
+_PUBLIC = {
+    "BehaviourFilter": "learning.anomaly",
+    "alarms": "learning.anomaly",
+    "classify": "learning.anomaly",
+    "detection_delay": "learning.anomaly",
+    "BaumWelch": "learning.baum_welch",
+    "EpisodeSet": "learning.episodes",
+    "read_episodes": "learning.episodes",
+    "write_episodes": "learning.episodes",
+    "UserInputError": "learning.errors",
+    "JointModel": "learning.floor",
+    "LearnerViewFilter": "learning.floor",
+    "joint_model": "learning.floor",
+    "FSCModel": "learning.fsc",
+    "evaluate": "learning.metrics",
+    "load_model": "learning.models",
+    "PolicyModel": "learning.policy",
+    "PPRModel": "learning.ppr",
+    "PPRLearner": "learning.ppr_learn",
+    "ContextPPRLearner": "learning.ppr_variants",
+    "ActionCounts": "learning.reactive",
+    "ReactivePolicy": "learning.reactive",
+}
 
 try:
     __version__ = version("wheelchair-ppr")
@@ -53,3 +66,15 @@ __all__ = [
     "read_episodes",
     "write_episodes",
 ]
+
+
+def __getattr__(name: str):
+    if name in _PUBLIC:
+        value = getattr(importlib.import_module(_PUBLIC[name]), name)
+        globals()[name] = value  # looked up once
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_PUBLIC))

@@ -46,3 +46,16 @@ def test_user_input_error_is_a_value_error():
     with pytest.raises(UserInputError):
         BehaviourFilter(model, model, rho=1.5)
     assert ActionCounts().fit(EpisodeSet(["o"], ["a", "b"], [np.array([[0, 1]])])).model_.predict(0)[1] == 1.0
+
+
+def test_importing_sim_loads_no_learner():
+    """``learning`` names its exports lazily: a process that only simulates (an env, a fresh
+    determinism check, a worker) does not pay for the learners' scipy.optimize import."""
+    import subprocess
+    import sys
+
+    code = "import sys, sim, learning; print(sorted(m for m in sys.modules if m.startswith(('learning.ppr_learn', 'learning.baum_welch', 'scipy.optimize'))))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"
+    assert learning.PPRLearner.__module__ == "learning.ppr_learn" and "PPRLearner" in dir(learning)
