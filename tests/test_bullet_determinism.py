@@ -1,7 +1,9 @@
-"""The same seed gives the same continuous trajectory, bit for bit, in two fresh processes; and a
-fresh process prints nothing of PyBullet's (its banner at import, the default profile's merged
-chair's per-link messages at load)."""
+"""The same seed gives the same continuous trajectory, bit for bit, in two processes (a fresh one
+and the test process, after whatever ran in it before); and a fresh process prints nothing of
+PyBullet's (its banner at import, the default profile's merged chair's per-link messages at load)."""
 
+import contextlib
+import io
 import subprocess
 import sys
 
@@ -20,19 +22,32 @@ for seed, noise in [(5, "ideal"), (6, "ideal"), (5, "realistic")]:
 """
 
 
-def trajectories() -> dict:
-    """(seed, noise) -> the trajectory as text, from a fresh process."""
-    out = subprocess.run([sys.executable, "-c", SCRIPT], capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0, out.stderr
-    assert out.stderr == ""  # no banner, no "merge ... into chassis!" lines
-    lines = [ln.split(" ", 2) for ln in out.stdout.strip().splitlines()]
-    assert all(seed.isdigit() for seed, _, _ in lines), out.stdout[:300]
+def parse(stdout: str) -> dict:
+    """(seed, noise) -> the trajectory as text."""
+    lines = [ln.split(" ", 2) for ln in stdout.strip().splitlines()]
+    assert all(seed.isdigit() for seed, _, _ in lines), stdout[:300]
     return {(int(seed), noise): rows for seed, noise, rows in lines}
 
 
-def test_same_seed_same_trajectory_in_fresh_processes():
-    """Ideal and realistic noise: two processes agree bit for bit; another seed differs."""
-    first, second = trajectories(), trajectories()
+def fresh_process() -> dict:
+    out = subprocess.run([sys.executable, "-c", SCRIPT], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stderr == ""  # no banner, no "merge ... into chassis!" lines
+    return parse(out.stdout)
+
+
+def this_process() -> dict:
+    """The same script here: its own environments, with this process's state (other worlds,
+    other PyBullet clients, a different hash seed) around them."""
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        exec(SCRIPT, {"__name__": "determinism_script"})
+    return parse(printed.getvalue())
+
+
+def test_same_seed_same_trajectory_in_two_processes():
+    """Ideal and realistic noise: the two processes agree bit for bit; another seed differs."""
+    first, second = fresh_process(), this_process()
     assert set(first) == {(5, "ideal"), (6, "ideal"), (5, "realistic")}
     assert first == second
     assert first[(6, "ideal")] != first[(5, "ideal")] and first[(5, "realistic")] != first[(5, "ideal")]
