@@ -30,7 +30,7 @@ class NoiseModel:
 
     @property
     def is_ideal(self) -> bool:
-        return self == NoiseModel()
+        return self == PRESETS["ideal"]  # one model built once: every scan asks
 
     @property
     def varies_friction(self) -> bool:

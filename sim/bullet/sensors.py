@@ -131,17 +131,17 @@ class RangeScanner:
         r = self.max_range
         b, m = angles.shape
         n = b * m
-        starts = np.empty((b, m, 3))
-        starts[:, :, 0] = poses[:, 0:1]
-        starts[:, :, 1] = poses[:, 1:2]
-        starts[:, :, 2] = self.height
-        ends = starts.copy()
+        ends = np.empty((b, m, 3))
+        ends[:, :, 0] = poses[:, 0:1]
+        ends[:, :, 1] = poses[:, 1:2]
+        ends[:, :, 2] = self.height
+        starts = ends.reshape(n, 3).tolist()
         ends[:, :, 0] += r * np.cos(angles)
         ends[:, :, 1] += r * np.sin(angles)
-        starts, ends = starts.reshape(n, 3), ends.reshape(n, 3)
+        ends = ends.reshape(n, 3).tolist()
         fractions = np.empty(n)
         for i in range(0, n, RAY_BATCH):
-            results = pb.rayTestBatch(starts[i:i + RAY_BATCH].tolist(), ends[i:i + RAY_BATCH].tolist(),
+            results = pb.rayTestBatch(starts[i:i + RAY_BATCH], ends[i:i + RAY_BATCH],
                                       physicsClientId=self.world.client)
             if len(results) != min(RAY_BATCH, n - i):
                 raise RuntimeError(f"rayTestBatch answered {len(results)} of {min(RAY_BATCH, n - i)} rays")
