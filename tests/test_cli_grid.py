@@ -121,3 +121,18 @@ def test_missing_waypoints_are_found_before_any_world_is_built(tmp_path, capsys,
     code = main([a.replace("{tmp}", str(tmp_path)) for a in argv] + ["--map", str(room)])
     err = capsys.readouterr().err
     assert code == 2 and "needs waypoints A..F" in err and len(err.strip().splitlines()) == 1
+
+
+def test_one_command_loads_only_its_own_module():
+    """The parser of one command imports that command's module alone (a user's command starts
+    without the learners' imports); it parses the command as the full parser does."""
+    from wheelchair_ppr import cli
+
+    code = ("import sys; from wheelchair_ppr import cli; cli.build_parser('render'); "
+            "print(sorted(m for m in sys.modules if m.startswith(('wheelchair_ppr.commands.', 'learning.ppr_learn'))))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "['wheelchair_ppr.commands.common', 'wheelchair_ppr.commands.render']"
+    argv = ["render", "--out", "x.png", "--state", "6", "14", "3", "--width", "64"]
+    one, full = vars(cli.build_parser("render").parse_args(argv)), vars(cli.build_parser().parse_args(argv))
+    assert one.keys() == full.keys() and all(one[k] == full[k] for k in one if k != "_parser")

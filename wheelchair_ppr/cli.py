@@ -70,11 +70,17 @@ def command_module(name: str):
     return importlib.import_module(f"wheelchair_ppr.commands.{name.replace('-', '_')}")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The command line's parser. With ``only`` (a command's name) that command's module alone is
+    imported and given its arguments; the others are listed by name (what parsing that command
+    needs: every module imported costs a start-up its own imports, learners and all)."""
     parser = _Parser(prog="wheelchair-ppr", description=DESCRIPTION)
     parser.add_argument("--version", action="version", version=f"wheelchair-ppr {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for name in COMMANDS:
+        if only is not None and name != only:
+            sub.add_parser(name)
+            continue
         module = command_module(name)
         command = sub.add_parser(module.NAME, help=module.HELP, description=module.HELP)
         module.add_arguments(command)
@@ -106,7 +112,11 @@ def declared_paths(args: argparse.Namespace) -> tuple[list[tuple[str, Path]], li
 def main(argv: list[str] | None = None) -> int:
     from wheelchair_ppr.commands.common import check_paths
 
-    parser = build_parser()
+    words = sys.argv[1:] if argv is None else argv
+    # the command is the first word (the top level's own options take no values); without one,
+    # or for the top level's help, every command is loaded
+    first = next((str(w) for w in words if not str(w).startswith("-")), None)
+    parser = build_parser(first if first in COMMANDS else None)
     if argv is not None and any("\x00" in str(a) for a in argv):  # no shell passes one; Python may
         parser.error("an argument holds a NUL character")
     args = parser.parse_args(argv)
