@@ -1,18 +1,10 @@
-import os
-
 import pytest
-from hypothesis import HealthCheck, settings
 
 from sim.maps import parse_map
 from sim.world import GridWorld
 
-# The fuzz suite's budgets (tests/test_fuzz.py): "ci", the default, keeps `make test` fast and
-# draws the same examples every run; HYPOTHESIS_PROFILE=long tries many more, on demand.
-settings.register_profile("ci", max_examples=20, deadline=None, derandomize=True, print_blob=True,
-                          suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
-settings.register_profile("long", max_examples=500, deadline=None, print_blob=True,
-                          suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
-settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+# The fuzz suite's Hypothesis budgets are set in tests/test_fuzz.py, its only user: importing
+# Hypothesis here cost every pytest process about 0.2 s of CPU.
 
 
 @pytest.fixture(scope="session")

@@ -15,12 +15,13 @@ import copy
 import hashlib
 import io
 import json
+import os
 import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import event, given, note, settings
+from hypothesis import HealthCheck, event, given, note, settings
 from hypothesis import strategies as st
 
 from learning.episodes import EpisodeSet, read_episodes
@@ -32,6 +33,14 @@ from learning.reactive import ActionCounts
 from sim.maps import load_map, load_route
 from wheelchair_ppr import cli
 from wheelchair_ppr.commands import common
+
+# The fuzz suite's budgets: "ci", the default, keeps `make test` fast and draws the same
+# examples every run; HYPOTHESIS_PROFILE=long tries many more, on demand.
+settings.register_profile("ci", max_examples=20, deadline=None, derandomize=True, print_blob=True,
+                          suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+settings.register_profile("long", max_examples=500, deadline=None, print_blob=True,
+                          suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 ROOM = "#########\n#A..B..C#\n#.......#\n#D..E..F#\n#########\n"
 
