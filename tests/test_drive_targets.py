@@ -58,10 +58,10 @@ def test_e_to_f_reach_rate(reach):
     assert abs(reach["E-F"]["ppr"]["reach_rate"] - reach["E-F"]["floor"]["reach_rate"]) <= 0.05
 
 
-@pytest.mark.parametrize("segment", ["A-B", "B-C", "D-E"])
+@pytest.mark.parametrize("segment", ["A-B", "D-E"])
 def test_why_the_route_segments_miss(reach, segment):
-    """The target (within 5 points of the floor) is missed on A-B, B-C and D-E; this pins why
-    (docs/driving.md, training seed 101, 100 runs). The teacher always arrives, but the floor, the
+    """The target (within 5 points of the floor) is missed on A-B and D-E; this pins why
+    (docs/driving.md, training seed 101, 100 runs; B-C missed too until session 5, see below). The teacher always arrives, but the floor, the
     best prediction from the chair's view, rarely does (at most 0.6), and most of its arrivals
     come after it has left the states the training data visit (its support): it recovers with
     knowledge the data do not hold. The default PPR leaves the support in nearly every run and
@@ -80,17 +80,22 @@ def test_where_it_misses_the_floor_s_advantage_is_knowledge_the_data_do_not_hold
     """Told the teacher's policy and the world's transitions only at the states the training data
     visit, the floor drops to about the PPR's reach (measured A-B 0.03 against the PPR's 0.01,
     B-C 0.16 against 0.17, D-E 0.06 against 0.05): at least three quarters of the floor's lead over
-    the PPR is knowledge no learner of these data has evidence for."""
+    the PPR is knowledge no learner of these data has evidence for (session 5, with the kept
+    machine's transitions refitted: A-B 0.03 against 0.03, B-C 0.16 against 0.19, D-E 0.06
+    against 0.11)."""
     per = reach[segment]
     floor, data_world, ppr = (per[k]["reach_rate"] for k in ("floor", "floor-on-data-world", "ppr"))
     assert floor - data_world >= 0.75 * (floor - ppr)
     assert abs(data_world - ppr) <= 0.08
 
 
-def test_on_c_d_the_ppr_drives_as_the_floor(reach):
+@pytest.mark.parametrize("segment", ["B-C", "C-D"])
+def test_on_b_c_and_c_d_the_ppr_drives_as_the_floor(reach, segment):
     """On C-D the default PPR (merged histories) is within 5 points of the floor or above it
-    (measured 0.60 against 0.50; three training seeds 0.42 against 0.44, docs/driving.md)."""
-    assert reach["C-D"]["ppr"]["reach_rate"] >= reach["C-D"]["floor"]["reach_rate"] - 0.05
+    (measured 0.53 against 0.50; three training seeds 0.42 against 0.44 in session 4,
+    docs/driving.md); on B-C too on this training seed since the kept machine's transitions are
+    refitted (0.19 against 0.19; 0.17 before)."""
+    assert reach[segment]["ppr"]["reach_rate"] >= reach[segment]["floor"]["reach_rate"] - 0.05
 
 
 @pytest.mark.parametrize("segment", ["A-B", "B-C", "C-D", "D-E", "E-F"])
