@@ -252,12 +252,11 @@ def refine_transitions(tree: PrefixTree, machine: StateMachine, max_rounds: int 
 
     delta = machine.delta.copy()
     state = assign(delta)
-    counts = counted(state)
-    ll, pi = log_likelihood(counts)
+    ll, pi = log_likelihood(counted(state))
+    states = np.arange(K)
     for _ in range(max_rounds):
         log_pi = np.log(np.maximum(pi, HELD_OUT_FLOOR))
         below = np.zeros((tree.n_nodes, K))
-        states = np.arange(K)
         for lv in reversed(levels):
             o, a = obs[lv], act[lv]
             step = w[lv, None] * log_pi[:, o, a].T + below[lv[:, None], delta[states[None, :], o[:, None], a[:, None]]]
@@ -266,22 +265,22 @@ def refine_transitions(tree: PrefixTree, machine: StateMachine, max_rounds: int 
         np.add.at(gain, (state[parent[nodes]], obs[nodes], act[nodes]), below[nodes])
         current = np.take_along_axis(gain, delta[..., None], axis=3)[..., 0]
         best = gain.argmax(axis=3)
-        better = gain.max(axis=3) > current + 1e-9
+        top = gain.max(axis=3)
+        better = top > current + 1e-9
         if not better.any():
             break
         trial = np.where(better, best, delta)
-        new_counts = counted(assign(trial))
-        new_ll, new_pi = log_likelihood(new_counts)
+        trial_state = assign(trial)
+        new_ll, new_pi = log_likelihood(counted(trial_state))
         if new_ll <= ll + 1e-9:  # the changes interact: the single best one alone
-            s, o, a = np.unravel_index(np.argmax(np.where(better, gain.max(axis=3) - current, -np.inf)), better.shape)
+            s, o, a = np.unravel_index(np.argmax(np.where(better, top - current, -np.inf)), better.shape)
             trial = delta.copy()
             trial[s, o, a] = best[s, o, a]
-            new_counts = counted(assign(trial))
-            new_ll, new_pi = log_likelihood(new_counts)
+            trial_state = assign(trial)
+            new_ll, new_pi = log_likelihood(counted(trial_state))
             if new_ll <= ll + 1e-9:
                 break
-        delta, ll, pi = trial, new_ll, new_pi
-        state = assign(delta)
+        delta, state, ll, pi = trial, trial_state, new_ll, new_pi
     used = np.unique(np.concatenate([[0], state]))
     if len(used) < K:  # states no node reaches any more
         index = np.full(K, -1)
@@ -291,6 +290,5 @@ def refine_transitions(tree: PrefixTree, machine: StateMachine, max_rounds: int 
         delta = np.where(stranded, np.arange(len(used))[:, None, None], index[delta])
         state = index[state]
         K = len(used)
-        counts = counted(state)
-        pi = _machine_pi(counts, pooled)
+        pi = _machine_pi(counted(state), pooled)
     return StateMachine(pi, delta)
