@@ -182,16 +182,6 @@ def test_ratio_to_the_oracle_does_not_grow_with_data(name):
     assert late["default"] / late["oracle"] <= 1.1 * early["default"] / early["oracle"]
 
 
-def _log_likelihood(model, episodes) -> float:
-    total = 0.0
-    for e in episodes:
-        model.reset()
-        for o, a in e.tolist():
-            total += float(np.log(max(model.predict(o)[a], 1e-6)))
-            model.update(o, a)
-    return total
-
-
 @pytest.mark.slow
 def test_two_back_choice_at_30000_is_beyond_any_held_out_criterion():
     """Why two-back's ratio grows to 1.57 at 30000 steps: in the bench's first training set the
@@ -214,7 +204,7 @@ def test_two_back_choice_at_30000_is_beyond_any_held_out_criterion():
     ppr = PPRLearner(merge=False, select_rank=False, max_core_tests=3).fit(fit).model_
     default = PPRLearner().fit(data)
     assert default.n_states_ is None and len(default.core_tests_) == 3  # the refined PPR was kept
-    assert _log_likelihood(ppr, held) > _log_likelihood(truth, held)
+    assert ppr.log_likelihood(held, floor=1e-6) > truth.log_likelihood(held, floor=1e-6)
 
 
 def test_refinement_gradient_is_the_derivative_of_the_likelihood():
