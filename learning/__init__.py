@@ -42,30 +42,7 @@ try:
 except PackageNotFoundError:  # a checkout on sys.path without an install
     __version__ = "0+unknown"
 
-__all__ = [
-    "ActionCounts",
-    "BaumWelch",
-    "BehaviourFilter",
-    "ContextPPRLearner",
-    "EpisodeSet",
-    "FSCModel",
-    "JointModel",
-    "LearnerViewFilter",
-    "PPRLearner",
-    "PPRModel",
-    "PolicyModel",
-    "ReactivePolicy",
-    "UserInputError",
-    "__version__",
-    "alarms",
-    "classify",
-    "detection_delay",
-    "evaluate",
-    "joint_model",
-    "load_model",
-    "read_episodes",
-    "write_episodes",
-]
+__all__ = sorted([*_PUBLIC, "__version__"])
 
 
 def __getattr__(name: str):

@@ -254,6 +254,7 @@ class RangeScanner:
         w = WINDOW
         return np.ascontiguousarray(grid[:, r - w:r + w + 1, r - w:r + w + 1])
 
+
 def discretise(free: np.ndarray, heading: int) -> Reading:
     """The observations from the evidence window: a cell is a wall unless proven free."""
     h, neighbors, ahead, near = discretise_batch(np.asarray(free)[None], np.array([heading]))
