@@ -181,6 +181,39 @@ class LearnerViewFilter(PolicyModel):
         raise TypeError("the learner-view floor is not saved; rebuild it with sim.floor.segment_models")
 
 
+def mixture_filter(filters, weights) -> LearnerViewFilter:
+    """The Bayes filter of a process that draws one of ``filters``' hidden processes at each reset
+    (the k-th with probability ``weights[k]``) and then runs it: their joint states side by side
+    (block-diagonal transitions), the reset distribution their initial ones weighted.
+
+    It is the floor of *one* model learned on episodes of several tasks that the learner is not
+    told apart (the whole pathfinding route in one model): it knows which task an episode is only
+    as far as the learner's own history shows it, which the per-task filters are told.
+
+    Parameters
+    ----------
+    filters : sequence of LearnerViewFilter
+        Over the same observations and actions, each with its own joint states.
+    weights : sequence of float
+        The probability of each at a reset (non-negative, summing to 1).
+    """
+    filters = list(filters)
+    weights = np.asarray(weights, dtype=float)
+    if not filters or len(weights) != len(filters) or np.any(weights < 0) or not np.isclose(weights.sum(), 1.0):
+        raise ValueError(f"one non-negative weight per filter summing to 1, got {weights.tolist()} for {len(filters)}")
+    first = filters[0]
+    if any(f.observations != first.observations or f.actions != first.actions for f in filters):
+        raise ValueError("the filters must share their observations and actions")
+    if len({f.stochastic for f in filters}) != 1:
+        raise ValueError("the filters must all have observation ids or all observation matrices")
+    transitions = [sparse.block_diag([sparse.csr_matrix(f.transitions[a]) for f in filters]).tocsr()
+                   for a in range(len(first.actions))]
+    stack = np.vstack if first.stochastic else np.concatenate
+    return LearnerViewFilter(first.observations, first.actions, transitions,
+                             np.concatenate([f.policy for f in filters]), stack([f.observation for f in filters]),
+                             np.concatenate([w * f.initial for w, f in zip(weights, filters)]))
+
+
 def stream_predictions(filt: LearnerViewFilter, chain: sparse.csr_matrix, start: np.ndarray, episodes) -> np.ndarray:
     """The floor's predictions ``(L, |A|)`` along consecutive episodes cut from one stream: each
     episode starts from the joint distribution the stream has reached there, ``start`` advanced

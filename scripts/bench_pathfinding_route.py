@@ -2,6 +2,11 @@
 against the learner-view floor (sim/floor.py), with the default without merged histories
 (``merge=False``) and Algorithm 1 (epsilon 0.9) alongside.
 
+Two floors: ``floor`` is each segment's own filter (told which segment the episode is);
+``route floor`` is the floor of one model of the whole route, which knows the segment only as far
+as the history shows it (sim.floor.route_floor). No model of the whole route can beat the route
+floor in expectation; the last two rows are the default's distance to each.
+
 Targets (issue 11): within 0.02 of the floor from 20 repetitions on A..E, E -> F at most 0.05 at
 20 repetitions; model file at most 20 MB. Each model is scored on ``--tests`` fresh traversals.
 
@@ -25,14 +30,17 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     from learning.metrics import evaluate
     from learning.ppr_learn import PPRLearner
+    from sim.floor import route_floor, segment_models
+    from sim.maps import load_route
     from sim.rollout import pathfinding_protocol
     from wheelchair_ppr.experiments.common import default_world
     from wheelchair_ppr.experiments.pathfinding import pathfinding_setup
 
     world = default_world()
     route, floors, _ = pathfinding_setup()
+    whole = route_floor(segment_models(world, load_route(world.map, world.map.path)))
     names = route.names()
-    print(f"{'reps':>4} {'method':<11} " + " ".join(f"{n:>7}" for n in names) + f" {'MB':>6} {'s':>6}")
+    print(f"{'reps':>4} {'method':<13} " + " ".join(f"{n:>7}" for n in names) + f" {'MB':>6} {'s':>6}")
     for reps in args.repetitions:
         scores: dict = {}
         for seed in args.seeds:
@@ -52,11 +60,15 @@ def main(argv: list[str] | None = None) -> int:
                     scores.setdefault((method, name), []).append(evaluate(model, eps, truth)["rmsd"])
                     if method == "default":
                         scores.setdefault(("floor", name), []).append(evaluate(floors[name], eps, truth)["rmsd"])
-        for method in ("default", "no-merge", "algorithm1", "floor"):
+                        scores.setdefault(("route floor", name), []).append(evaluate(whole, eps, truth)["rmsd"])
+        for method in ("default", "no-merge", "algorithm1", "floor", "route floor"):
             cells = " ".join(f"{np.mean(scores[(method, n)]):>7.3f}" for n in names)
             extra = (f" {np.mean(scores[(method, 'MB')]):>6.2f} {np.mean(scores[(method, 's')]):>6.1f}"
-                     if method != "floor" else "")
-            print(f"{reps:>4} {method:<11} {cells}{extra}", flush=True)
+                     if "floor" not in method else "")
+            print(f"{reps:>4} {method:<13} {cells}{extra}", flush=True)
+        for floor in ("floor", "route floor"):
+            cells = " ".join(f"{np.mean(scores[('default', n)]) - np.mean(scores[(floor, n)]):>+7.3f}" for n in names)
+            print(f"{reps:>4} {'- ' + floor:<13} {cells}", flush=True)
     return 0
 
 

@@ -22,6 +22,7 @@ from learning.floor import (
     LearnerViewFilter,
     arrival,
     joint_model,
+    mixture_filter,
     reachable,
     stream_predictions,
 )
@@ -90,6 +91,15 @@ def segment_models(world: GridWorld, route: Route, tol: float = 1e-12) -> list[S
         start = np.bincount(joint.world_of, weights=arrived, minlength=world.n_states)
         start /= start.sum()
     return out
+
+
+def route_floor(models: list[SegmentModel]) -> LearnerViewFilter:
+    """The floor of one model of the whole route (learned on every segment's episodes, not told
+    which segment an episode is): the segments' filters as one mixture, each segment as likely at
+    a reset (the protocol traverses each once per repetition). Where a segment's first
+    observations look like another's start, it predicts worse than that segment's own filter,
+    whatever the learner (docs/ppr.md, "Known limits")."""
+    return mixture_filter([m.filter for m in models], np.full(len(models), 1.0 / len(models)))
 
 
 def visited_states(states, n_states: int) -> np.ndarray:

@@ -58,3 +58,65 @@ def test_arrival_distributions_are_proper(floor_setup):
     for m in models:
         assert m.filter.initial.sum() == pytest.approx(1.0)
         assert np.all(m.filter.initial >= 0)
+
+
+def test_mixture_with_all_weight_on_one_filter_is_that_filter(floor_setup):
+    """The mixture's joint states are the filters' side by side: with the whole reset mass on one
+    filter, it predicts what that filter predicts, step for step."""
+    from learning.floor import mixture_filter
+
+    _, models, test = floor_setup
+    names = test.data.meta["segments"]
+    for k in (1, 4):
+        weights = np.zeros(len(models))
+        weights[k] = 1.0
+        mix = mixture_filter([m.filter for m in models], weights)
+        for e in [e for e, n in zip(test.data.episodes, names) if n == models[k].name][:3]:
+            assert np.allclose(mix.predict_episode(e), models[k].filter.predict_episode(e), atol=1e-12)
+
+
+def test_mixture_refuses_mismatched_inputs(floor_setup):
+    from learning.floor import mixture_filter
+
+    _, models, _ = floor_setup
+    with pytest.raises(ValueError, match="weight"):
+        mixture_filter([m.filter for m in models], [0.5, 0.5])
+    with pytest.raises(ValueError, match="weight"):
+        mixture_filter([m.filter for m in models[:2]], [1.5, -0.5])
+
+
+def test_one_model_of_the_whole_route_cannot_reach_the_segment_floor(world):
+    """Why issue 11's whole-route target (within 0.02 of the floor on A..E, in one model without
+    --segment) cannot be met on B-C, C-D and D-E by any learner: a model of the whole route is not
+    told which segment an episode is, and the starts of B, C and D look alike to the chair.
+
+    Its floor (the segments' filters as one mixture: the posterior mean of the teacher's action
+    distribution given the learner's history) differs from each segment's own floor from the first
+    step of every traversal there, and is the same on A-B and E-F (starts no other looks like).
+    The posterior mean minimises the expected squared error summed over the steps of the three
+    segments, and that minimum is above what the target allows on them together,
+    sum of steps x (floor + 0.02)^2: no learner meets the target on the three at once, in
+    expectation. 40 fresh traversals (measured on three test seeds: 4 to 6% above the allowance;
+    per segment the excess is +0.021 to +0.030 in RMSD, per traversal +0.025 to +0.038 with
+    standard errors 0.0014 to 0.0025)."""
+    from sim.floor import route_floor
+
+    route = load_route(world.map, world.map.path)
+    models = segment_models(world, route)
+    whole = route_floor(models)
+    test = pathfinding_protocol(40, 2101, world, route)
+    names = test.data.meta["segments"]
+    squared, allowed = 0.0, 0.0
+    for m in models:
+        pairs = [(e, t) for e, t, n in zip(test.data.episodes, test.distributions, names) if n == m.name]
+        eps, truth = [p[0] for p in pairs], [p[1] for p in pairs]
+        if m.name in ("A-B", "E-F"):
+            gap = max(np.abs(whole.predict_episode(e) - m.filter.predict_episode(e)).max() for e in eps)
+            assert gap < 1e-9, m.name
+            continue
+        assert all(np.abs(whole.predict_episode(e)[0] - m.filter.predict_episode(e)[0]).max() > 1e-3 for e in eps)
+        route_score, own = evaluate(whole, eps, truth), evaluate(m.filter, eps, truth)
+        assert route_score["rmsd"] > own["rmsd"] + 0.015, m.name
+        squared += route_score["steps"] * route_score["rmsd"] ** 2
+        allowed += own["steps"] * (own["rmsd"] + 0.02) ** 2
+    assert squared > 1.02 * allowed, (squared, allowed)
