@@ -242,7 +242,10 @@ def check_outcome(files, before, argv, code, err) -> None:
 # ------------------------------------------------------------------------- every command
 
 CHEAP_STEPS = {"--steps", "--repetitions", "--trials", "--states", "--restarts", "--max-iter",
-               "--max-length", "--max-steps", "--episode-length"}
+               "--max-length", "--max-steps", "--episode-length", "--seeds", "--runs"}
+#: Counts whose default is a long run (assist: 200 runs of 200 steps, physics with --sim bullet),
+#: given a small value when the drawn command line leaves them out.
+CHEAP_DEFAULTS = {"assist": ("--seeds", "2")}
 
 
 @pytest.mark.parametrize("name", cli.COMMANDS)
@@ -255,6 +258,8 @@ def test_every_command_line_is_a_success_or_one_line(files, name, data):
     for i, a in enumerate(argv[:-1]):
         if a in CHEAP_STEPS and argv[i + 1].strip().isdecimal() and int(argv[i + 1]) > 3:
             argv[i + 1] = "3"
+    if name in CHEAP_DEFAULTS and CHEAP_DEFAULTS[name][0] not in argv:
+        argv = [argv[0], *CHEAP_DEFAULTS[name], *argv[1:]]
     try:
         with pytest.MonkeyPatch.context() as mp:
             stubbed(mp)
