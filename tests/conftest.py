@@ -17,6 +17,16 @@ def small_world(text: str, success_prob: float = 0.9) -> GridWorld:
     return GridWorld(parse_map(text.strip("\n") + "\n", "<test>"), success_prob)
 
 
+def pytest_collection_modifyitems(items):
+    """Every test that runs on the local Ray (the ``ray_cluster`` fixture, or a ``backend`` of
+    "ray") is marked ``ray``: starting Ray and its workers is seconds of CPU per test, which
+    `make test-fast` leaves to `make test`."""
+    for item in items:
+        params = getattr(getattr(item, "callspec", None), "params", {})
+        if "ray_cluster" in getattr(item, "fixturenames", ()) or params.get("backend") == "ray":
+            item.add_marker(pytest.mark.ray)
+
+
 @pytest.fixture(scope="session")
 def ray_cluster():
     """A local Ray for the session's Ray tests: 2 CPUs, loopback only, no dashboard; shut down at

@@ -341,6 +341,7 @@ def test_learns_a_reactive_teacher_on_synthetic_data():
 QUALITY_TRIALS = int(os.environ.get("FSC_QUALITY_TRIALS", "20"))
 
 
+@pytest.mark.slow  # 20 trials of EM with restarts: an acceptance test of the figure's number
 def test_obstacle_teacher_rmsd_at_3000_steps():
     import sim.rollout as rollout
     from sim.world import GridWorld

@@ -73,17 +73,29 @@ def test_learn_options_reach_the_learner(tmp_path, capsys, episodes_file):
     assert model.n_core_tests == 1  # no pivot reaches 0.999
 
 
-def test_learned_model_file_predicts_like_the_learner(tmp_path, capsys, episodes_file):
-    out = tmp_path / "model.json"
-    assert run(capsys, "learn", episodes_file, "--out", out)[0] == 0
+def test_learned_model_file_predicts_like_the_learner(tmp_path, capsys, episodes_file, monkeypatch):
+    """`learn` with no option fits the library's default learner, and its file predicts exactly
+    what that learner's model predicts (one fit: the learner the command built is recorded)."""
     from learning.episodes import read_episodes
     from learning.ppr_learn import PPRLearner
 
-    data = read_episodes(episodes_file)
-    direct = PPRLearner().fit(data).model_
+    fitted = []
+    real_fit = PPRLearner.fit
+
+    def recording_fit(self, data):
+        fitted.append(self)
+        return real_fit(self, data)
+
+    monkeypatch.setattr(PPRLearner, "fit", recording_fit)
+    out = tmp_path / "model.json"
+    assert run(capsys, "learn", episodes_file, "--out", out)[0] == 0
+    (learner,) = fitted
+    default = PPRLearner()
+    assert vars(learner).keys() >= vars(default).keys()
+    assert {k: getattr(learner, k) for k in vars(default)} == vars(default)  # the constructor's defaults
     loaded = PPRModel.load(out)
-    for e in data.episodes[:20]:
-        assert np.array_equal(direct.predict_episode(e), loaded.predict_episode(e))
+    for e in read_episodes(episodes_file).episodes[:20]:
+        assert np.array_equal(learner.model_.predict_episode(e), loaded.predict_episode(e))
 
 
 BAD_EPISODES = [
@@ -165,7 +177,7 @@ def test_methods_registry_is_open_for_another_learner(tmp_path, capsys, episodes
     monkeypatch.setattr(cmd_learn, "METHOD_ARGUMENTS", cmd_learn.METHOD_ARGUMENTS + [add])
     out = tmp_path / "model.json"
     code, _, _ = run(capsys, "learn", episodes_file, "--out", out, "--method", "dummy",
-                     "--states-test-only", "5")
+                     "--states-test-only", "5", "--epsilon", "0.9")  # Algorithm 1 alone: the registry is the test
     assert code == 0 and called == {"states": 5} and out.exists()
 
 

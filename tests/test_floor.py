@@ -85,6 +85,7 @@ def test_mixture_refuses_mismatched_inputs(floor_setup):
         mixture_filter([m.filter for m in models[:2]], [1.5, -0.5])
 
 
+@pytest.mark.slow  # 200 traversals through two filters: the statistical pin of a target's bound
 def test_one_model_of_the_whole_route_cannot_reach_the_segment_floor(world):
     """Why issue 11's whole-route target (within 0.02 of the floor on A..E, in one model without
     --segment) cannot be met on B-C, C-D and D-E by any learner: a model of the whole route is not
