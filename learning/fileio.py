@@ -215,17 +215,21 @@ def header(fmt: str, version: int, observations, actions) -> dict[str, Any]:
     return {"format": fmt, "version": version, "observations": list(observations), "actions": list(actions)}
 
 
-def check_header(path: str | os.PathLike, obj: Any, fmt: str, version: int) -> None:
-    """Check the ``format`` and ``version`` keys every project file carries."""
+def check_header(path: str | os.PathLike, obj: Any, fmt: str, version: int | tuple[int, ...]) -> int:
+    """Check the ``format`` and ``version`` keys every project file carries; ``version`` is the
+    one supported or a tuple of them. Returns the file's version."""
     if not isinstance(obj, dict):
         raise UserInputError(f"{path}: expected a JSON object with \"format\": \"{fmt}\"")
     if obj.get("format") != fmt:
         raise UserInputError(f"{path}: format is {obj.get('format')!r}, expected {fmt!r}")
+    supported = version if isinstance(version, tuple) else (version,)
     got = obj.get("version")
-    if type(got) is not int or got != version:  # not True, not 1.0
+    if type(got) is not int or got not in supported:  # not True, not 1.0
+        expected = " or ".join(map(str, supported))
         raise UserInputError(
-            f"{path}: {fmt} version {got!r} is not supported (expected {version})"
+            f"{path}: {fmt} version {got!r} is not supported (expected {expected})"
         )
+    return got
 
 
 def check_names(path: str | os.PathLike, obj: dict, key: str) -> list[str]:

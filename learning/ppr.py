@@ -29,7 +29,9 @@ from learning.fileio import (
 from learning.policy import PolicyModel
 
 FORMAT = "ppr-model"
-VERSION = 1
+#: The versions read. Version 2 stores the parameters of observations that share them once
+#: (docs/spec.md); a model whose observations all differ is still written as version 1.
+VERSIONS = (1, 2)
 #: Below this the denominator Pr(o a | h) of eq. 4 counts as zero (docs/spec.md section 4).
 DENOMINATOR_FLOOR = 1e-9
 
@@ -175,15 +177,21 @@ class PPRModel(PolicyModel):
     # -- files ------------------------------------------------------------------------------
 
     def to_json(self) -> dict[str, Any]:
+        """The ``ppr-model`` object: version 1, or version 2 when observations share their
+        parameters (``m_oa[o]`` and ``m_oaq[o]`` equal for several o, as for the observations a
+        learner never saw), each distinct block then written once with ``observation_rows[o]``
+        naming o's."""
         # tolist() gives Python floats, which json writes with repr precision: a model read back
         # holds bit-identical arrays, hence predicts exactly what this one predicts.
-        return {
-            **header(FORMAT, VERSION, self.observations, self.actions),
-            "core_tests": [[[o, a] for o, a in q] for q in self.core_tests],
-            "initial": self.initial.tolist(),
-            "m_oa": self.m_oa.tolist(),
-            "m_oaq": self.m_oaq.tolist(),
-        }
+        rows, first = _distinct_rows(self.m_oaq)
+        body = {"core_tests": [[[o, a] for o, a in q] for q in self.core_tests],
+                "initial": self.initial.tolist()}
+        if len(first) == self.n_observations:
+            return {**header(FORMAT, 1, self.observations, self.actions), **body,
+                    "m_oa": self.m_oa.tolist(), "m_oaq": self.m_oaq.tolist()}
+        return {**header(FORMAT, 2, self.observations, self.actions), **body,
+                "observation_rows": rows.tolist(),
+                "m_oa": self.m_oa[first].tolist(), "m_oaq": self.m_oaq[first].tolist()}
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> PPRModel:
@@ -191,16 +199,26 @@ class PPRModel(PolicyModel):
 
     @classmethod
     def from_json(cls, obj: Any, path: str | os.PathLike = "<ppr-model>") -> PPRModel:
-        """Validate a ``ppr-model`` object; every error names the file and the faulty key."""
-        check_header(path, obj, FORMAT, VERSION)
+        """Validate a ``ppr-model`` object (version 1 or 2); every error names the file and the
+        faulty key."""
+        version = check_header(path, obj, FORMAT, VERSIONS)
         observations = check_names(path, obj, "observations")
         actions = check_names(path, obj, "actions")
         n_obs, n_act = len(observations), len(actions)
         core_tests = _core_tests(path, obj.get("core_tests"), n_obs, n_act)
         n = len(core_tests)
         initial = _array(path, obj, "initial", (n,), "N")
-        m_oa = _array(path, obj, "m_oa", (n_obs, n_act, n), "|O| x |A| x N")
-        m_oaq = _array(path, obj, "m_oaq", (n_obs, n_act, n, n), "|O| x |A| x N x N")
+        if version == 1:
+            m_oa = _array(path, obj, "m_oa", (n_obs, n_act, n), "|O| x |A| x N")
+            m_oaq = _array(path, obj, "m_oaq", (n_obs, n_act, n, n), "|O| x |A| x N x N")
+        else:
+            rows = _observation_rows(path, obj.get("observation_rows"), n_obs)
+            n_rows = len(obj["m_oa"]) if isinstance(obj.get("m_oa"), list) else 0
+            if n_rows <= int(rows.max()):
+                raise UserInputError(f"{path}: \"observation_rows\" names row {int(rows.max())}, but \"m_oa\" "
+                                     f"has {n_rows} rows")
+            m_oa = _array(path, obj, "m_oa", (n_rows, n_act, n), "R x |A| x N")[rows]
+            m_oaq = _array(path, obj, "m_oaq", (n_rows, n_act, n, n), "R x |A| x N x N")[rows]
         if initial[0] != 1.0:
             raise UserInputError(f"{path}: \"initial\"[0] is {initial[0]!r}; the empty test has probability 1")
         if np.any(initial < 0.0) or np.any(initial > 1.0):
@@ -208,10 +226,37 @@ class PPRModel(PolicyModel):
         bad = np.argwhere(m_oaq[:, :, 0, :] != m_oa)
         if len(bad):
             o, a, _ = bad[0]
+            where = f"[{o}][{a}]" if version == 1 else f"[{int(rows[o])}][{a}]"
             raise UserInputError(
-                f"{path}: \"m_oaq\"[{o}][{a}][0] differs from \"m_oa\"[{o}][{a}] (they are the same test)"
+                f"{path}: \"m_oaq\"{where}[0] differs from \"m_oa\"{where} (they are the same test)"
             )
         return cls(observations, actions, core_tests, initial, m_oa, m_oaq)
+
+
+def _distinct_rows(m_oaq: np.ndarray) -> tuple[np.ndarray, list[int]]:
+    """``rows[o]``, the index of o's block among the distinct blocks ``m_oaq[o]`` (bit for bit),
+    and the first observation of each distinct block, in order of first appearance."""
+    index: dict[bytes, int] = {}
+    first: list[int] = []
+    rows = np.empty(len(m_oaq), dtype=np.int64)
+    for o in range(len(m_oaq)):
+        key = m_oaq[o].tobytes()
+        if key not in index:
+            index[key] = len(first)
+            first.append(o)
+        rows[o] = index[key]
+    return rows, first
+
+
+def _observation_rows(path, raw: Any, n_obs: int) -> np.ndarray:
+    if not isinstance(raw, list) or len(raw) != n_obs:
+        got = f"a list of {len(raw)}" if isinstance(raw, list) else repr(type(raw).__name__)
+        raise UserInputError(f"{path}: a ppr-model of version 2 needs \"observation_rows\", a list of "
+                             f"{n_obs} row numbers (one per observation), got {got}")
+    for o, r in enumerate(raw):
+        if type(r) is not int or r < 0:
+            raise UserInputError(f"{path}: \"observation_rows\"[{o}] must be a row number (0, 1, ...), got {r!r}")
+    return np.asarray(raw, dtype=np.int64)
 
 
 def _core_tests(path, raw: Any, n_obs: int, n_act: int) -> list[list[tuple[int, int]]]:

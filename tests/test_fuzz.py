@@ -63,6 +63,12 @@ def files(tmp_path_factory):
         assert cli.main(["learn", str(f["E"]), "--out", str(f["P"])]) == 0
         assert cli.main(["learn", str(f["E"]), "--method", "fsc", "--states", "2", "--restarts", "1",
                          "--max-iter", "3", "--out", str(f["F"])]) == 0
+        # a ppr-model of version 2 (pathfinding shows few of its observation ids: shared rows)
+        f["P2"] = root / "P2.json"
+        assert cli.main(["rollout", "--task", "pathfinding", "--repetitions", "1", "--seed", "1",
+                         "--out", str(root / "E2.json")]) == 0
+        assert cli.main(["learn", str(root / "E2.json"), "--out", str(f["P2"])]) == 0
+    assert json.loads(f["P2"].read_text())["version"] == 2
     f["room"] = root / "room.txt"
     f["room"].write_text(ROOM)
     f["deep"] = root / "deep.json"
@@ -322,7 +328,7 @@ READERS = {
 
 
 @pytest.mark.parametrize("reader", sorted(READERS))
-@pytest.mark.parametrize("source", ["E", "P", "F"])
+@pytest.mark.parametrize("source", ["E", "P", "P2", "F"])
 @given(data=st.data())
 def test_every_reader_reads_or_refuses_in_one_line(files, reader, source, data):
     original = files["originals"][files[source].name]

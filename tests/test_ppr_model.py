@@ -120,7 +120,8 @@ def _good() -> dict:
 
 BAD = [
     (lambda o: o.update(format="ppr-episodes"), "format"),
-    (lambda o: o.update(version=2), "version"),
+    (lambda o: o.update(version=3), "version"),
+    (lambda o: o.update(version=2), "version 2"),  # a version-1 body under version 2: no observation_rows
     (lambda o: o.pop("m_oa"), "m_oa"),
     (lambda o: o.update(core_tests=[[[0, 0]], []]), "core test 0"),
     (lambda o: o.update(core_tests=[[], [[7, 0]]]), "out of range"),
@@ -143,6 +144,76 @@ def test_malformed_model_files_are_rejected_with_the_file_and_key(tmp_path, spoi
     spoil(obj)
     path = tmp_path / "bad.json"
     path.write_text(json.dumps(obj))  # NaN is written as the token NaN, which json reads back
+    with pytest.raises(UserInputError) as info:
+        PPRModel.load(path)
+    message = str(info.value)
+    assert str(path) in message and word in message and "\n" not in message
+
+
+def _shared_model() -> PPRModel:
+    """Observations 1 and 3 share their parameters (as the ones a learner never saw do)."""
+    rng = np.random.default_rng(5)
+    m_oaq = rng.random((4, 3, 2, 2)) / 3
+    m_oaq[3] = m_oaq[1]
+    return PPRModel(OBS + ["far"], ACTS, [[], [(2, 1)]], [1.0, 0.25], m_oaq[:, :, 0], m_oaq)
+
+
+def test_shared_observations_are_written_once_as_version_2(tmp_path):
+    """Version 2 when observations share their parameters: each distinct block once, read back
+    bit for bit; a model without shared rows stays version 1 (what older readers read)."""
+    model = _shared_model()
+    obj = model.to_json()
+    assert obj["version"] == 2 and obj["observation_rows"] == [0, 1, 2, 1]
+    assert len(obj["m_oa"]) == len(obj["m_oaq"]) == 3
+    path = tmp_path / "m.json"
+    model.save(path)
+    back = PPRModel.load(path)
+    for arr in ("initial", "m_oa", "m_oaq"):
+        assert np.array_equal(getattr(back, arr), getattr(model, arr))
+    episode = np.random.default_rng(0).integers(3, size=(300, 2))
+    assert np.array_equal(back.predict_episode(episode), model.predict_episode(episode))
+    assert two_test_model().to_json()["version"] == 1
+
+
+def test_learned_pathfinding_model_file_is_smaller_and_the_same(tmp_path):
+    """A pathfinding segment shows a few of the 272 observation ids; the rows of the others are
+    one shared block, so the file holds a few blocks instead of 272 and reads back the same."""
+    from learning.ppr_learn import PPRLearner
+    from sim.rollout import pathfinding_protocol
+
+    data = pathfinding_protocol(3, seed=0).data
+    model = PPRLearner().fit(data).model_
+    obj = model.to_json()
+    assert obj["version"] == 2 and len(obj["m_oaq"]) < model.n_observations / 4
+    v1 = {**obj, "version": 1, "m_oa": model.m_oa.tolist(), "m_oaq": model.m_oaq.tolist()}
+    del v1["observation_rows"]
+    assert len(json.dumps(obj["m_oaq"])) < len(json.dumps(v1["m_oaq"])) / 4
+    back = PPRModel.from_json(json.loads(json.dumps(obj)))
+    same = PPRModel.from_json(json.loads(json.dumps(v1)))  # version 1 still reads
+    for e in data.episodes[:5]:
+        assert np.array_equal(back.predict_episode(e), model.predict_episode(e))
+        assert np.array_equal(same.predict_episode(e), model.predict_episode(e))
+
+
+BAD_V2 = [
+    (lambda o: o.pop("observation_rows"), "observation_rows"),
+    (lambda o: o.update(observation_rows=[0, 1, 2]), "list of 4"),
+    (lambda o: o["observation_rows"].__setitem__(3, 7), "row 7"),
+    (lambda o: o["observation_rows"].__setitem__(0, -1), "observation_rows\"[0]"),
+    (lambda o: o["observation_rows"].__setitem__(1, True), "observation_rows\"[1]"),
+    (lambda o: o["observation_rows"].__setitem__(1, 1.0), "observation_rows\"[1]"),
+    (lambda o: o["m_oa"].pop(), "row 2"),
+    (lambda o: o["m_oaq"].pop(), "m_oaq"),
+    (lambda o: o["m_oaq"][1][0][0].__setitem__(0, 0.7), "m_oaq\"[1][0][0]"),
+]
+
+
+@pytest.mark.parametrize("spoil, word", BAD_V2)
+def test_malformed_version_2_files_are_rejected_with_the_file_and_key(tmp_path, spoil, word):
+    obj = _shared_model().to_json()
+    spoil(obj)
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(obj))
     with pytest.raises(UserInputError) as info:
         PPRModel.load(path)
     message = str(info.value)
