@@ -58,6 +58,13 @@ class TreeLikelihood:
         p = tree.n_onodes
         self.on_to_obs = sparse.csr_matrix((np.ones(p), (tree.on_obs, np.arange(p))), shape=(self.n_obs, p))
         self.n_steps = float(self.trials.sum())
+        # per level, its parents and each row's place among them: the rows add into their
+        # parents in row order (np.add.at is sequential, as the sparse product was), so the
+        # gradient is the same bit for bit, without a product over every node of the tree
+        self.scatter = []
+        for _idx, parent, _key in levels:
+            parents, place = np.unique(parent, return_inverse=True)
+            self.scatter.append((parents, place.ravel()))
 
     @classmethod
     def of(cls, tree: PrefixTree) -> TreeLikelihood:
@@ -94,7 +101,6 @@ class TreeLikelihood:
         """Minus the log-likelihood and its gradient (d initial, d m_oaq)."""
         tree = self.tree
         k = len(initial)
-        flat = m_oaq.reshape(-1, k, k)
         P, saved = self.filter.forward(initial, m_oaq)
         m_oa = m_oaq[:, :, 0]
         loss, dR, Ph = self._loss(m_oa, P)
@@ -106,7 +112,8 @@ class TreeLikelihood:
         np.add.at(dP, tree.on_node, contrib)
         d_init = np.zeros(k)
         grads = []
-        for (idx, _parent, key, to_parent), (ok, u, den) in zip(reversed(self.filter.levels), reversed(saved)):
+        for (idx, _parent, _key), (ok, u, den, rows), (parents, place) in zip(
+                reversed(self.filter.levels), reversed(saved), reversed(self.scatter)):
             g = dP[idx] * ((u > 0.0) & (u < 1.0))
             g[:, 0] = 0.0
             if not ok.all():
@@ -115,7 +122,9 @@ class TreeLikelihood:
             a = g / np.where(ok, den, 1.0)[:, None]
             a[:, 0] -= (a * u).sum(axis=1) * ok  # d/d den = -(g . num) / den^2, den = row 0 of M
             grads.append(a)
-            dP += to_parent @ np.einsum("nij,ni->nj", flat[key], a)
+            into = np.zeros((len(parents), k))
+            np.add.at(into, place, np.einsum("nij,ni->nj", rows, a))
+            dP[parents] += into
         # d M for every node at once: sum over the nodes of each (o, a) of outer(a, p(parent))
         a_all = np.concatenate(grads[::-1])
         outer = (a_all[:, :, None] * P[self.all_parent][:, None, :]).reshape(len(a_all), -1)

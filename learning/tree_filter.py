@@ -11,7 +11,6 @@ and, with its backward pass, the likelihood refinement (learning/ppr_refine.py).
 from __future__ import annotations
 
 import numpy as np
-from scipy import sparse
 
 from learning.counting import PrefixTree
 from learning.ppr import eq4_update, eq5_predict
@@ -20,9 +19,8 @@ from learning.ppr import eq4_update, eq5_predict
 class TreeFilter:
     """Eq. 4 over every node of a prefix tree, one depth at a time.
 
-    ``levels`` holds, per depth, the nodes ``idx``, their parents, the flat key ``o * |A| + a``
-    of their step and the sparse ``(M, n)`` sum of a level's rows into their parents (for the
-    backward pass of the refinement).
+    ``levels`` holds, per depth, the nodes ``idx``, their parents and the flat key
+    ``o * |A| + a`` of their step.
     """
 
     def __init__(self, tree: PrefixTree) -> None:
@@ -35,9 +33,7 @@ class TreeFilter:
             idx = order[bounds[d]: bounds[d + 1]]
             parent = tree.parent[idx]
             key = tree.obs[idx] * self.n_act + tree.act[idx]
-            n = len(idx)
-            to_parent = sparse.csr_matrix((np.ones(n), (parent, np.arange(n))), shape=(tree.n_nodes, n))
-            self.levels.append((idx, parent, key, to_parent))
+            self.levels.append((idx, parent, key))
 
     @classmethod
     def of(cls, tree: PrefixTree) -> TreeFilter:
@@ -50,17 +46,18 @@ class TreeFilter:
 
     def forward(self, initial, m_oaq):
         """The states and, per level, what the backward pass needs: whether the quotient of eq. 4
-        was used, the state before clipping and the denominator (the model's own eq. 4,
-        :func:`~learning.ppr.eq4_update`)."""
+        was used, the state before clipping, the denominator (the model's own eq. 4,
+        :func:`~learning.ppr.eq4_update`) and the level's rows of m_oaq."""
         k = len(initial)
         flat = m_oaq.reshape(-1, k, k)
         P = np.empty((self.tree.n_nodes, k))
         P[0] = initial
         saved = []
-        for idx, parent, key, _ in self.levels:
-            new, ok, u, den = eq4_update(flat[key], P[parent], initial, parts=True)
+        for idx, parent, key in self.levels:
+            rows = flat[key]
+            new, ok, u, den = eq4_update(rows, P[parent], initial, parts=True)
             P[idx] = new
-            saved.append((ok, u, den))
+            saved.append((ok, u, den, rows))
         return P, saved
 
 
