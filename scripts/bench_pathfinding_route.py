@@ -34,11 +34,12 @@ def main(argv: list[str] | None = None) -> int:
     from sim.maps import load_route
     from sim.rollout import pathfinding_protocol
     from wheelchair_ppr.experiments.common import default_world
-    from wheelchair_ppr.experiments.pathfinding import pathfinding_setup
 
     world = default_world()
-    route, floors, _ = pathfinding_setup()
-    whole = route_floor(segment_models(world, load_route(world.map, world.map.path)))
+    route = load_route(world.map, world.map.path)
+    models = segment_models(world, route)  # built once: the segment floors and the route floor
+    floors = {m.name: m.filter for m in models}
+    whole = route_floor(models)
     names = route.names()
     print(f"{'reps':>4} {'method':<13} " + " ".join(f"{n:>7}" for n in names) + f" {'MB':>6} {'s':>6}")
     for reps in args.repetitions:

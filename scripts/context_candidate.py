@@ -73,12 +73,13 @@ def main(argv: list[str] | None = None) -> int:
                 train = sample(teacher, steps, seed=steps, world=world)
                 compare(f"{name} {steps}", train.data, test.data.episodes, test.distributions)
     if "pathfinding" in args.data:
+        from sim.maps import load_route
         from sim.rollout import pathfinding_protocol
         from wheelchair_ppr.experiments.common import default_world
-        from wheelchair_ppr.experiments.pathfinding import pathfinding_setup, select
+        from wheelchair_ppr.experiments.pathfinding import select
 
         world = default_world()
-        route, _, _ = pathfinding_setup()
+        route = load_route(world.map, world.map.path)  # the route only: no floor is scored here
         for reps in (20, 40):
             train = pathfinding_protocol(reps, 101, world, route)
             test = pathfinding_protocol(5, 1101, world, route)

@@ -39,6 +39,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--bound-seeds", type=int, nargs="*", default=[2101, 2102, 2103])
     parser.add_argument("--bound-traversals", type=int, default=40)
     args = parser.parse_args(argv)
+    from learning.floor import JointModel, LearnerViewFilter, mixture_filter
     from learning.metrics import evaluate, rmsd_of
     from learning.ppr_variants import ContextPPRLearner, LinearPolicy, _expand, linear_to_ppr
     from sim.floor import route_floor, segment_models
@@ -94,44 +95,42 @@ def main(argv: list[str] | None = None) -> int:
         own.append(rmsd_of(predicted, np.concatenate([test.distributions[i] for i in idx])))
     row(f"context controller ({len(ctl.states)} states)", own,
         f"order {learner.order_}, {time.perf_counter() - start:.1f} s")
-    for cap in args.context_caps:
+    for cap in args.context_caps:  # the learner's own conversion, cut at ``cap`` core tests
         start = time.perf_counter()
-        model = ContextPPRLearner(max_core_tests=cap).fit(train.data).model_
+        model = _expand(*linear_to_ppr(ctl.to_linear(), max_core_tests=cap), used, mapping, train.data.observations,
+                        train.data.actions)
         size = len(json.dumps(model.to_json())) / 2**20
         row(f"  as a PPR of {len(model.core_tests)} core tests", scores(model),
             f"{size:.1f} MB, {time.perf_counter() - start:.1f} s")
 
-    # the route floor as a linear policy on its reachable joint states (a state vector per segment
-    # side by side, each segment's reset mass 1/5): those before the goal cell, and those one step
-    # on (an episode's last step is taken in the goal cell)
-    blocks = []
+    # the route floor as a linear policy on its reachable joint states: those before the goal
+    # cell, and those one step on (an episode's last step is taken in the goal cell)
+    restricted = []
     for m in models:
         f = m.filter
         before = m.reachable()
-        chain = sum(sparse.diags(f.policy[:, a]) @ sparse.csr_matrix(f.transitions[a]) for a in range(3))
+        chain = JointModel(f.transitions, f.policy, f.observation, m.world_of, 1).chain()
         keep = np.nonzero(before | (chain.T @ before.astype(float) > 0))[0]
-        blocks.append(([sparse.csr_matrix(t)[keep][:, keep] for t in f.transitions], f.policy[keep],
-                       f.observation[keep], f.initial[keep] / len(models)))
-    print(f"route floor's reachable joint states: {' + '.join(str(len(b[1])) for b in blocks)} "
-          f"= {sum(len(b[1]) for b in blocks)}")
-    transitions = [sparse.block_diag([b[0][a] for b in blocks]).tocsr() for a in range(3)]
-    policy = np.concatenate([b[1] for b in blocks])
-    observation = np.concatenate([b[2] for b in blocks])
-    seen = np.unique(observation)
-    compact = np.searchsorted(seen, observation)
+        restricted.append(LearnerViewFilter(f.observations, f.actions,
+                                            [sparse.csr_matrix(t)[keep][:, keep] for t in f.transitions],
+                                            f.policy[keep], f.observation[keep], f.initial[keep]))
+    print(f"route floor's reachable joint states: {' + '.join(str(len(f.policy)) for f in restricted)} "
+          f"= {sum(len(f.policy) for f in restricted)}")
+    mixed = mixture_filter(restricted, np.full(len(restricted), 1.0 / len(restricted)))  # as route_floor
+    seen = np.unique(mixed.observation)
+    compact = np.searchsorted(seen, mixed.observation)
     masks = [(compact == o).astype(float) for o in range(len(seen) + 1)]  # the last: never seen
 
     def apply_t(o: int, a: int, u: np.ndarray) -> np.ndarray:  # A_oa' u = [o(j) = o] Psi(j, a) (T_a u)(j)
-        return masks[o] * policy[:, a] * (transitions[a] @ u)
+        return masks[o] * mixed.policy[:, a] * (mixed.transitions[a] @ u)
 
-    linear = LinearPolicy(len(seen) + 1, 3, np.concatenate([b[3] for b in blocks]), apply_t)
-    full_map = np.full(len(models[0].filter.observations), len(seen), dtype=np.int64)
+    linear = LinearPolicy(len(seen) + 1, len(mixed.actions), mixed.initial, apply_t)
+    full_map = np.full(len(mixed.observations), len(seen), dtype=np.int64)
     full_map[seen] = np.arange(len(seen))
     for cap in args.floor_caps:
         start = time.perf_counter()
         tests, initial, m_oa, m_oaq = linear_to_ppr(linear, max_core_tests=cap)
-        model = _expand(tests, initial, m_oa, m_oaq, seen, full_map, models[0].filter.observations,
-                        models[0].filter.actions)
+        model = _expand(tests, initial, m_oa, m_oaq, seen, full_map, mixed.observations, mixed.actions)
         size = len(json.dumps(model.to_json())) / 2**20
         exact = " (its rank: exact)" if len(tests) < cap else ""
         row(f"route floor as {len(tests)} core tests{exact}", scores(model),
