@@ -252,6 +252,26 @@ def _count(episodes: list[np.ndarray], n_act: int, n_obs: int, order: int) -> di
     return counts
 
 
+def _sum_counts(parts: list[dict]) -> dict:
+    out: dict = {}
+    for part in parts:
+        for c, n in part.items():
+            out[c] = out[c] + n if c in out else n.copy()
+    return out
+
+
+def _minus(total: dict, part: dict) -> dict:
+    """The counts of ``total`` without those of ``part`` (contexts left unseen dropped)."""
+    out = {}
+    for c, n in total.items():
+        if c in part:
+            n = n - part[c]
+            if c != ROOT and not n.any():
+                continue
+        out[c] = n
+    return out
+
+
 def _smoothed(counts: dict, smoothing: float, n_act: int) -> dict:
     """Pr(a | context, o) for every context (Dirichlet back-off toward the parent context)."""
     probs: dict = {}
@@ -283,26 +303,32 @@ class ContextController:
         self.probs = (1.0 - floor) * np.stack([probs[c] for c in self.states]) + floor / n_act
         self.n_obs, self.n_act, self.order = n_obs, n_act, order
         self.start = index.get(START, index[ROOT])
-        nxt = np.zeros((len(self.states), n_obs * n_act), dtype=np.int64)
-        for i, c in enumerate(self.states):
-            for x in range(n_obs * n_act):
-                nxt[i, x] = self._delta(c, x, index)
-        self.next = nxt
+        self.next = self._transitions(index)
 
-    def _delta(self, c, x: int, index: dict) -> int:
-        """The longest context of the history c x: the longest suffix s of c with s x known."""
-        s = c
-        while True:
-            flag, steps = s
-            steps = steps + (x,)
-            if len(steps) > self.order:
-                steps, flag = (steps[-self.order:] if self.order else ()), False
-            j = index.get((flag, steps))
-            if j is not None:
-                return j
-            if s == ROOT:
-                return index[ROOT]
-            s = _parent(s)
+    def _transitions(self, index: dict) -> np.ndarray:
+        """(S, |O| |A|): the state after each step, the longest context of the history c x. With
+        e(c, x) the context c x (cut to ``order`` steps, where it forgets the reset point):
+        next(c, x) = e(c, x) when that is a context, else next(parent(c), x). Parents come first
+        in ``states``; a context of ``order`` steps has e(c, x) = e(parent(c), x), so its row is
+        its parent's, and a shorter one differs from its parent's only at its own children."""
+        n_sym = self.n_obs * self.n_act
+        children: dict = {}
+        for j, (flag, steps) in enumerate(self.states):
+            if steps:
+                children.setdefault((flag, steps[:-1]), []).append((steps[-1], j))
+        nxt = np.empty((len(self.states), n_sym), dtype=np.int64)
+        for i, c in enumerate(self.states):
+            if c == ROOT:
+                nxt[i] = index[ROOT]
+                if self.order:
+                    for x, j in children.get(ROOT, ()):
+                        nxt[i, x] = j
+                continue
+            nxt[i] = nxt[index[_parent(c)]]
+            if len(c[1]) < self.order:
+                for x, j in children.get(c, ()):
+                    nxt[i, x] = j
+        return nxt
 
     def to_linear(self) -> LinearPolicy:
         n_act = self.n_act
@@ -321,6 +347,20 @@ class ContextController:
             out.append(self.probs[s, o])
             s = self.next[s, o * self.n_act + a]
         return np.array(out)
+
+    def node_log_probs(self, tree, mapping: np.ndarray, floor: float) -> np.ndarray:
+        """log Pr(a | h, o) of the step into every node h o a of a :class:`PrefixTree` over full
+        observation ids (``mapping``: full id -> compact id), floored at ``floor``; 0 at the root.
+        The same quantity as :func:`learning.tree_filter.node_log_probs` for a PPR."""
+        state = np.full(tree.n_nodes, self.start, dtype=np.int64)
+        out = np.zeros(tree.n_nodes)
+        o, a = mapping[tree.obs], tree.act
+        for d in range(1, int(tree.depth.max(initial=0)) + 1):  # parents before children
+            idx = np.flatnonzero(tree.depth == d)
+            s = state[tree.parent[idx]]
+            out[idx] = np.log(np.maximum(self.probs[s, o[idx], a[idx]], floor))
+            state[idx] = self.next[s, o[idx] * self.n_act + a[idx]]
+        return out
 
     def minimised(self) -> ContextController:
         """Contexts with the same predictions and the same successors merged (Moore's partition
@@ -350,7 +390,11 @@ def held_out_log_likelihood(counts: dict, episodes, n_act: int, orders, smoothin
                             starts=(True, False), floor: float = 0.0) -> np.ndarray:
     """Log-likelihood of ``episodes`` under the back-off predictor of every order, smoothing,
     minimum count and use of start contexts, an array of that shape, from the counts of other
-    episodes (``_count`` at the largest order)."""
+    episodes (``_count`` at the largest order).
+
+    Each held-out step's chain of known contexts (the empty one up, then the one reaching the
+    reset point) is looked up once; the back-off along it is then done for all steps at once.
+    """
     kmax = max(orders)
     out = np.zeros((len(orders), len(smoothings), len(min_counts), len(starts)))
     totals = {c: float(n.sum()) for c, n in counts.items()}
@@ -358,31 +402,50 @@ def held_out_log_likelihood(counts: dict, episodes, n_act: int, orders, smoothin
     for e in episodes:
         key = e.tobytes()
         unique[key] = (e, unique[key][1] + 1 if key in unique else 1)
-    for e, weight in unique.values():
+    levels = kmax + 2
+    rows, seen, length, marked, position, action, weight = [], [], [], [], [], [], []
+    for e, w in unique.values():
         codes = (e[:, 0] * n_act + e[:, 1]).tolist()
         for i, (o, a) in enumerate(e.tolist()):
             chain = [c for c in _contexts(codes, i, kmax) if c in counts]
-            rows = [counts[c][o].tolist() for c in chain]
-            marked = chain[-1][0]  # the context that reaches the reset point is known
-            unmarked = len(chain) - (1 if marked else 0)
-            seen = [totals[c] for c in chain]
-            for si, beta in enumerate(smoothings):
-                p = [1.0 / n_act] * n_act
-                vals = []
-                for n in rows:
-                    z = sum(n) + beta
-                    p = [(n[b] + beta * p[b]) / z for b in range(n_act)]
-                    vals.append((1.0 - floor) * p[a] + floor / n_act)
-                for mi, m in enumerate(min_counts):
-                    # the chain is a path from the empty context, counts decrease along it
-                    depth = 0
-                    while depth + 1 < unmarked and seen[depth + 1] >= m:
-                        depth += 1
-                    for ki, k in enumerate(orders):
-                        plain = weight * np.log(max(vals[min(depth, k)], 1e-12))
-                        out[ki, si, mi, 1] += plain
-                        use = marked and i <= k and seen[-1] >= m and depth >= i
-                        out[ki, si, mi, 0] += weight * np.log(max(vals[-1], 1e-12)) if use else plain
+            r = np.zeros((levels, n_act))
+            r[: len(chain)] = [counts[c][o] for c in chain]
+            t = np.zeros(levels)
+            t[: len(chain)] = [totals[c] for c in chain]
+            rows.append(r)
+            seen.append(t)
+            length.append(len(chain))
+            marked.append(chain[-1][0])  # the context that reaches the reset point is known
+            position.append(i)
+            action.append(a)
+            weight.append(w)
+    if not rows:
+        return out
+    N, T = np.stack(rows), np.stack(seen)
+    length, marked = np.array(length), np.array(marked, dtype=bool)
+    position, action, weight = np.array(position), np.array(action), np.array(weight, dtype=np.float64)
+    steps = np.arange(len(length))
+    unmarked = length - marked
+    last_seen = T[steps, length - 1]
+    level = np.arange(1, levels)
+    for si, beta in enumerate(smoothings):
+        p = np.full((len(length), n_act), 1.0 / n_act)
+        vals = np.empty((len(length), levels))
+        for lv in range(levels):
+            z = N[:, lv].sum(axis=1, keepdims=True) + beta
+            p = np.where((lv < length)[:, None], (N[:, lv] + beta * p) / z, p)
+            vals[:, lv] = (1.0 - floor) * p[steps, action] + floor / n_act
+        logs = np.log(np.maximum(vals, 1e-12))
+        deepest = logs[steps, length - 1]
+        for mi, m in enumerate(min_counts):
+            # the chain is a path from the empty context, counts decrease along it
+            ok = (T[:, 1:] >= m) & (level[None, :] < unmarked[:, None])
+            depth = np.cumprod(ok, axis=1).sum(axis=1)
+            for ki, k in enumerate(orders):
+                plain = weight * logs[steps, np.minimum(depth, k)]
+                out[ki, si, mi, 1] += plain.sum()
+                use = marked & (position <= k) & (last_seen >= m) & (depth >= position)
+                out[ki, si, mi, 0] += np.where(use, weight * deepest, plain).sum()
     return out
 
 
@@ -429,6 +492,23 @@ class ContextPPRLearner:
             raise UserInputError(f"folds must be at least 2, got {self.folds!r}")
 
     def fit(self, data: EpisodeSet) -> ContextPPRLearner:
+        """Learn the controller (:meth:`fit_controller`) and write it as a PPR: ``model_``."""
+        self.fit_controller(data)
+        self.model_ = self.to_ppr(data.observations, data.actions, self.max_core_tests)
+        self.core_tests_ = [list(t) for t in self.model_.core_tests]
+        self.rank_ = len(self.core_tests_)
+        return self
+
+    def to_ppr(self, observations, actions, max_core_tests: int | None = None) -> PPRModel:
+        """The fitted controller written as a PPR over the data's vocabulary (``observations``,
+        ``actions``): exact, or cut at ``max_core_tests`` (:func:`linear_to_ppr`)."""
+        tests, initial, m_oa, m_oaq = linear_to_ppr(self.controller_.to_linear(), self.tol, max_core_tests)
+        return _expand(tests, initial, m_oa, m_oaq, self.used_, self.mapping_, observations, actions)
+
+    def fit_controller(self, data: EpisodeSet) -> ContextPPRLearner:
+        """Learn the controller only (every learned attribute but ``model_``, ``core_tests_`` and
+        ``rank_``), with ``used_`` and ``mapping_`` from
+        :meth:`~learning.episodes.EpisodeSet.compact_observations`."""
         check_episode_set(data)
         self._check()
         if data.n_steps == 0:
@@ -443,12 +523,14 @@ class ContextPPRLearner:
         if len(episodes) >= 2:
             folds = min(self.folds, len(episodes))
             fold = np.random.default_rng(FOLD_SEED).permutation(len(episodes)) % folds
+            # each fold counted once; the counts of the others are the total minus its own
+            # (counts are sums of ones: exact)
+            held = [[e for e, g in zip(episodes, fold) if g == f] for f in range(folds)]
+            own = [_count(h, n_act, n_obs, max(orders)) for h in held]
+            total = _sum_counts(own)
             for f in range(folds):
-                train = [e for e, g in zip(episodes, fold) if g != f]
-                held = [e for e, g in zip(episodes, fold) if g == f]
-                counts = _count(train, n_act, n_obs, max(orders))
-                scores += held_out_log_likelihood(counts, held, n_act, orders, smoothings, mins, flags,
-                                                  self.floor)
+                scores += held_out_log_likelihood(_minus(total, own[f]), held[f], n_act, orders, smoothings,
+                                                  mins, flags, self.floor)
             # The simplest model within ``margin`` nats of the best held-out score (the deeper
             # contexts often win by a fraction of a nat on small data): fewest steps of memory,
             # then no start contexts, then the largest minimum count; the best score among those.
@@ -462,14 +544,11 @@ class ContextPPRLearner:
         self.cv_scores_ = scores
         self.order_, self.smoothing_ = int(orders[ki]), float(smoothings[si])
         self.min_count_, self.start_contexts_ = int(mins[mi]), bool(flags[fi])
-        counts = _count(episodes, n_act, n_obs, self.order_)
+        counts = total if len(episodes) >= 2 else _count(episodes, n_act, n_obs, self.order_)
         ctl = ContextController(counts, self.smoothing_, self.order_, n_obs, n_act, self.min_count_,
                                 self.start_contexts_, self.floor).minimised()
         self.controller_ = ctl
         self.n_states_ = len(ctl.states)
-        tests, initial, m_oa, m_oaq = linear_to_ppr(ctl.to_linear(), self.tol, self.max_core_tests)
-        self.model_ = _expand(tests, initial, m_oa, m_oaq, used, mapping, data.observations, data.actions)
-        self.core_tests_ = [list(t) for t in self.model_.core_tests]
-        self.rank_ = len(tests)
+        self.used_, self.mapping_ = used, mapping
         self.n_steps_ = data.n_steps
         return self

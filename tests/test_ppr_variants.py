@@ -80,6 +80,37 @@ def test_context_learner_ppr_equals_its_controller():
         assert np.abs(learner.model_.predict_episode(episode) - want).max() < 1e-9
 
 
+def test_controller_scores_a_prefix_tree_as_its_ppr_does():
+    """What the default learner's context candidate relies on: the controller's log-probability
+    of each held-out step equals that of its exact PPR (eq. 5 along eq. 4), unseen observations
+    included."""
+    from learning.counting import PrefixTree
+    from learning.ppr_select import held_out_log_probs
+
+    rng = np.random.default_rng(8)
+    fsc = random_fsc(rng, n_obs=5)
+    data = EpisodeSet(fsc.observations, fsc.actions, [e[e[:, 0] != 4] for e in sample_episodes(fsc, rng, n=40, n_obs=5)])
+    learner = ContextPPRLearner(orders=(0, 1, 2)).fit(data)
+    held = PrefixTree.from_episodes(EpisodeSet(fsc.observations, fsc.actions, sample_episodes(fsc, rng, n=15, n_obs=5)))
+    assert 4 in held.obs  # an observation the learner never saw
+    got = learner.controller_.node_log_probs(held, learner.mapping_, 1e-6)
+    want = held_out_log_probs(held, learner.model_.initial, learner.model_.m_oa, learner.model_.m_oaq)
+    np.testing.assert_allclose(got, want, atol=1e-9)
+
+
+def test_each_fold_counted_once_gives_the_counts_of_the_others():
+    from learning.ppr_variants import _count, _minus, _sum_counts
+
+    rng = np.random.default_rng(9)
+    fsc = random_fsc(rng)
+    folds = [sample_episodes(fsc, rng, n=6) for _ in range(4)]
+    own = [_count(f, 3, 5, 3) for f in folds]
+    rest = _minus(_sum_counts(own), own[1])
+    want = _count(folds[0] + folds[2] + folds[3], 3, 5, 3)
+    assert rest.keys() == want.keys()
+    assert all(np.array_equal(rest[c], want[c]) for c in want)
+
+
 def test_context_learner_recovers_a_reactive_policy():
     """A reactive teacher: the held-out likelihood picks no memory, and the PPR is the table."""
     rng = np.random.default_rng(6)
