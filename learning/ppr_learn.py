@@ -6,8 +6,9 @@ estimator that runs the steps, each in its own module.
 2. Core-test discovery (:func:`learning.ppr_discovery.discover`, lines 2-8), by regressions of
    extension columns on the core columns (:mod:`learning.ppr_regression`).
 3. Model selection on a held-out fifth of the episodes (:mod:`learning.ppr_select`): how many of
-   the discovered core tests to keep, and whether the merged-histories machine
-   (:mod:`learning.ppr_merge`) predicts better.
+   the discovered core tests to keep, whether the merged-histories machine
+   (:mod:`learning.ppr_merge`) predicts better, and whether the context controller
+   (:mod:`learning.ppr_variants`) predicts better still by more than one standard error.
 4. Parameters (:mod:`learning.ppr_parameters`, lines 9-10): least squares against the core set,
    then a refit on the model's own filtered states.
 5. The likelihood refinement (:mod:`learning.ppr_refine`) of eq. 4 and eq. 5, whose batched
@@ -27,7 +28,16 @@ from learning.ppr_discovery import discover
 from learning.ppr_merge import machine_to_ppr
 from learning.ppr_parameters import counting_parameters
 from learning.ppr_refine import refine_from_two_starts
-from learning.ppr_select import choose, final_machine, held_out_split, merge_candidates, select_rank
+from learning.ppr_select import (
+    choose,
+    context_candidate,
+    context_core_tests,
+    final_machine,
+    held_out_split,
+    merge_candidates,
+    select_rank,
+)
+from learning.ppr_variants import ContextPPRLearner
 
 
 class PPRLearner:
@@ -45,7 +55,11 @@ class PPRLearner:
     also learns the merged-histories machine (learning/ppr_merge.py) at each level of
     ``learning.ppr_select.MERGE_ALPHAS`` when discovery proposes more than one core test, and
     keeps it, written as a linear PPR, where it predicts the held-out fifth better than the
-    refined PPR.
+    refined PPR. ``context`` (None: on with the noise cutoff) also learns the context
+    controller of :class:`learning.ppr_variants.ContextPPRLearner` on the same four fifths,
+    written as a PPR of at most ``learning.ppr_select.MAX_CONTEXT_PARAMETERS`` stored parameters,
+    and keeps it where it predicts the held-out fifth better than the choice among the others by
+    more than one standard error.
 
     Learned attributes: ``model_`` (a :class:`~learning.ppr.PPRModel`), ``core_tests_``, ``rank_``,
     ``pivots_``, ``discovered_tests_`` (before the cut), ``validation_scores_`` (held-out
@@ -54,7 +68,9 @@ class PPRLearner:
     ``n_steps_``;
     ``merge_scores_`` (held-out log-likelihood per merge level tried), ``merge_alpha_`` and
     ``n_states_`` (the level and number of states of the machine kept, None when the refined
-    PPR is kept).
+    PPR is kept); ``context_score_`` (the context candidate's held-out log-likelihood, None when
+    not scored) and ``kept_`` (``"ppr"``, ``"machine"`` or ``"context"``: which candidate
+    ``model_`` is).
     """
 
     def __init__(
@@ -62,7 +78,7 @@ class PPRLearner:
         max_history: int | None = None, max_test: int | None = 8, max_core_tests: int = 64,
         alpha: float = 0.01, refit_iterations: int = 20, select_rank: bool | None = None,
         refine: bool | None = None, refine_iterations: int = 300, candidate_alpha: float | None = 0.2,
-        merge: bool | None = None,
+        merge: bool | None = None, context: bool | None = None,
     ) -> None:
         self.method = method
         self.epsilon = epsilon
@@ -76,6 +92,7 @@ class PPRLearner:
         self.refine_iterations = refine_iterations
         self.candidate_alpha = candidate_alpha
         self.merge = merge
+        self.context = context
 
     def _check(self) -> None:
         if self.method not in ("gauss-jordan", "svd"):
@@ -133,7 +150,8 @@ class PPRLearner:
         iterations = 0
         self.refine_iterations_ = 0
         merge_on = self.epsilon is None if self.merge is None else self.merge
-        split = held_out_split(data, depth) if held_out and (select or refine_on or merge_on) else None
+        context_on = self.epsilon is None if self.context is None else self.context
+        split = held_out_split(data, depth) if held_out and (select or refine_on or merge_on or context_on) else None
         ranks = None
         if held_out and (select or refine_on):
             ranks = select_rank(split, tests, self.max_history, self.refit_iterations,
@@ -145,14 +163,32 @@ class PPRLearner:
         self.merge_scores_: dict[float, float] = {}
         self.n_states_ = None
         alpha_merge = None
+        ppr_log_probs = ranks.log_probs.get(len(tests)) if ranks is not None else None
+        best_log_probs = ppr_log_probs
         if split is not None and merge_on:
             # merged histories against the refined PPR, on the same held-out fifth
             merged = merge_candidates(split, self.max_core_tests)
             self.merge_scores_ = merged.scores
-            ppr_log_probs = ranks.log_probs.get(len(tests)) if ranks is not None else None
             alpha_merge = choose(split[1], ppr_log_probs, merged, len(tests))
+            if alpha_merge is not None:
+                best_log_probs = merged.log_probs[alpha_merge]
         self.merge_alpha_ = alpha_merge
-        if alpha_merge is not None:
+        self.context_score_ = None
+        keep_context = False
+        if split is not None and context_on:
+            lp, keep_context = context_candidate(data, split[1], best_log_probs)
+            if lp is not None:
+                self.context_score_ = float((split[1].count * lp).sum())
+        self.kept_ = "context" if keep_context else "ppr" if alpha_merge is None else "machine"
+        if keep_context:
+            self.merge_alpha_ = None
+            context = ContextPPRLearner(max_core_tests=context_core_tests(data)).fit(data)
+            model = context.model_
+            tests = [tuple(tuple(s) for s in t) for t in model.core_tests]
+            initial, m_oa, m_oaq = model.initial, model.m_oa, model.m_oaq
+            self.n_states_ = None
+            self.pivots_ = []
+        elif alpha_merge is not None:
             machine = final_machine(tree, alpha_merge, merged.sizes[alpha_merge])
             tests, initial, m_oa, m_oaq = machine_to_ppr(machine)
             tests = [tuple(t) for t in tests]

@@ -31,6 +31,7 @@ from learning.ppr_merge import (
 )
 from learning.ppr_parameters import counting_parameters
 from learning.ppr_refine import refine_from_two_starts
+from learning.ppr_variants import ContextPPRLearner
 from learning.tree_filter import filter_states, node_log_probs
 
 #: Seed of the fixed split of episodes used to choose the number of core tests.
@@ -41,6 +42,28 @@ MERGE_ALPHAS = (1e-2, 1e-3, 1e-4, 1e-5, 1e-6)
 #: A merged machine is a candidate only if its PPR has at most this many parameters
 #: (|O| |A| N^2; about 5 MB of ppr-model JSON).
 MAX_MERGED_PARAMETERS = 250_000
+#: The context controller's PPR (:func:`context_candidate`) is cut to the core tests that keep
+#: its stored parameters (observation blocks written, docs/spec.md, times |A| N^2) within this.
+MAX_CONTEXT_PARAMETERS = 250_000
+
+
+def stored_observations(episodes: list[np.ndarray], n_observations: int) -> int:
+    """How many observation blocks of m_oaq a PPR learned from ``episodes`` writes (version 2 of
+    ``ppr-model``): one per observation the data show, one shared by all those they never show."""
+    seen = len(np.unique(np.concatenate([e[:, 0] for e in episodes]))) if episodes else 0
+    return seen + (seen < n_observations)
+
+
+def context_core_tests(data: EpisodeSet) -> int:
+    """The cap on the context controller's core tests (``MAX_CONTEXT_PARAMETERS``)."""
+    blocks = stored_observations([e for e in data.episodes if len(e)], len(data.observations))
+    return max(1, int(np.sqrt(MAX_CONTEXT_PARAMETERS / (blocks * len(data.actions)))))
+
+
+def four_fifths(data: EpisodeSet) -> EpisodeSet:
+    """The episodes learned on when the fixed fifth is held out (:func:`held_out_split`)."""
+    fold = _folds(len(data.episodes))
+    return EpisodeSet(data.observations, data.actions, [e for e, f in zip(data.episodes, fold) if f != 0])
 
 
 def _folds(n_episodes: int) -> np.ndarray:
@@ -230,6 +253,37 @@ def choose(val_tree: PrefixTree, ppr_log_probs: np.ndarray | None, merged: Merge
         lp = merged.log_probs[a]
         cands.append((float((val_tree.count * lp).sum()), -K * n_obs * (n_act - 1), a))
     return max(cands, key=lambda c: c[:2])[2]
+
+
+def _beats(counts: np.ndarray, log_probs: np.ndarray, best: np.ndarray) -> bool:
+    """Whether ``log_probs`` has the higher held-out log-likelihood by more than one standard
+    error of the per-step difference (:func:`within_one_se`)."""
+    w = counts.astype(np.float64)
+    return float((w * log_probs).sum()) > float((w * best).sum()) and not within_one_se(counts, log_probs, best)
+
+
+def context_candidate(data: EpisodeSet, val_tree: PrefixTree, best_log_probs: np.ndarray | None):
+    """The held-out log-probabilities per node of the context controller's PPR
+    (:class:`learning.ppr_variants.ContextPPRLearner`, cut at :func:`context_core_tests`)
+    learned on the four fifths, and whether it is to be kept: its held-out log-likelihood beats
+    ``best_log_probs`` (the choice among the refined PPR and the machines) by more than one
+    standard error of the per-step difference. A margin the other choices do without: the
+    controller is a family of its own, chosen by its own cross-validation on the same four
+    fifths, and on small data it can win the fifth by a nat while predicting far worse
+    (docs/ppr.md, "The context candidate"). The controller itself is scored first: its PPR, cut
+    to fewer core tests than its rank, predicts no better than it, so where the controller does
+    not win the PPR is not built. (None, False) when there is no choice to beat."""
+    if best_log_probs is None:
+        return None, False
+    fit = four_fifths(data)
+    learner = ContextPPRLearner().fit_controller(fit)
+    ctl = learner.controller_
+    lp = ctl.node_log_probs(val_tree, learner.mapping_, HELD_OUT_FLOOR)
+    if not _beats(val_tree.count, lp, best_log_probs):
+        return lp, False
+    model = learner.to_ppr(fit.observations, fit.actions, context_core_tests(fit))
+    lp = held_out_log_probs(val_tree, model.initial, model.m_oa, model.m_oaq)
+    return lp, _beats(val_tree.count, lp, best_log_probs)
 
 
 def final_machine(tree: PrefixTree, alpha: float, n_states: int) -> StateMachine:

@@ -4,7 +4,7 @@ For each teacher and size it prints the default learner's RMSD, the oracle's (co
 the teacher's mode), Baum-Welch's (with the teacher's number of controller states: modes times
 observations, since an ``fsc-model`` acts from its state alone), the ratio default / oracle, the
 core tests kept, the model file's size and the learning time; also Algorithm 1 with the paper's
-epsilon = 0.9 and the learner before refinement (``refine=False``) for comparison. RMSD is
+epsilon = 0.9 and the counting model alone (``refine=False, merge=False, context=False``). RMSD is
 measured on 3000 fresh steps per teacher and averaged over ``--trials`` training sets.
 A log-log figure of RMSD against steps goes to docs/img/memory-teachers.png.
 
@@ -53,7 +53,7 @@ def measure(names, sizes, trials: int, with_bw: bool) -> list[dict]:
                 acc.setdefault("default", []).append(score(learner.model_))
                 acc.setdefault("core", []).append(learner.rank_)
                 acc.setdefault("kb", []).append(len(json.dumps(learner.model_.to_json())) / 1024)
-                acc.setdefault("counting", []).append(score(PPRLearner(refine=False, merge=False).fit(train.data).model_))
+                acc.setdefault("counting", []).append(score(PPRLearner(refine=False, merge=False, context=False).fit(train.data).model_))
                 acc.setdefault("algorithm1", []).append(score(PPRLearner(epsilon=0.9).fit(train.data).model_))
                 if with_bw:
                     k = teacher.n_states * train.data.n_observations

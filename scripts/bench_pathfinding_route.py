@@ -1,6 +1,6 @@
 """The default PPR learner on the whole pathfinding route (one model, no --segment), per segment
-against the learner-view floor (sim/floor.py), with the default without merged histories
-(``merge=False``) and Algorithm 1 (epsilon 0.9) alongside.
+against the learner-view floor (sim/floor.py), with the default without its context candidate
+(``context=False``, the default before it) and Algorithm 1 (epsilon 0.9) alongside.
 
 Two floors: ``floor`` is each segment's own filter (told which segment the episode is);
 ``route floor`` is the floor of one model of the whole route, which knows the segment only as far
@@ -47,7 +47,7 @@ def main(argv: list[str] | None = None) -> int:
         for seed in args.seeds:
             train = pathfinding_protocol(reps, seed, world, route)
             test = pathfinding_protocol(args.tests, seed + 1000, world, route)
-            for method, make in (("default", PPRLearner), ("no-merge", lambda: PPRLearner(merge=False)),
+            for method, make in (("default", PPRLearner), ("no-context", lambda: PPRLearner(context=False)),
                                  ("algorithm1", lambda: PPRLearner(epsilon=0.9))):
                 start = time.perf_counter()
                 model = make().fit(train.data).model_
@@ -62,7 +62,7 @@ def main(argv: list[str] | None = None) -> int:
                     if method == "default":
                         scores.setdefault(("floor", name), []).append(evaluate(floors[name], eps, truth)["rmsd"])
                         scores.setdefault(("route floor", name), []).append(evaluate(whole, eps, truth)["rmsd"])
-        for method in ("default", "no-merge", "algorithm1", "floor", "route floor"):
+        for method in ("default", "no-context", "algorithm1", "floor", "route floor"):
             cells = " ".join(f"{np.mean(scores[(method, n)]):>7.3f}" for n in names)
             extra = (f" {np.mean(scores[(method, 'MB')]):>6.2f} {np.mean(scores[(method, 's')]):>6.1f}"
                      if "floor" not in method else "")

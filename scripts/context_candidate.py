@@ -1,11 +1,13 @@
-"""Would the context controller win the default learner's held-out fifth? (docs/ppr.md, "Known
-limits": a lead for the default learner, measured, not built.)
+"""What the default learner's context candidate changes (docs/ppr.md, "The context candidate").
 
-For each training set: the default learner (``PPRLearner()``) and the context controller of
-``ContextPPRLearner`` are each learned on the four fifths the default learns on, and scored on
-the fixed fifth it holds out (log-likelihood, probabilities floored at 1e-6, as the default's own
-comparisons); then each is learned on all the data and scored on fresh episodes (RMSD against
-the teacher's distributions). The controller is scored as itself, not as a PPR.
+For each training set: the default learner without the candidate (``PPRLearner(context=False)``)
+and the default (``PPRLearner()``), each learned on all the data; which model each kept (``ppr``:
+the refined PPR, ``machine``: the merged histories, ``context``: the context controller's PPR),
+its core tests, its RMSD on fresh episodes against the teacher's distributions and the fit's wall
+seconds; then the held-out fifth's log-likelihood of the choice without the candidate and of the
+candidate (the controller's own score where it did not win as a controller, so its PPR was not
+built; blank where no candidate was scored: discovery proposed one core test, or fewer than ten
+episodes).
 
     .venv/bin/python scripts/context_candidate.py [--data obstacle memory pathfinding]
 """
@@ -13,46 +15,43 @@ the teacher's distributions). The controller is scored as itself, not as a PPR.
 from __future__ import annotations
 
 import argparse
-
-import numpy as np
+import time
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", nargs="+", choices=("obstacle", "memory", "pathfinding"),
                         default=["obstacle", "memory", "pathfinding"])
+    parser.add_argument("--repetitions", type=int, nargs="+", default=[20, 40],
+                        help="pathfinding repetitions (training seed 101, 5 test traversals)")
     args = parser.parse_args(argv)
-    from learning.episodes import EpisodeSet
-    from learning.metrics import evaluate, rmsd_of
+    from learning.metrics import evaluate
     from learning.ppr_learn import PPRLearner
-    from learning.ppr_merge import HELD_OUT_FLOOR
-    from learning.ppr_select import _folds
-    from learning.ppr_variants import ContextPPRLearner
 
-    def controller(data: EpisodeSet):
-        learner = ContextPPRLearner(max_core_tests=1).fit(data)  # the controller; its PPR is not used
-        _, mapping, _ = data.compact_observations()
-        return learner, lambda e: learner.controller_.predict_episode(np.column_stack([mapping[e[:, 0]], e[:, 1]]))
+    def chosen_score(learner: PPRLearner) -> str:
+        if learner.merge_alpha_ is not None:
+            return f"{learner.merge_scores_[learner.merge_alpha_]:.1f}"
+        if learner.validation_scores_:
+            return f"{learner.validation_scores_[learner.rank_ - 1]:.1f}"
+        return ""
 
-    def compare(label: str, data: EpisodeSet, test_episodes, test_truth) -> None:
-        fold = _folds(len(data.episodes))
-        fit = EpisodeSet(data.observations, data.actions, [e for e, f in zip(data.episodes, fold) if f != 0])
-        held = [e for e, f in zip(data.episodes, fold) if f == 0 and len(e)]
-        default_fifth = PPRLearner().fit(fit).model_.log_likelihood(held, floor=HELD_OUT_FLOOR)
-        _, predict = controller(fit)
-        per_step = np.concatenate([np.log(np.maximum(predict(e)[np.arange(len(e)), e[:, 1]], HELD_OUT_FLOOR))
-                                   for e in held])
-        context_fifth = float(per_step.sum())
-        full = PPRLearner().fit(data)
-        kept = f"machine of {full.n_states_}" if full.merge_alpha_ is not None else f"{full.rank_} core tests"
-        learner, predict_all = controller(data)
-        context_rmsd = rmsd_of(np.concatenate([predict_all(e) for e in test_episodes]), np.concatenate(test_truth))
-        default_rmsd = evaluate(full.model_, test_episodes, test_truth)["rmsd"]
-        print(f"{label:<28} {kept:<16} {default_fifth:>9.1f} {default_rmsd:>8.4f} | order {learner.order_:<2} "
-              f"{context_fifth:>9.1f} {context_rmsd:>8.4f} | {context_fifth - default_fifth:>+8.1f}", flush=True)
+    def compare(label: str, data, test_episodes, test_truth) -> None:
+        row = [f"{label:<26}"]
+        fitted = []
+        for learner in (PPRLearner(context=False), PPRLearner()):
+            start = time.perf_counter()
+            learner.fit(data)
+            seconds = time.perf_counter() - start
+            rmsd = evaluate(learner.model_, test_episodes, test_truth)["rmsd"]
+            row.append(f"{learner.kept_:<8} {learner.rank_:>4} {rmsd:>8.4f} {seconds:>6.1f}")
+            fitted.append(learner)
+        context = fitted[1].context_score_
+        row.append(f"{chosen_score(fitted[0]):>9} {'' if context is None else f'{context:.1f}':>9}")
+        print(" | ".join(row), flush=True)
 
-    print(f"{'data':<28} {'default keeps':<16} {'fifth':>9} {'RMSD':>8} | {'context':<8} {'fifth':>9} {'RMSD':>8} | "
-          f"{'gain':>8}")
+    print(f"{'data':<26} | {'without the candidate':<28} | {'default':<28} | {'held-out fifth':>19}")
+    print(f"{'':<26} | {'kept':<8} {'N':>4} {'RMSD':>8} {'fit s':>6} | {'kept':<8} {'N':>4} {'RMSD':>8} "
+          f"{'fit s':>6} | {'choice':>9} {'context':>9}")
     if "obstacle" in args.data:
         from sim.rollout import obstacle_protocol
         from sim.world import GridWorld
@@ -80,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
 
         world = default_world()
         route = load_route(world.map, world.map.path)  # the route only: no floor is scored here
-        for reps in (20, 40):
+        for reps in args.repetitions:
             train = pathfinding_protocol(reps, 101, world, route)
             test = pathfinding_protocol(5, 1101, world, route)
             for name in route.names():

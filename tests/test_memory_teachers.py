@@ -100,7 +100,7 @@ TRIALS = 2  # means over two training sets per size; the tolerances below come f
 @functools.cache
 def _learned(name: str, steps: int) -> dict:
     """Per training set (TRIALS, seeds fixed), RMSD on 3000 fresh steps of the default learner,
-    the counting model alone (refine=False, merge=False) and the oracle."""
+    the counting model alone (refine=False, merge=False, context=False) and the oracle."""
     from learning.ppr_learn import PPRLearner
 
     teacher = FAMILY[name]()
@@ -115,7 +115,8 @@ def _learned(name: str, steps: int) -> dict:
 
         out.setdefault("oracle", []).append(score(oracle(teacher, train)))
         out.setdefault("default", []).append(score(PPRLearner().fit(train.data).model_))
-        out.setdefault("counting", []).append(score(PPRLearner(refine=False, merge=False).fit(train.data).model_))
+        out.setdefault("counting", []).append(
+            score(PPRLearner(refine=False, merge=False, context=False).fit(train.data).model_))
     return out
 
 
@@ -201,9 +202,9 @@ def test_two_back_choice_at_30000_is_beyond_any_held_out_criterion():
     fit = EpisodeSet(data.observations, data.actions, [e for e, f in zip(data.episodes, fold) if f != 0])
     held = [e for e, f in zip(data.episodes, fold) if f == 0]
     truth = BeliefPolicy(data.observations, data.actions, teacher.pi, teacher.T, teacher.b0)
-    ppr = PPRLearner(merge=False, select_rank=False, max_core_tests=3).fit(fit).model_
+    ppr = PPRLearner(merge=False, context=False, select_rank=False, max_core_tests=3).fit(fit).model_
     default = PPRLearner().fit(data)
-    assert default.n_states_ is None and len(default.core_tests_) == 3  # the refined PPR was kept
+    assert default.kept_ == "ppr" and len(default.core_tests_) == 3  # the refined PPR was kept
     assert ppr.log_likelihood(held, floor=1e-6) > truth.log_likelihood(held, floor=1e-6)
 
 
@@ -214,7 +215,7 @@ def test_refinement_gradient_is_the_derivative_of_the_likelihood():
     from learning.ppr_refine import TreeLikelihood
 
     train = sample(FAMILY["flip"](), 2000, seed=3)
-    learner = PPRLearner(refine=False, merge=False).fit(train.data)
+    learner = PPRLearner(refine=False, merge=False, context=False).fit(train.data)
     model = learner.model_
     f = TreeLikelihood(learner.tree_)
     rng = np.random.default_rng(0)
@@ -244,8 +245,8 @@ def test_refined_model_is_a_ppr_that_runs_and_is_more_likely(tmp_path):
     from learning.ppr_learn import PPRLearner
 
     train = sample(FAMILY["flip"](), 3000, seed=5)
-    refined = PPRLearner(merge=False).fit(train.data)  # the merged histories would win here
-    counted = PPRLearner(refine=False, merge=False).fit(train.data)
+    refined = PPRLearner(merge=False, context=False).fit(train.data)  # the merged histories would win here
+    counted = PPRLearner(refine=False, merge=False, context=False).fit(train.data)
     assert refined.rank_ >= 2 and refined.refine_iterations_ > 0
     eps = train.data.episodes
     assert refined.model_.log_likelihood(eps) > counted.model_.log_likelihood(eps)

@@ -43,7 +43,16 @@ def scores():
 def test_context_ppr_near_the_floor(scores, segment, repetitions, gap):
     context, floor = scores[(repetitions, segment, "context")], scores[(repetitions, segment, "floor")]
     assert context - floor <= gap
-    assert context < scores[(repetitions, segment, "ppr")]  # far better than Algorithm 1's counting
+
+
+@pytest.mark.parametrize("repetitions, gap", [(20, 0.03), (40, 0.02)])
+def test_default_near_the_floor_on_a_to_e(scores, repetitions, gap):
+    """The default keeps the context controller where the held-out fifth prefers it by more than
+    a standard error: over A..E it is then within ``gap`` of the floor on average (measured 0.021
+    and 0.013; without the candidate 0.062 and 0.037). Not on every segment: where the fifth
+    keeps the machine, B-C is 0.035 to 0.055 above."""
+    gaps = [scores[(repetitions, s, "ppr")] - scores[(repetitions, s, "floor")] for s in ("A-B", "B-C", "C-D", "D-E")]
+    assert np.mean(gaps) <= gap
 
 
 @pytest.mark.parametrize("repetitions", [20, 40])

@@ -244,7 +244,7 @@ def test_the_tree_filter_runs_the_models_own_equations():
     from learning.tree_filter import training_log_likelihood
 
     data = sample_stream(persistence_teacher(), 3000, 10, seed=11)[0]
-    learner = PPRLearner(refine=False, merge=False, select_rank=False).fit(data)
+    learner = PPRLearner(refine=False, merge=False, context=False, select_rank=False).fit(data)
     model = learner.model_
     assert model.n_core_tests >= 2
     P = filter_states(learner.tree_, model.initial, model.m_oa, model.m_oaq)
@@ -404,10 +404,12 @@ def test_rank_is_cut_to_what_held_out_episodes_support():
     import sim.rollout as rollout
     train = rollout.pathfinding_protocol(20, seed=20).data
     tests = [rollout.pathfinding_protocol(1, seed=100 + i) for i in range(3)]
-    # without the refinement and the merged histories (they are not what is tested here); the
-    # uncut learner proposes at the level the cut one proposes at, so both see the same tests
-    cut = PPRLearner(refine=False, merge=False).fit(train)
-    uncut = PPRLearner(select_rank=False, refine=False, merge=False, alpha=cut.candidate_alpha).fit(train)
+    # without the refinement, the merged histories and the context candidate (they are not what
+    # is tested here); the uncut learner proposes at the level the cut one proposes at, so both
+    # see the same tests
+    cut = PPRLearner(refine=False, merge=False, context=False).fit(train)
+    uncut = PPRLearner(select_rank=False, refine=False, merge=False, context=False,
+                       alpha=cut.candidate_alpha).fit(train)
     assert len(cut.discovered_tests_) == uncut.rank_ > cut.rank_
     assert cut.rank_ == int(np.argmax(cut.validation_scores_)) + 1
     assert cut.core_tests_ == cut.discovered_tests_[: cut.rank_]
@@ -464,3 +466,43 @@ def test_five_folds_keep_a_real_second_core_test_the_fifth_cannot_tell(name, ste
     ppr = evaluate(learner.model_, test.data.episodes, test.distributions)["rmsd"]
     best = evaluate(oracle(teacher, train), test.data.episodes, test.distributions)["rmsd"]
     assert ppr < 4.0 * best and ppr < 0.05
+
+
+def test_a_gain_within_one_standard_error_does_not_keep_the_context_candidate():
+    """The context candidate's rule (learning.ppr_select._beats): a higher held-out likelihood is
+    not enough, it must be higher by more than one standard error of the per-step difference."""
+    from learning.ppr_select import _beats
+
+    counts = np.ones(201)
+    best = np.log(np.linspace(0.2, 0.9, 201))
+    noisy = best + 0.02 + 0.5 * (-1.0) ** np.arange(201)  # +4.5 nats in total, one standard error ~7
+    assert (noisy - best).sum() > 4 and not _beats(counts, noisy, best)
+    assert _beats(counts, best + 0.05, best)  # the same gain on every step: far beyond its error
+    assert not _beats(counts, best - 0.05, best)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("segment", ["A-B", "C-D"])
+def test_the_context_candidate_is_kept_on_pathfinding_and_predicts_better(segment):
+    """On a pathfinding segment from 20 repetitions, the fifth prefers the context controller
+    beyond its standard error; the default keeps it, learned on all the episodes and written as
+    a PPR within the parameter budget, and it predicts fresh traversals better than the default
+    without it. On the same data the controller is what ContextPPRLearner learns."""
+    from learning.metrics import evaluate
+    from learning.ppr_select import context_core_tests
+    from learning.ppr_variants import ContextPPRLearner
+    from sim.rollout import pathfinding_protocol
+    from wheelchair_ppr.experiments.pathfinding import select
+
+    data = select(pathfinding_protocol(20, seed=7).data, segment)
+    test = pathfinding_protocol(5, seed=1007)
+    idx = [i for i, n in enumerate(test.data.meta["segments"]) if n == segment]
+    episodes, truth = [test.data.episodes[i] for i in idx], [test.distributions[i] for i in idx]
+    default = PPRLearner().fit(data)
+    without = PPRLearner(context=False).fit(data)
+    assert default.kept_ == "context" and without.kept_ != "context"
+    assert default.context_score_ > without.merge_scores_.get(without.merge_alpha_, -np.inf)
+    assert default.rank_ <= context_core_tests(data)
+    assert evaluate(default.model_, episodes, truth)["rmsd"] < evaluate(without.model_, episodes, truth)["rmsd"]
+    alone = ContextPPRLearner(max_core_tests=context_core_tests(data)).fit(data).model_
+    np.testing.assert_array_equal(alone.m_oaq, default.model_.m_oaq)
