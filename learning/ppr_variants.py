@@ -240,14 +240,18 @@ def _contexts(codes: list[int], i: int, order: int):
 
 def _count(episodes: list[np.ndarray], n_act: int, n_obs: int, order: int) -> dict:
     counts: dict = {}
+    unique: dict = {}  # identical episodes counted once, times their number (short ones repeat a lot)
     for e in episodes:
+        key = e.tobytes()
+        unique[key] = (e, unique[key][1] + 1.0 if key in unique else 1.0)
+    for e, weight in unique.values():
         codes = (e[:, 0] * n_act + e[:, 1]).tolist()
         for i, (o, a) in enumerate(e.tolist()):
             for c in _contexts(codes, i, order):
                 row = counts.get(c)
                 if row is None:
                     row = counts[c] = np.zeros((n_obs, n_act))
-                row[o, a] += 1.0
+                row[o, a] += weight
     counts.setdefault(ROOT, np.zeros((n_obs, n_act)))
     return counts
 
@@ -397,33 +401,37 @@ def held_out_log_likelihood(counts: dict, episodes, n_act: int, orders, smoothin
     """
     kmax = max(orders)
     out = np.zeros((len(orders), len(smoothings), len(min_counts), len(starts)))
-    totals = {c: float(n.sum()) for c, n in counts.items()}
     unique: dict = {}  # identical episodes score alike (short episodes repeat a lot)
     for e in episodes:
         key = e.tobytes()
         unique[key] = (e, unique[key][1] + 1 if key in unique else 1)
+    keys = list(counts)
+    cid = {c: i for i, c in enumerate(keys)}
+    C = np.stack([counts[c] for c in keys])  # (contexts, |O|, |A|)
     levels = kmax + 2
-    rows, seen, length, marked, position, action, weight = [], [], [], [], [], [], []
+    ids, length, marked, position, action, obs, weight = [], [], [], [], [], [], []
     for e, w in unique.values():
         codes = (e[:, 0] * n_act + e[:, 1]).tolist()
         for i, (o, a) in enumerate(e.tolist()):
-            chain = [c for c in _contexts(codes, i, kmax) if c in counts]
-            r = np.zeros((levels, n_act))
-            r[: len(chain)] = [counts[c][o] for c in chain]
-            t = np.zeros(levels)
-            t[: len(chain)] = [totals[c] for c in chain]
-            rows.append(r)
-            seen.append(t)
+            chain = [cid[c] for c in _contexts(codes, i, kmax) if c in cid]
+            ids.extend(chain)
             length.append(len(chain))
-            marked.append(chain[-1][0])  # the context that reaches the reset point is known
+            marked.append(keys[chain[-1]][0])  # the context that reaches the reset point is known
             position.append(i)
             action.append(a)
+            obs.append(o)
             weight.append(w)
-    if not rows:
+    if not length:
         return out
-    N, T = np.stack(rows), np.stack(seen)
     length, marked = np.array(length), np.array(marked, dtype=bool)
     position, action, weight = np.array(position), np.array(action), np.array(weight, dtype=np.float64)
+    step_of = np.repeat(np.arange(len(length)), length)
+    level_of = np.arange(len(ids)) - np.repeat(np.cumsum(length) - length, length)
+    ids = np.array(ids)
+    N = np.zeros((len(length), levels, n_act))
+    N[step_of, level_of] = C[ids, np.array(obs)[step_of]]
+    T = np.zeros((len(length), levels))
+    T[step_of, level_of] = C.sum(axis=(1, 2))[ids]
     steps = np.arange(len(length))
     unmarked = length - marked
     last_seen = T[steps, length - 1]
