@@ -98,6 +98,19 @@ def test_learned_model_file_predicts_like_the_learner(tmp_path, capsys, episodes
         assert np.array_equal(learner.model_.predict_episode(e), loaded.predict_episode(e))
 
 
+def test_learn_says_which_candidate_the_held_out_episodes_chose(tmp_path, capsys):
+    """On a teacher with memory from 1000 steps the default keeps the context controller; `learn`
+    says so, and says nothing of the kind where the refined PPR is kept."""
+    from sim.memory_teachers import FAMILY, sample
+
+    path = tmp_path / "two-back.json"
+    write_episodes(path, sample(FAMILY["two-back"](), 1000, seed=1000).data)
+    code, stdout, _ = run(capsys, "learn", path, "--out", tmp_path / "m.json")
+    assert code == 0 and "(the context controller, chosen on held-out episodes)" in stdout
+    code, stdout, _ = run(capsys, "learn", path, "--out", tmp_path / "a1.json", "--epsilon", "0.9")
+    assert code == 0 and "chosen on held-out episodes" not in stdout
+
+
 BAD_EPISODES = [
     "",
     "{not json",

@@ -39,7 +39,13 @@ def _ppr(method: str) -> Callable[[argparse.Namespace, EpisodeSet], PolicyModel]
         max_test = args.max_length if args.max_length is not None else PPRLearner().max_test
         learner = PPRLearner(method=method, epsilon=args.epsilon, max_history=args.max_length,
                              max_test=max_test)
-        return learner.fit(data).model_
+        learner.fit(data)
+        # for the summary line: which of the default's candidates the held-out episodes chose
+        if learner.kept_ == "machine":
+            args.kept = f"merged histories, a machine of {learner.n_states_} states"
+        elif learner.kept_ == "context":
+            args.kept = "the context controller"
+        return learner.model_
 
     return fit
 
@@ -120,6 +126,8 @@ def run(args: argparse.Namespace) -> int:
         what = f"{model.n_states} controller states"
     else:
         what = type(model).__name__
+    if getattr(args, "kept", None):
+        what += f" ({args.kept}, chosen on held-out episodes)"
     print(f"wrote {args.out}: {args.method} model, {what}, from {len(data.episodes)} episodes "
           f"({data.n_steps} steps)")
     return 0
