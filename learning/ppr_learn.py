@@ -68,8 +68,9 @@ class PPRLearner:
     ``n_steps_``;
     ``merge_scores_`` (held-out log-likelihood per merge level tried), ``merge_alpha_`` and
     ``n_states_`` (the level and number of states of the machine kept, None when the refined
-    PPR is kept); ``context_score_`` (the context candidate's held-out log-likelihood, None when
-    not scored) and ``kept_`` (``"ppr"``, ``"machine"`` or ``"context"``: which candidate
+    PPR is kept); ``context_score_`` (the context candidate's held-out log-likelihood: its PPR's
+    where the controller won as itself and was converted, the controller's where it did not;
+    None when not scored) and ``kept_`` (``"ppr"``, ``"machine"`` or ``"context"``: which candidate
     ``model_`` is).
     """
 

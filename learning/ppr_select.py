@@ -9,7 +9,9 @@ for each r and keeps the best; where a smaller r is within one standard error of
 (:func:`fewest_within_one_se`) the fifth cannot tell, and five folds decide
 (:func:`other_folds`); :func:`merge_candidates` scores the merged-histories machine
 (learning/ppr_merge.py) at each level of ``MERGE_ALPHAS``; :func:`choose` picks the level to keep,
-or None for the PPR; :func:`final_machine` relearns the chosen machine on all the episodes.
+or None for the PPR; :func:`final_machine` relearns the chosen machine on all the episodes;
+:func:`context_candidate` scores the context controller of :mod:`learning.ppr_variants` against
+that choice, kept only beyond one standard error.
 docs/ppr.md gives the reasons and the measurements.
 """
 
