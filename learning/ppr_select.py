@@ -49,23 +49,24 @@ MAX_MERGED_PARAMETERS = 250_000
 MAX_CONTEXT_PARAMETERS = 250_000
 
 
-def stored_observations(episodes: list[np.ndarray], n_observations: int) -> int:
-    """How many observation blocks of m_oaq a PPR learned from ``episodes`` writes (version 2 of
-    ``ppr-model``): one per observation the data show, one shared by all those they never show."""
-    seen = len(np.unique(np.concatenate([e[:, 0] for e in episodes]))) if episodes else 0
-    return seen + (seen < n_observations)
-
-
 def context_core_tests(data: EpisodeSet) -> int:
-    """The cap on the context controller's core tests (``MAX_CONTEXT_PARAMETERS``)."""
-    blocks = stored_observations([e for e in data.episodes if len(e)], len(data.observations))
+    """The cap on the context controller's core tests (``MAX_CONTEXT_PARAMETERS``): the observation
+    blocks a version-2 ``ppr-model`` writes are one per observation the data show and one shared
+    by all those they never show."""
+    seen = len(np.unique(data.steps()[:, 0]))
+    blocks = seen + (seen < len(data.observations))
     return max(1, int(np.sqrt(MAX_CONTEXT_PARAMETERS / (blocks * len(data.actions)))))
+
+
+def _fold_episodes(data: EpisodeSet, fold: np.ndarray, k: int) -> tuple[list, list]:
+    """The episodes of fold ``k`` and those of the other folds."""
+    return ([e for e, f in zip(data.episodes, fold) if f == k],
+            [e for e, f in zip(data.episodes, fold) if f != k])
 
 
 def four_fifths(data: EpisodeSet) -> EpisodeSet:
     """The episodes learned on when the fixed fifth is held out (:func:`held_out_split`)."""
-    fold = _folds(len(data.episodes))
-    return EpisodeSet(data.observations, data.actions, [e for e, f in zip(data.episodes, fold) if f != 0])
+    return EpisodeSet(data.observations, data.actions, _fold_episodes(data, _folds(len(data.episodes)), 0)[1])
 
 
 def _folds(n_episodes: int) -> np.ndarray:
@@ -78,8 +79,7 @@ def _folds(n_episodes: int) -> np.ndarray:
 
 
 def _fold_split(data: EpisodeSet, depth, fold: np.ndarray, k: int) -> tuple[PrefixTree, PrefixTree] | None:
-    held = [e for e, f in zip(data.episodes, fold) if f == k]
-    rest = [e for e, f in zip(data.episodes, fold) if f != k]
+    held, rest = _fold_episodes(data, fold, k)
     if not held or not rest:
         return None
     return (PrefixTree.from_episodes(EpisodeSet(data.observations, data.actions, rest), depth),

@@ -238,13 +238,18 @@ def _contexts(codes: list[int], i: int, order: int):
     return out
 
 
-def _count(episodes: list[np.ndarray], n_act: int, n_obs: int, order: int) -> dict:
-    counts: dict = {}
-    unique: dict = {}  # identical episodes counted once, times their number (short ones repeat a lot)
+def _unique_episodes(episodes: list[np.ndarray]) -> list[tuple[np.ndarray, float]]:
+    """Each distinct episode with its number of copies (short episodes repeat a lot)."""
+    unique: dict = {}
     for e in episodes:
         key = e.tobytes()
         unique[key] = (e, unique[key][1] + 1.0 if key in unique else 1.0)
-    for e, weight in unique.values():
+    return list(unique.values())
+
+
+def _count(episodes: list[np.ndarray], n_act: int, n_obs: int, order: int) -> dict:
+    counts: dict = {}
+    for e, weight in _unique_episodes(episodes):
         codes = (e[:, 0] * n_act + e[:, 1]).tolist()
         for i, (o, a) in enumerate(e.tolist()):
             for c in _contexts(codes, i, order):
@@ -401,16 +406,12 @@ def held_out_log_likelihood(counts: dict, episodes, n_act: int, orders, smoothin
     """
     kmax = max(orders)
     out = np.zeros((len(orders), len(smoothings), len(min_counts), len(starts)))
-    unique: dict = {}  # identical episodes score alike (short episodes repeat a lot)
-    for e in episodes:
-        key = e.tobytes()
-        unique[key] = (e, unique[key][1] + 1 if key in unique else 1)
     keys = list(counts)
     cid = {c: i for i, c in enumerate(keys)}
     C = np.stack([counts[c] for c in keys])  # (contexts, |O|, |A|)
     levels = kmax + 2
     ids, length, marked, position, action, obs, weight = [], [], [], [], [], [], []
-    for e, w in unique.values():
+    for e, w in _unique_episodes(episodes):  # identical episodes score alike
         codes = (e[:, 0] * n_act + e[:, 1]).tolist()
         for i, (o, a) in enumerate(e.tolist()):
             chain = [cid[c] for c in _contexts(codes, i, kmax) if c in cid]
