@@ -102,3 +102,27 @@ def test_generated_int64_episodes_are_checked_at_once_and_errors_still_name_the_
     episodes[i][j, 0 if "observation" in message else 1] = value
     with pytest.raises(UserInputError, match=message):
         EpisodeSet(["a", "b"], ["x", "y"], episodes)
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda e: e.__setitem__((2, 1), 7), "episode 1, step 2: unknown action id 7"),
+    (lambda e: e.__setitem__((0, 0), -3), "episode 1, step 0: unknown observation id -3"),
+])
+def test_fit_check_refuses_episodes_changed_after_construction(change, message):
+    """``check_episode_set`` (every fit's first step) takes the same one-check path as the
+    constructor, so an id changed in place since the set was made is still caught and named."""
+    from learning.episodes import check_episode_set
+
+    data = EpisodeSet(["a", "b"], ["x", "y"], [np.zeros((3, 2), dtype=np.int64) for _ in range(3)])
+    assert check_episode_set(data) is data
+    change(data.episodes[1])
+    with pytest.raises(UserInputError, match=message):
+        check_episode_set(data)
+
+
+def test_compact_observations_maps_every_step_and_keeps_episode_bounds():
+    episodes = [np.array([[4, 0], [1, 1]]), np.zeros((0, 2), np.int64), np.array([[1, 0]]), np.array([[4, 1]] * 3)]
+    data = EpisodeSet(["o%d" % i for i in range(6)], ["x", "y"], episodes)
+    used, mapping, compact = data.compact_observations()
+    assert used.tolist() == [1, 4] and mapping.tolist() == [2, 0, 2, 2, 1, 2]
+    assert [c.tolist() for c in compact] == [[[1, 0], [0, 1]], [], [[0, 0]], [[1, 1]] * 3]
