@@ -8,7 +8,8 @@ estimator that runs the steps, each in its own module.
 3. Model selection on a held-out fifth of the episodes (:mod:`learning.ppr_select`): how many of
    the discovered core tests to keep, whether the merged-histories machine
    (:mod:`learning.ppr_merge`) predicts better, and whether the context controller
-   (:mod:`learning.ppr_variants`) predicts better still by more than one standard error.
+   (:mod:`learning.ppr_variants`) predicts better still by more than one standard error (where
+   discovery proposes one core test, only the controller is scored, and five folds must agree).
 4. Parameters (:mod:`learning.ppr_parameters`, lines 9-10): least squares against the core set,
    then a refit on the model's own filtered states.
 5. The likelihood refinement (:mod:`learning.ppr_refine`) of eq. 4 and eq. 5, whose batched
@@ -20,6 +21,8 @@ function.
 
 from __future__ import annotations
 
+from functools import partial
+
 from learning.counting import PrefixTree
 from learning.episodes import EpisodeSet
 from learning.errors import UserInputError
@@ -29,12 +32,14 @@ from learning.ppr_merge import machine_to_ppr
 from learning.ppr_parameters import counting_parameters
 from learning.ppr_refine import refine_from_two_starts
 from learning.ppr_select import (
+    beats_counts_over_folds,
     choose,
     context_candidate,
     context_core_tests,
     final_machine,
     held_out_split,
     merge_candidates,
+    one_test_log_probs,
     select_rank,
 )
 from learning.ppr_variants import ContextPPRLearner
@@ -59,7 +64,9 @@ class PPRLearner:
     controller of :class:`learning.ppr_variants.ContextPPRLearner` on the same four fifths,
     written as a PPR of at most ``learning.ppr_select.MAX_CONTEXT_PARAMETERS`` stored parameters,
     and keeps it where it predicts the held-out fifth better than the choice among the others by
-    more than one standard error.
+    more than one standard error. Where discovery proposes one core test (a reactive teacher's
+    case) only the controller is scored, against the per-observation counts, and the five folds
+    must confirm its gain by ``learning.ppr_select.ONE_TEST_MARGIN`` standard errors.
 
     Learned attributes: ``model_`` (a :class:`~learning.ppr.PPRModel`), ``core_tests_``, ``rank_``,
     ``pivots_``, ``discovered_tests_`` (before the cut), ``validation_scores_`` (held-out
@@ -152,7 +159,11 @@ class PPRLearner:
         self.refine_iterations_ = 0
         merge_on = self.epsilon is None if self.merge is None else self.merge
         context_on = self.epsilon is None if self.context is None else self.context
-        split = held_out_split(data, depth) if held_out and (select or refine_on or merge_on or context_on) else None
+        # one core test proposed: only the context controller is scored, with evidence over five folds
+        one_test = (context_on and data is not None and not tree.exact and len(tests) == 1
+                    and len(data.episodes) >= 10)
+        split = (held_out_split(data, depth)
+                 if (held_out and (select or refine_on or merge_on or context_on)) or one_test else None)
         ranks = None
         if held_out and (select or refine_on):
             ranks = select_rank(split, tests, self.max_history, self.refit_iterations,
@@ -176,8 +187,13 @@ class PPRLearner:
         self.merge_alpha_ = alpha_merge
         self.context_score_ = None
         keep_context = False
+        over_folds = None
+        if split is not None and one_test:
+            best_log_probs = one_test_log_probs(split, tests, self.max_history, self.refit_iterations)
+            over_folds = partial(beats_counts_over_folds, data, depth, tests, self.max_history,
+                                 self.refit_iterations)
         if split is not None and context_on:
-            lp, keep_context = context_candidate(data, split[1], best_log_probs)
+            lp, keep_context = context_candidate(data, split[1], best_log_probs, over_folds)
             if lp is not None:
                 self.context_score_ = float((split[1].count * lp).sum())
         self.kept_ = "context" if keep_context else "ppr" if alpha_merge is None else "machine"

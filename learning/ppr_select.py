@@ -47,6 +47,11 @@ MAX_MERGED_PARAMETERS = 250_000
 #: The context controller's PPR (:func:`context_candidate`) is cut to the core tests that keep
 #: its stored parameters (observation blocks written, docs/spec.md, times |A| N^2) within this.
 MAX_CONTEXT_PARAMETERS = 250_000
+#: Where discovery proposes one core test, the context controller must beat the per-observation
+#: counts by this many standard errors of the per-step difference summed over five folds (a
+#: one-sided level of about 0.1%; :func:`context_candidate`). On 256 reactive training sets the
+#: largest seen was 2.75; on teachers with memory it was 2.2 to 10 (docs/ppr.md).
+ONE_TEST_MARGIN = 3.0
 
 
 def context_core_tests(data: EpisodeSet) -> int:
@@ -257,6 +262,58 @@ def choose(val_tree: PrefixTree, ppr_log_probs: np.ndarray | None, merged: Merge
     return max(cands, key=lambda c: c[:2])[2]
 
 
+def _gain(counts: np.ndarray, log_probs: np.ndarray, base: np.ndarray) -> tuple[float, float]:
+    """The held-out log-likelihood of ``log_probs`` minus ``base``'s and the variance of that
+    sum, the steps taken as independent (:func:`within_one_se`)."""
+    w = counts.astype(np.float64)
+    d = log_probs - base
+    total = float((w * d).sum())
+    return total, float((w * (d - total / w.sum()) ** 2).sum())
+
+
+def _controller(fit: EpisodeSet, val_tree: PrefixTree):
+    """The context controller learned on ``fit`` and its held-out log-probabilities per node."""
+    learner = ContextPPRLearner().fit_controller(fit)
+    return learner, learner.controller_.node_log_probs(val_tree, learner.mapping_, HELD_OUT_FLOOR)
+
+
+def beats_counts_over_folds(data: EpisodeSet, depth, tests, max_history, refit_iterations: int,
+                            first: tuple[float, float]) -> bool:
+    """Whether the context controller beats the PPR of one core test (the per-observation
+    counts) by more than ``ONE_TEST_MARGIN`` standard errors over five folds: ``first`` is the
+    fixed fifth's (gain, variance) (:func:`_gain`), folds 1 to 4 are learned and scored here.
+
+    Why a margin of its own: with one core test proposed the two models nearly nest (an order-0
+    controller is the counts per observation, smoothed), so on a reactive teacher the fifth's
+    gain is about as often positive as negative, and one standard error is passed in about one
+    fit in six by chance (Figure 3's obstacle fits: 14 of 160)."""
+    total, var = first
+    fold = _folds(len(data.episodes))
+    for k in range(1, 5):
+        held, rest = _fold_episodes(data, fold, k)
+        if not held or not rest:
+            continue
+        fit = EpisodeSet(data.observations, data.actions, rest)
+        fit_tree = PrefixTree.from_episodes(fit, depth)
+        val_tree = PrefixTree.from_episodes(EpisodeSet(data.observations, data.actions, held), depth)
+        initial, m_oa, m_oaq, _ = _rank_candidate(fit_tree, columns_for(fit_tree, tests), 1, max_history,
+                                                  refit_iterations, 0, False)
+        g, v = _gain(val_tree.count, _controller(fit, val_tree)[1],
+                     held_out_log_probs(val_tree, initial, m_oa, m_oaq))
+        total, var = total + g, var + v
+    return bool(total > ONE_TEST_MARGIN * np.sqrt(var))
+
+
+def one_test_log_probs(split: tuple[PrefixTree, PrefixTree], tests, max_history,
+                       refit_iterations: int) -> np.ndarray:
+    """The held-out log-probabilities per node of the PPR of the one core test proposed, learned
+    on the four fifths: what the context controller has to beat when no rank is selected."""
+    fit_tree, val_tree = split
+    initial, m_oa, m_oaq, _ = _rank_candidate(fit_tree, columns_for(fit_tree, tests), 1, max_history,
+                                              refit_iterations, 0, False)
+    return held_out_log_probs(val_tree, initial, m_oa, m_oaq)
+
+
 def _beats(counts: np.ndarray, log_probs: np.ndarray, best: np.ndarray) -> bool:
     """Whether ``log_probs`` has the higher held-out log-likelihood by more than one standard
     error of the per-step difference (:func:`within_one_se`)."""
@@ -264,7 +321,8 @@ def _beats(counts: np.ndarray, log_probs: np.ndarray, best: np.ndarray) -> bool:
     return float((w * log_probs).sum()) > float((w * best).sum()) and not within_one_se(counts, log_probs, best)
 
 
-def context_candidate(data: EpisodeSet, val_tree: PrefixTree, best_log_probs: np.ndarray | None):
+def context_candidate(data: EpisodeSet, val_tree: PrefixTree, best_log_probs: np.ndarray | None,
+                      over_folds=None):
     """The held-out log-probabilities per node of the context controller's PPR
     (:class:`learning.ppr_variants.ContextPPRLearner`, cut at :func:`context_core_tests`)
     learned on the four fifths, and whether it is to be kept: its held-out log-likelihood beats
@@ -274,14 +332,16 @@ def context_candidate(data: EpisodeSet, val_tree: PrefixTree, best_log_probs: np
     fifths, and on small data it can win the fifth by a nat while predicting far worse
     (docs/ppr.md, "The context candidate"). The controller itself is scored first: its PPR, cut
     to fewer core tests than its rank, predicts no better than it, so where the controller does
-    not win the PPR is not built. (None, False) when there is no choice to beat."""
+    not win the PPR is not built. ``over_folds`` (given the fifth's (gain, variance), whether
+    five folds confirm, :func:`beats_counts_over_folds`) is the further check of the
+    one-core-test case. (None, False) when there is no choice to beat."""
     if best_log_probs is None:
         return None, False
     fit = four_fifths(data)
-    learner = ContextPPRLearner().fit_controller(fit)
-    ctl = learner.controller_
-    lp = ctl.node_log_probs(val_tree, learner.mapping_, HELD_OUT_FLOOR)
+    learner, lp = _controller(fit, val_tree)
     if not _beats(val_tree.count, lp, best_log_probs):
+        return lp, False
+    if over_folds is not None and not over_folds(_gain(val_tree.count, lp, best_log_probs)):
         return lp, False
     model = learner.to_ppr(fit.observations, fit.actions, context_core_tests(fit))
     lp = held_out_log_probs(val_tree, model.initial, model.m_oa, model.m_oaq)

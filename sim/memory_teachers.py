@@ -199,6 +199,15 @@ def grid_flip_teacher() -> MemoryTeacher:
     return MemoryTeacher("grid-flip", pi, T, np.array([1.0, 0.0]), GridHiddenWorld, 6)
 
 
+def reactive_teacher(n_obs: int, seed: int, world: Callable[[], object] | None = None) -> MemoryTeacher:
+    """The null of the family: one mode, Pr(a | o) drawn from a flat Dirichlet with ``seed``, in
+    ``world`` (default: the synthetic world of ``n_obs`` observations). Counting per observation
+    is its oracle; a learner that finds memory here has fitted noise."""
+    pi = np.random.default_rng(seed).dirichlet(np.ones(3), size=(1, n_obs))
+    return MemoryTeacher("reactive", pi, np.ones((1, n_obs, 3, 1)), np.array([1.0]),
+                         world if world is not None else (lambda: synthetic_world(n_obs)), 6)
+
+
 #: The family, by name (factories: a grid world is built only when asked for).
 FAMILY: dict[str, Callable[[], MemoryTeacher]] = {
     "flip": flip_teacher,

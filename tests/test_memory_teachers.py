@@ -255,3 +255,50 @@ def test_refined_model_is_a_ppr_that_runs_and_is_more_likely(tmp_path):
     back = PPRModel.load(path)
     np.testing.assert_array_equal(back.predict_episode(eps[0]), refined.model_.predict_episode(eps[0]))
     assert PPRLearner(epsilon=0.9).fit(train.data).refine_iterations_ == 0  # Algorithm 1 as is
+
+
+def test_one_core_test_never_keeps_the_context_on_reactive_teachers(monkeypatch):
+    """Where discovery proposes one core test the context controller is scored against the counts
+    per observation and must win by ONE_TEST_MARGIN standard errors over five folds. On reactive
+    teachers (the family's null: three worlds, six policies, three sizes) it never does: the
+    default stays the per-observation counts, the very model of ``context=False``. In four of
+    these 54 fits the fixed fifth alone would have kept the controller (beyond one standard
+    error, as it does about one time in six on Figure 3's obstacle fits); the folds refuse it."""
+    import learning.ppr_learn as ppr_learn
+    from sim.memory_teachers import GridHiddenWorld, reactive_teacher
+
+    verdicts = []
+    check = ppr_learn.beats_counts_over_folds
+
+    def recorded(*args):
+        verdicts.append(check(*args))
+        return verdicts[-1]
+
+    monkeypatch.setattr(ppr_learn, "beats_counts_over_folds", recorded)
+    for n_obs, world in ((3, None), (2, None), (3, GridHiddenWorld)):
+        for seed in range(6):
+            teacher = reactive_teacher(n_obs, seed, world)
+            w = teacher.world()
+            for steps in (300, 1000, 3000):
+                data = sample(teacher, steps, seed=100 * seed + steps, world=w).data
+                default = ppr_learn.PPRLearner().fit(data)
+                assert default.kept_ == "ppr" and default.rank_ == 1, (n_obs, seed, steps, default.kept_)
+                np.testing.assert_array_equal(default.model_.m_oaq,
+                                              ppr_learn.PPRLearner(context=False).fit(data).model_.m_oaq)
+    assert len(verdicts) >= 3 and not any(verdicts)
+
+
+def test_one_core_test_keeps_the_context_where_the_teacher_has_memory():
+    """three-mode at 1000 steps: discovery proposes one core test, yet the controller's gain
+    is beyond the margin over five folds; the default keeps it and predicts better than the
+    counts (measured: 0.200 -> 0.177, Baum-Welch with 3 states 0.178)."""
+    from learning.ppr_learn import PPRLearner
+
+    teacher = FAMILY["three-mode"]()
+    w = teacher.world()
+    data = sample(teacher, 1000, seed=1000, world=w).data
+    test = sample(teacher, 3000, seed=999, world=w)
+    default, without = PPRLearner().fit(data), PPRLearner(context=False).fit(data)
+    assert without.rank_ == 1 and default.kept_ == "context" and default.rank_ > 1
+    rmsd = [evaluate(m.model_, test.data.episodes, test.distributions)["rmsd"] for m in (default, without)]
+    assert rmsd[0] < 0.95 * rmsd[1]

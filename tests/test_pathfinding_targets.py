@@ -59,3 +59,11 @@ def test_default_near_the_floor_on_a_to_e(scores, repetitions, gap):
 def test_e_to_f(scores, repetitions):
     assert scores[(repetitions, "E-F", "floor")] < 1e-9
     assert scores[(repetitions, "E-F", "context")] <= 0.06
+
+
+@pytest.mark.parametrize("repetitions", [20, 40])
+def test_default_on_e_to_f(scores, repetitions):
+    """E -> F: where discovery proposes one core test (both training sets at 20 repetitions, one
+    at 40) the context controller beats the counts beyond the margin over five folds and is kept
+    (measured: 0.038 and 0.041 at 20, 0.009 and 0.023 at 40; 0.20 to 0.24 without it)."""
+    assert scores[(repetitions, "E-F", "ppr")] <= 0.05
