@@ -122,7 +122,7 @@ def test_fit_check_refuses_episodes_changed_after_construction(change, message):
 
 def test_compact_observations_maps_every_step_and_keeps_episode_bounds():
     episodes = [np.array([[4, 0], [1, 1]]), np.zeros((0, 2), np.int64), np.array([[1, 0]]), np.array([[4, 1]] * 3)]
-    data = EpisodeSet(["o%d" % i for i in range(6)], ["x", "y"], episodes)
+    data = EpisodeSet([f"o{i}" for i in range(6)], ["x", "y"], episodes)
     used, mapping, compact = data.compact_observations()
     assert used.tolist() == [1, 4] and mapping.tolist() == [2, 0, 2, 2, 1, 2]
     assert [c.tolist() for c in compact] == [[[1, 0], [0, 1]], [], [[0, 0]], [[1, 1]] * 3]
