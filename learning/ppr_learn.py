@@ -15,18 +15,23 @@ estimator that runs the steps, each in its own module.
 5. The likelihood refinement (:mod:`learning.ppr_refine`) of eq. 4 and eq. 5, whose batched
    forward pass over the data is :mod:`learning.tree_filter`.
 
+Before all of these, episodes whose observations never meet are split into groups learned apart
+(:mod:`learning.ppr_components`).
+
 docs/ppr.md gives the reasons and the measurements; docs/paper-map.md maps each step to its
 function.
 """
 
 from __future__ import annotations
 
+import inspect
 from functools import partial
 
 from learning.counting import PrefixTree
 from learning.episodes import EpisodeSet
 from learning.errors import UserInputError
 from learning.ppr import PPRModel
+from learning.ppr_components import block_diagonal, observation_groups, subset
 from learning.ppr_discovery import discover
 from learning.ppr_merge import machine_to_ppr
 from learning.ppr_parameters import counting_parameters
@@ -67,6 +72,10 @@ class PPRLearner:
     more than one standard error. Where discovery proposes one core test (a reactive teacher's
     case) only the controller is scored, against the per-observation counts, and the five folds
     must confirm its gain by ``learning.ppr_select.ONE_TEST_MARGIN`` standard errors.
+    ``groups`` (None: on with the noise cutoff) first splits the episodes into groups whose
+    observations never meet (:mod:`learning.ppr_components`), learns each group apart with these
+    same parameters (``max_core_tests`` and the candidates' budgets then hold per group) and
+    writes the models as one block-diagonal PPR that runs each group's model exactly.
 
     Learned attributes: ``model_`` (a :class:`~learning.ppr.PPRModel`), ``core_tests_``, ``rank_``,
     ``pivots_``, ``discovered_tests_`` (before the cut), ``validation_scores_`` (held-out
@@ -78,7 +87,10 @@ class PPRLearner:
     PPR is kept); ``context_score_`` (the context candidate's held-out log-likelihood: its PPR's
     where the controller won as itself and was converted, the controller's where it did not;
     None when not scored) and ``kept_`` (``"ppr"``, ``"machine"`` or ``"context"``: which candidate
-    ``model_`` is).
+    ``model_`` is; ``"groups"`` when the episodes were learned in groups: then ``groups_`` holds
+    the learner of each group, in the order of their first episodes, with their own attributes,
+    and only ``model_``, ``core_tests_``, ``rank_`` and ``n_steps_`` are set here; ``groups_`` is
+    None otherwise).
     """
 
     def __init__(
@@ -86,7 +98,7 @@ class PPRLearner:
         max_history: int | None = None, max_test: int | None = 8, max_core_tests: int = 64,
         alpha: float = 0.01, refit_iterations: int = 20, select_rank: bool | None = None,
         refine: bool | None = None, refine_iterations: int = 300, candidate_alpha: float | None = 0.2,
-        merge: bool | None = None, context: bool | None = None,
+        merge: bool | None = None, context: bool | None = None, groups: bool | None = None,
     ) -> None:
         self.method = method
         self.epsilon = epsilon
@@ -101,6 +113,7 @@ class PPRLearner:
         self.candidate_alpha = candidate_alpha
         self.merge = merge
         self.context = context
+        self.groups = groups
 
     def _check(self) -> None:
         if self.method not in ("gauss-jordan", "svd"):
@@ -128,8 +141,26 @@ class PPRLearner:
         depth = None
         if self.max_history is not None and self.max_test is not None:
             depth = self.max_history + self.max_test
+        self.groups_ = None
+        groups = observation_groups(data) if (self.epsilon is None if self.groups is None else self.groups) else [[]]
+        if len(groups) > 1:
+            return self._fit_groups(data, groups)
         tree = PrefixTree.from_episodes(data, max_depth=depth)
         return self.fit_tree(tree, data.observations, data.actions, data, depth)
+
+    def _fit_groups(self, data: EpisodeSet, groups: list[list[int]]) -> PPRLearner:
+        """One learner per group of episodes whose observations never meet
+        (:mod:`learning.ppr_components`), their models written as one block-diagonal PPR."""
+        sets = [subset(data, g) for g in groups]
+        names = [k for k in inspect.signature(PPRLearner.__init__).parameters if k != "self"]
+        params = {k: getattr(self, k) for k in names} | {"groups": False}
+        self.groups_ = [PPRLearner(**params).fit(d) for d in sets]
+        self.model_ = block_diagonal([g.model_ for g in self.groups_], sets)
+        self.core_tests_ = [list(t) for t in self.model_.core_tests]
+        self.rank_ = len(self.core_tests_)
+        self.n_steps_ = data.n_steps
+        self.kept_ = "groups"
+        return self
 
     def fit_tree(self, tree: PrefixTree, observations, actions, data: EpisodeSet | None = None,
                  depth: int | None = None) -> PPRLearner:

@@ -59,7 +59,7 @@ def one(task: str, size: int, method: str) -> dict:
     batch_us = (time.perf_counter() - start) / total * 1e6
     return {
         "task": task, "size": size, "method": method, "steps": data.n_steps,
-        "episodes": len(data.episodes), "nodes": learner.tree_.n_nodes, "core_tests": learner.rank_,
+        "episodes": len(data.episodes), "nodes": sum(g.tree_.n_nodes for g in learner.groups_ or [learner]), "core_tests": learner.rank_,
         "seconds": seconds, "model_mb": len(json.dumps(learner.model_.to_json())) / 2**20, "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "data_mb": rss_data, "step_us": step_us, "batch_us": batch_us,
     }

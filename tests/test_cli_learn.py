@@ -111,6 +111,19 @@ def test_learn_says_which_candidate_the_held_out_episodes_chose(tmp_path, capsys
     assert code == 0 and "chosen on held-out episodes" not in stdout
 
 
+def test_learn_says_when_groups_of_episodes_were_learned_apart(tmp_path, capsys):
+    """Two teachers over disjoint observations in one file: one model, a block per group."""
+    from learning.episodes import EpisodeSet
+    from sim.memory_teachers import FAMILY, sample
+
+    a, b = (sample(FAMILY[n](), 600, seed=k).data for k, n in enumerate(("flip", "three-mode")))
+    moved = [np.column_stack([e[:, 0] + 3, e[:, 1]]) for e in b.episodes]
+    both = EpisodeSet(a.observations + [f"b-{o}" for o in b.observations], a.actions, a.episodes + moved)
+    write_episodes(tmp_path / "both.json", both)
+    code, stdout, _ = run(capsys, "learn", tmp_path / "both.json", "--out", tmp_path / "m.json")
+    assert code == 0 and "(2 groups of episodes whose observations never meet, one block each: " in stdout
+
+
 BAD_EPISODES = [
     "",
     "{not json",

@@ -41,13 +41,23 @@ def _ppr(method: str) -> Callable[[argparse.Namespace, EpisodeSet], PolicyModel]
                              max_test=max_test)
         learner.fit(data)
         # for the summary line: which of the default's candidates the held-out episodes chose
-        if learner.kept_ == "machine":
-            args.kept = f"merged histories, a machine of {learner.n_states_} states"
-        elif learner.kept_ == "context":
-            args.kept = "the context controller"
+        if learner.kept_ == "groups":
+            args.kept = (f"{len(learner.groups_)} groups of episodes whose observations never meet, one "
+                         f"block each: " + "; ".join(_kept(g) for g in learner.groups_))
+        elif learner.kept_ != "ppr":
+            args.kept = _kept(learner)
         return learner.model_
 
     return fit
+
+
+def _kept(learner: PPRLearner) -> str:
+    """What the held-out episodes chose, in words."""
+    if learner.kept_ == "machine":
+        return f"merged histories, a machine of {learner.n_states_} states"
+    if learner.kept_ == "context":
+        return "the context controller"
+    return f"{learner.rank_} core tests"
 
 
 def _add_ppr_arguments(parser: argparse.ArgumentParser) -> None:

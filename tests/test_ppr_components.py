@@ -1,0 +1,75 @@
+"""Groups of episodes whose observations never meet (learning/ppr_components.py): found, learned
+apart, and written as one block-diagonal PPR that runs each group's model exactly."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from learning.episodes import EpisodeSet
+from learning.ppr import PPRModel
+from learning.ppr_components import block_diagonal, observation_groups, subset
+from learning.ppr_learn import PPRLearner
+from sim.memory_teachers import FAMILY, sample
+
+
+def _union(steps: int, seed: int):
+    """flip (observations 0..2) and three-mode (its observations moved to 3..5) in one set."""
+    parts = []
+    for k, name in enumerate(("flip", "three-mode")):
+        teacher = FAMILY[name]()
+        parts.append(sample(teacher, steps, seed=seed + k, world=teacher.world()).data)
+    moved = [np.column_stack([e[:, 0] + 3, e[:, 1]]) for e in parts[1].episodes]
+    names = [f"a{i}" for i in range(3)] + [f"b{i}" for i in range(3)]
+    return EpisodeSet(names, parts[0].actions, parts[0].episodes + moved), len(parts[0].episodes)
+
+
+def test_groups_are_the_components_of_shared_observations():
+    e = [np.array(x, dtype=np.int64).reshape(-1, 2) for x in
+         ([[0, 0], [1, 1]], [[2, 0]], [[1, 0], [3, 2]], [[4, 1]], [], [[3, 0], [3, 1]])]
+    data = EpisodeSet([f"o{i}" for i in range(6)], ["x", "y", "z"], e)
+    assert observation_groups(data) == [[0, 2, 4, 5], [1], [3]]
+    one = EpisodeSet(["o"], ["x"], [np.zeros((2, 2), np.int64), np.zeros((0, 2), np.int64)])
+    assert observation_groups(one) == [[0, 1]]
+
+
+def test_block_diagonal_ppr_runs_each_groups_model_exactly(tmp_path):
+    data, n_first = _union(900, 3)
+    groups = observation_groups(data)
+    assert groups == [list(range(n_first)), list(range(n_first, len(data.episodes)))]
+    learner = PPRLearner().fit(data)
+    alone = learner.groups_  # each learned on its group alone (the learner is deterministic)
+    assert learner.kept_ == "groups" and [a.n_steps_ for a in alone] == [subset(data, g).n_steps for g in groups]
+    assert max(a.rank_ for a in alone) > 1 and learner.rank_ == 1 + sum(a.rank_ - 1 for a in alone)
+    test, _ = _union(300, 99)
+    for k, part in enumerate(observation_groups(test)):
+        episodes = [test.episodes[i] for i in part]
+        ours, theirs = learner.model_.predict_episodes(episodes), alone[k].model_.predict_episodes(episodes)
+        for a, b in zip(ours, theirs):
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+    path = tmp_path / "m.json"
+    learner.model_.save(path)
+    back = PPRModel.load(path)
+    np.testing.assert_allclose(back.predict_episodes(test.episodes[:5])[0],
+                               learner.model_.predict_episodes(test.episodes[:5])[0], atol=1e-12)
+
+
+def test_an_observation_no_group_shows_reads_the_largest_groups_block():
+    data, n_first = _union(600, 5)
+    vocab = EpisodeSet(data.observations + ["never"], data.actions, data.episodes)
+    sets = [subset(vocab, g) for g in observation_groups(vocab)]
+    models = [PPRLearner().fit(d).model_ for d in sets]
+    big = int(np.argmax([d.n_steps for d in sets]))
+    combined = block_diagonal(models, sets)
+    np.testing.assert_allclose(combined.predict(6), models[big].predict(6), atol=1e-12)
+    probs = combined.predict_episodes([np.array([[6, 0], [0, 1], [6, 2], [4, 0]])])[0]
+    assert np.isfinite(probs).all() and np.allclose(probs.sum(axis=1), 1.0)
+
+
+@pytest.mark.parametrize("kwargs", [{"groups": False}, {"epsilon": 0.9}])
+def test_one_model_without_groups_and_for_algorithm_1(kwargs):
+    """``groups=False``, and the paper's Algorithm 1 (a fixed epsilon) as is, learn one PPR of
+    all the episodes."""
+    data, _ = _union(600, 7)
+    learner = PPRLearner(**kwargs).fit(data)
+    assert learner.groups_ is None and learner.kept_ != "groups"
