@@ -208,7 +208,7 @@ class PPRLearner:
         alpha_merge = None
         ppr_log_probs = ranks.log_probs.get(len(tests)) if ranks is not None else None
         best_log_probs = ppr_log_probs
-        if split is not None and merge_on:
+        if held_out and split is not None and merge_on:
             # merged histories against the refined PPR, on the same held-out fifth
             merged = merge_candidates(split, self.max_core_tests)
             self.merge_scores_ = merged.scores

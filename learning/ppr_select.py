@@ -281,7 +281,8 @@ def beats_counts_over_folds(data: EpisodeSet, depth, tests, max_history, refit_i
                             first: tuple[float, float]) -> bool:
     """Whether the context controller beats the PPR of one core test (the per-observation
     counts) by more than ``ONE_TEST_MARGIN`` standard errors over five folds: ``first`` is the
-    fixed fifth's (gain, variance) (:func:`_gain`), folds 1 to 4 are learned and scored here.
+    fixed fifth's (gain, variance) (:func:`_gain`), folds 1 to 4 are learned and scored here
+    (only where the fifth's gain is positive: on reactive data from 3000 steps it never was).
 
     Why a margin of its own: with one core test proposed the two models nearly nest (an order-0
     controller is the counts per observation, smoothed), so on a reactive teacher the fifth's
@@ -314,6 +315,11 @@ def one_test_log_probs(split: tuple[PrefixTree, PrefixTree], tests, max_history,
     return held_out_log_probs(val_tree, initial, m_oa, m_oaq)
 
 
+def _higher(counts: np.ndarray, log_probs: np.ndarray, best: np.ndarray) -> bool:
+    """Whether ``log_probs`` has the higher held-out log-likelihood."""
+    return _gain(counts, log_probs, best)[0] > 0.0
+
+
 def _beats(counts: np.ndarray, log_probs: np.ndarray, best: np.ndarray) -> bool:
     """Whether ``log_probs`` has the higher held-out log-likelihood by more than one standard
     error of the per-step difference (:func:`within_one_se`)."""
@@ -333,19 +339,23 @@ def context_candidate(data: EpisodeSet, val_tree: PrefixTree, best_log_probs: np
     (docs/ppr.md, "The context candidate"). The controller itself is scored first: its PPR, cut
     to fewer core tests than its rank, predicts no better than it, so where the controller does
     not win the PPR is not built. ``over_folds`` (given the fifth's (gain, variance), whether
-    five folds confirm, :func:`beats_counts_over_folds`) is the further check of the
-    one-core-test case. (None, False) when there is no choice to beat."""
+    five folds confirm, :func:`beats_counts_over_folds`) is the decision of the one-core-test
+    case; there the fifth only screens (a higher score, no margin), because a fifth of 20
+    episodes can refuse by chance what five folds confirm (E -> F at 20 repetitions: +6.4 nats,
+    0.6 standard errors on the fifth). (None, False) when there is no choice to beat."""
     if best_log_probs is None:
         return None, False
+    # with the five folds to decide, the fifth only screens: a higher score is enough there
+    fifth = _beats if over_folds is None else _higher
     fit = four_fifths(data)
     learner, lp = _controller(fit, val_tree)
-    if not _beats(val_tree.count, lp, best_log_probs):
+    if not fifth(val_tree.count, lp, best_log_probs):
         return lp, False
     if over_folds is not None and not over_folds(_gain(val_tree.count, lp, best_log_probs)):
         return lp, False
     model = learner.to_ppr(fit.observations, fit.actions, context_core_tests(fit))
     lp = held_out_log_probs(val_tree, model.initial, model.m_oa, model.m_oaq)
-    return lp, _beats(val_tree.count, lp, best_log_probs)
+    return lp, fifth(val_tree.count, lp, best_log_probs)
 
 
 def final_machine(tree: PrefixTree, alpha: float, n_states: int) -> StateMachine:

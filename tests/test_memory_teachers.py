@@ -261,9 +261,10 @@ def test_one_core_test_never_keeps_the_context_on_reactive_teachers(monkeypatch)
     """Where discovery proposes one core test the context controller is scored against the counts
     per observation and must win by ONE_TEST_MARGIN standard errors over five folds. On reactive
     teachers (the family's null: three worlds, six policies, three sizes) it never does: the
-    default stays the per-observation counts, the very model of ``context=False``. In four of
-    these 54 fits the fixed fifth alone would have kept the controller (beyond one standard
-    error, as it does about one time in six on Figure 3's obstacle fits); the folds refuse it."""
+    default stays the per-observation counts, the very model of ``context=False``. In 26 of
+    these 54 fits the controller scores higher on the fixed fifth (in 4 beyond one standard
+    error, as on about one in six of Figure 3's obstacle fits), so the folds are asked; they
+    refuse it every time."""
     import learning.ppr_learn as ppr_learn
     from sim.memory_teachers import GridHiddenWorld, reactive_teacher
 
@@ -285,7 +286,7 @@ def test_one_core_test_never_keeps_the_context_on_reactive_teachers(monkeypatch)
                 assert default.kept_ == "ppr" and default.rank_ == 1, (n_obs, seed, steps, default.kept_)
                 np.testing.assert_array_equal(default.model_.m_oaq,
                                               ppr_learn.PPRLearner(context=False).fit(data).model_.m_oaq)
-    assert len(verdicts) >= 3 and not any(verdicts)
+    assert len(verdicts) >= 20 and not any(verdicts)
 
 
 def test_one_core_test_keeps_the_context_where_the_teacher_has_memory():
