@@ -340,8 +340,8 @@ def context_candidate(data: EpisodeSet, val_tree: PrefixTree, best_log_probs: np
     to fewer core tests than its rank, predicts no better than it, so where the controller does
     not win the PPR is not built. ``over_folds`` (given the fifth's (gain, variance), whether
     five folds confirm, :func:`beats_counts_over_folds`) is the decision of the one-core-test
-    case; there the fifth only screens (a higher score, no margin), because a fifth of 20
-    episodes can refuse by chance what five folds confirm (E -> F at 20 repetitions: +6.4 nats,
+    case; there the fifth only screens (a higher score, no margin), because the fifth of 20
+    episodes (5 of them) can refuse by chance what five folds confirm (E -> F at 20 repetitions: +6.4 nats,
     0.6 standard errors on the fifth). (None, False) when there is no choice to beat."""
     if best_log_probs is None:
         return None, False

@@ -506,3 +506,35 @@ def test_the_context_candidate_is_kept_on_pathfinding_and_predicts_better(segmen
     assert evaluate(default.model_, episodes, truth)["rmsd"] < evaluate(without.model_, episodes, truth)["rmsd"]
     alone = ContextPPRLearner(max_core_tests=context_core_tests(data)).fit(data).model_
     np.testing.assert_array_equal(alone.m_oaq, default.model_.m_oaq)
+
+
+def test_where_one_core_test_is_proposed_the_fifth_only_screens():
+    """E -> F from 20 repetitions (Figure 7's trial 13): discovery proposes one core test; the
+    context controller scores 6.4 nats higher on the fifth (5 episodes), only 0.6 of a standard
+    error, and five folds confirm it beyond three. The default keeps it (measured RMSD 0.042 on
+    the figure's test traversal, against 0.177 for the counts; on 3 fresh traversals, 77 steps, log-likelihood
+    -22.8 against -37.0)."""
+    from learning.ppr_select import (
+        _controller,
+        _gain,
+        four_fifths,
+        held_out_split,
+        one_test_log_probs,
+    )
+    from sim.rollout import pathfinding_protocol
+    from wheelchair_ppr.experiments.common import default_world, rng, seed_of
+    from wheelchair_ppr.experiments.pathfinding import pathfinding_setup, select
+
+    seed = seed_of(7, 20, 13)
+    route = pathfinding_setup()[0]
+    data = select(pathfinding_protocol(20, rng(seed, 0), default_world(), route).data, "E-F")
+    test = select(pathfinding_protocol(3, seed=77, world=default_world(), route=route).data, "E-F")
+    without = PPRLearner(context=False).fit(data)
+    assert without.rank_ == 1
+    split = held_out_split(data, None)
+    gain, var = _gain(split[1].count, _controller(four_fifths(data), split[1])[1],
+                      one_test_log_probs(split, [()], None, without.refit_iterations))
+    assert 0 < gain < np.sqrt(var)  # higher, within one standard error: a margin here would refuse
+    default = PPRLearner().fit(data)
+    assert default.kept_ == "context"
+    assert default.model_.log_likelihood(test.episodes) > without.model_.log_likelihood(test.episodes) + 10
