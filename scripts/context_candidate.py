@@ -6,8 +6,8 @@ the refined PPR, ``machine``: the merged histories, ``context``: the context con
 its core tests, its RMSD on fresh episodes against the teacher's distributions and the fit's wall
 seconds; then the held-out fifth's log-likelihood of the choice without the candidate and of the
 candidate (the controller's own score where it did not win as a controller, so its PPR was not
-built; blank where no candidate was scored: discovery proposed one core test, or fewer than ten
-episodes).
+built; blank where no candidate was scored, fewer than ten episodes, or where the episodes were
+learned in groups, one fifth per group).
 
     .venv/bin/python scripts/context_candidate.py [--data obstacle memory pathfinding]
 """
@@ -28,7 +28,16 @@ def main(argv: list[str] | None = None) -> int:
     from learning.metrics import evaluate
     from learning.ppr_learn import PPRLearner
 
+    def kept(learner: PPRLearner) -> str:
+        """What was kept; per group where the episodes were learned in groups (c+p: the
+        context controller in the first group, the refined PPR in the second)."""
+        if learner.groups_ is None:
+            return learner.kept_
+        return "+".join(g.kept_[0] for g in learner.groups_)
+
     def chosen_score(learner: PPRLearner) -> str:
+        if learner.groups_ is not None:
+            return ""  # one fifth per group: no single score
         if learner.merge_alpha_ is not None:
             return f"{learner.merge_scores_[learner.merge_alpha_]:.1f}"
         if learner.validation_scores_:
@@ -43,9 +52,9 @@ def main(argv: list[str] | None = None) -> int:
             learner.fit(data)
             seconds = time.perf_counter() - start
             rmsd = evaluate(learner.model_, test_episodes, test_truth)["rmsd"]
-            row.append(f"{learner.kept_:<8} {learner.rank_:>4} {rmsd:>8.4f} {seconds:>6.1f}")
+            row.append(f"{kept(learner):<8} {learner.rank_:>4} {rmsd:>8.4f} {seconds:>6.1f}")
             fitted.append(learner)
-        context = fitted[1].context_score_
+        context = fitted[1].context_score_ if fitted[1].groups_ is None else None
         row.append(f"{chosen_score(fitted[0]):>9} {'' if context is None else f'{context:.1f}':>9}")
         print(" | ".join(row), flush=True)
 

@@ -404,11 +404,11 @@ def test_rank_is_cut_to_what_held_out_episodes_support():
     import sim.rollout as rollout
     train = rollout.pathfinding_protocol(20, seed=20).data
     tests = [rollout.pathfinding_protocol(1, seed=100 + i) for i in range(3)]
-    # without the refinement, the merged histories and the context candidate (they are not what
-    # is tested here); the uncut learner proposes at the level the cut one proposes at, so both
-    # see the same tests
-    cut = PPRLearner(refine=False, merge=False, context=False).fit(train)
-    uncut = PPRLearner(select_rank=False, refine=False, merge=False, context=False,
+    # without the refinement, the merged histories, the context candidate and the groups of
+    # episodes (they are not what is tested here); the uncut learner proposes at the level the
+    # cut one proposes at, so both see the same tests
+    cut = PPRLearner(refine=False, merge=False, context=False, groups=False).fit(train)
+    uncut = PPRLearner(select_rank=False, refine=False, merge=False, context=False, groups=False,
                        alpha=cut.candidate_alpha).fit(train)
     assert len(cut.discovered_tests_) == uncut.rank_ > cut.rank_
     assert cut.rank_ == int(np.argmax(cut.validation_scores_)) + 1
