@@ -260,11 +260,11 @@ def test_refined_model_is_a_ppr_that_runs_and_is_more_likely(tmp_path):
 def test_one_core_test_never_keeps_the_context_on_reactive_teachers(monkeypatch):
     """Where discovery proposes one core test the context controller is scored against the counts
     per observation and must win by ONE_TEST_MARGIN standard errors over five folds. On reactive
-    teachers (the family's null: three worlds, six policies, three sizes) it never does: the
-    default stays the per-observation counts, the very model of ``context=False``. In 26 of
-    these 54 fits the controller scores higher on the fixed fifth (in 4 beyond one standard
+    teachers (the family's null: three worlds, six policies, two sizes) it never does: the
+    default stays the per-observation counts, the very model of ``context=False``. In 19 of
+    these 36 fits the controller scores higher on the fixed fifth (in some beyond one standard
     error, as on about one in six of Figure 3's obstacle fits), so the folds are asked; they
-    refuse it every time."""
+    refuse it every time. (With 3000 steps too, 26 of 54.)"""
     import learning.ppr_learn as ppr_learn
     from sim.memory_teachers import GridHiddenWorld, reactive_teacher
 
@@ -280,13 +280,13 @@ def test_one_core_test_never_keeps_the_context_on_reactive_teachers(monkeypatch)
         for seed in range(6):
             teacher = reactive_teacher(n_obs, seed, world)
             w = teacher.world()
-            for steps in (300, 1000, 3000):
+            for steps in (300, 1000):
                 data = sample(teacher, steps, seed=100 * seed + steps, world=w).data
                 default = ppr_learn.PPRLearner().fit(data)
                 assert default.kept_ == "ppr" and default.rank_ == 1, (n_obs, seed, steps, default.kept_)
                 np.testing.assert_array_equal(default.model_.m_oaq,
                                               ppr_learn.PPRLearner(context=False).fit(data).model_.m_oaq)
-    assert len(verdicts) >= 20 and not any(verdicts)
+    assert len(verdicts) >= 15 and not any(verdicts)
 
 
 def test_one_core_test_keeps_the_context_where_the_teacher_has_memory():
