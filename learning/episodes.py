@@ -62,10 +62,10 @@ class EpisodeSet:
 
         Pathfinding uses about ten of its 272 ids per segment; learners whose tables grow with
         the vocabulary fit on the compact one."""
-        used = np.unique(self.steps()[:, 0])
+        steps = self.steps()
+        used = np.unique(steps[:, 0])
         mapping = np.full(self.n_observations, len(used), dtype=np.int64)
         mapping[used] = np.arange(len(used))
-        steps = self.steps()
         steps[:, 0] = mapping[steps[:, 0]]
         # one gather over every step, then views per episode (a 10^6-step stream of 3-step
         # episodes: 0.05 s, against 1.5 s episode by episode)

@@ -83,12 +83,19 @@ def _folds(n_episodes: int) -> np.ndarray:
     return np.where(held, 0, rest)
 
 
-def _fold_split(data: EpisodeSet, depth, fold: np.ndarray, k: int) -> tuple[PrefixTree, PrefixTree] | None:
+def _fold_sets(data: EpisodeSet, fold: np.ndarray, k: int) -> tuple[EpisodeSet, EpisodeSet] | None:
+    """(the other folds, fold ``k``) as episode sets; None when either is empty."""
     held, rest = _fold_episodes(data, fold, k)
     if not held or not rest:
         return None
-    return (PrefixTree.from_episodes(EpisodeSet(data.observations, data.actions, rest), depth),
-            PrefixTree.from_episodes(EpisodeSet(data.observations, data.actions, held), depth))
+    return EpisodeSet(data.observations, data.actions, rest), EpisodeSet(data.observations, data.actions, held)
+
+
+def _fold_split(data: EpisodeSet, depth, fold: np.ndarray, k: int) -> tuple[PrefixTree, PrefixTree] | None:
+    sets = _fold_sets(data, fold, k)
+    if sets is None:
+        return None
+    return PrefixTree.from_episodes(sets[0], depth), PrefixTree.from_episodes(sets[1], depth)
 
 
 def held_out_split(data: EpisodeSet, depth) -> tuple[PrefixTree, PrefixTree] | None:
@@ -97,14 +104,20 @@ def held_out_split(data: EpisodeSet, depth) -> tuple[PrefixTree, PrefixTree] | N
     return _fold_split(data, depth, _folds(len(data.episodes)), 0)
 
 
+def other_fold_sets(data: EpisodeSet):
+    """The (learned on, held out) episode sets of folds 1 to 4, empty ones skipped."""
+    fold = _folds(len(data.episodes))
+    for k in range(1, 5):
+        sets = _fold_sets(data, fold, k)
+        if sets is not None:
+            yield sets
+
+
 def other_folds(data: EpisodeSet, depth):
     """The (learned on, held out) trees of folds 1 to 4, empty ones skipped: with the fixed
     fifth, five-fold cross-validation."""
-    fold = _folds(len(data.episodes))
-    for k in range(1, 5):
-        pair = _fold_split(data, depth, fold, k)
-        if pair is not None:
-            yield pair
+    for fit, held in other_fold_sets(data):
+        yield PrefixTree.from_episodes(fit, depth), PrefixTree.from_episodes(held, depth)
 
 
 def held_out_log_probs(val_tree: PrefixTree, initial, m_oa, m_oaq) -> np.ndarray:
@@ -114,14 +127,21 @@ def held_out_log_probs(val_tree: PrefixTree, initial, m_oa, m_oaq) -> np.ndarray
     return node_log_probs(val_tree, m_oa, P, floor=HELD_OUT_FLOOR)
 
 
+def _gain(counts: np.ndarray, log_probs: np.ndarray, base: np.ndarray) -> tuple[float, float]:
+    """The held-out log-likelihood of ``log_probs`` minus ``base``'s (per node, weighted by the
+    node counts) and the variance of that sum, the steps taken as independent."""
+    w = counts.astype(np.float64)
+    d = log_probs - base
+    total = float((w * d).sum())
+    return total, float((w * (d - total / w.sum()) ** 2).sum())
+
+
 def within_one_se(counts: np.ndarray, best: np.ndarray, other: np.ndarray) -> bool:
     """Whether the held-out log-likelihood of ``other`` (per node, :func:`held_out_log_probs`) is
     within one standard error of ``best``'s: the error of the summed per-step difference, the
     steps taken as independent."""
-    w = counts.astype(np.float64)
-    d = best - other
-    mean = float((w * d).sum()) / w.sum()
-    return float((w * d).sum()) <= float(np.sqrt((w * (d - mean) ** 2).sum()))
+    total, var = _gain(counts, best, other)
+    return total <= float(np.sqrt(var))
 
 
 def fewest_within_one_se(counts: np.ndarray, log_probs: list[np.ndarray]) -> int:
@@ -262,15 +282,6 @@ def choose(val_tree: PrefixTree, ppr_log_probs: np.ndarray | None, merged: Merge
     return max(cands, key=lambda c: c[:2])[2]
 
 
-def _gain(counts: np.ndarray, log_probs: np.ndarray, base: np.ndarray) -> tuple[float, float]:
-    """The held-out log-likelihood of ``log_probs`` minus ``base``'s and the variance of that
-    sum, the steps taken as independent (:func:`within_one_se`)."""
-    w = counts.astype(np.float64)
-    d = log_probs - base
-    total = float((w * d).sum())
-    return total, float((w * (d - total / w.sum()) ** 2).sum())
-
-
 def _controller(fit: EpisodeSet, val_tree: PrefixTree):
     """The context controller learned on ``fit`` and its held-out log-probabilities per node."""
     learner = ContextPPRLearner().fit_controller(fit)
@@ -289,18 +300,10 @@ def beats_counts_over_folds(data: EpisodeSet, depth, tests, max_history, refit_i
     gain is about as often positive as negative, and one standard error is passed in about one
     fit in six by chance (Figure 3's obstacle fits: 14 of 160)."""
     total, var = first
-    fold = _folds(len(data.episodes))
-    for k in range(1, 5):
-        held, rest = _fold_episodes(data, fold, k)
-        if not held or not rest:
-            continue
-        fit = EpisodeSet(data.observations, data.actions, rest)
-        fit_tree = PrefixTree.from_episodes(fit, depth)
-        val_tree = PrefixTree.from_episodes(EpisodeSet(data.observations, data.actions, held), depth)
-        initial, m_oa, m_oaq, _ = _rank_candidate(fit_tree, columns_for(fit_tree, tests), 1, max_history,
-                                                  refit_iterations, 0, False)
-        g, v = _gain(val_tree.count, _controller(fit, val_tree)[1],
-                     held_out_log_probs(val_tree, initial, m_oa, m_oaq))
+    for fit, held in other_fold_sets(data):
+        split = PrefixTree.from_episodes(fit, depth), PrefixTree.from_episodes(held, depth)
+        g, v = _gain(split[1].count, _controller(fit, split[1])[1],
+                     one_test_log_probs(split, tests, max_history, refit_iterations))
         total, var = total + g, var + v
     return bool(total > ONE_TEST_MARGIN * np.sqrt(var))
 
@@ -317,14 +320,14 @@ def one_test_log_probs(split: tuple[PrefixTree, PrefixTree], tests, max_history,
 
 def _higher(counts: np.ndarray, log_probs: np.ndarray, best: np.ndarray) -> bool:
     """Whether ``log_probs`` has the higher held-out log-likelihood."""
-    return _gain(counts, log_probs, best)[0] > 0.0
+    w = counts.astype(np.float64)
+    return float((w * log_probs).sum()) > float((w * best).sum())
 
 
 def _beats(counts: np.ndarray, log_probs: np.ndarray, best: np.ndarray) -> bool:
     """Whether ``log_probs`` has the higher held-out log-likelihood by more than one standard
     error of the per-step difference (:func:`within_one_se`)."""
-    w = counts.astype(np.float64)
-    return float((w * log_probs).sum()) > float((w * best).sum()) and not within_one_se(counts, log_probs, best)
+    return _higher(counts, log_probs, best) and not within_one_se(counts, log_probs, best)
 
 
 def context_candidate(data: EpisodeSet, val_tree: PrefixTree, best_log_probs: np.ndarray | None,
