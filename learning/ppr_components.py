@@ -28,7 +28,15 @@ from learning.ppr import PPRModel
 def observation_groups(data: EpisodeSet) -> list[list[int]]:
     """The indices of the episodes of each group (episodes linked by a shared observation id),
     groups in the order of their first episode; episodes without steps join the first group."""
-    parent = np.arange(data.n_observations)
+    lengths = np.array([len(e) for e in data.episodes], dtype=np.int64)
+    ids = data.steps()[:, 0]
+    full = np.flatnonzero(lengths)
+    first = ids[(np.cumsum(lengths) - lengths)[full]]  # each non-empty episode's first observation
+    # an episode links every observation it shows to its first: the distinct links are few, so
+    # the union-find runs over them, not over every step (10^6 steps: 1.8 s one episode at a time)
+    n_obs = data.n_observations
+    links = np.unique(np.repeat(first, lengths[full]) * n_obs + ids)
+    parent = np.arange(n_obs)
 
     def root(o: int) -> int:
         while parent[o] != o:
@@ -36,21 +44,14 @@ def observation_groups(data: EpisodeSet) -> list[list[int]]:
             o = int(parent[o])
         return o
 
-    for e in data.episodes:
-        seen = np.unique(e[:, 0]) if len(e) else ()
-        for o in seen[1:]:
-            a, b = root(int(seen[0])), root(int(o))
-            if a != b:
-                parent[max(a, b)] = min(a, b)
-    groups: dict[int, list[int]] = {}
-    empty = []
-    for i, e in enumerate(data.episodes):
-        if len(e):
-            groups.setdefault(root(int(e[0, 0])), []).append(i)
-        else:
-            empty.append(i)
-    out = list(groups.values()) or [[]]
-    out[0] = sorted(out[0] + empty)
+    for a, b in zip((links // n_obs).tolist(), (links % n_obs).tolist()):
+        ra, rb = root(a), root(b)
+        if ra != rb:
+            parent[max(ra, rb)] = min(ra, rb)
+    roots = np.array([root(o) for o in range(n_obs)], dtype=np.int64)[first]
+    _, order = np.unique(roots, return_index=True)
+    out = [full[roots == roots[i]].tolist() for i in sorted(order)] or [[]]
+    out[0] = sorted(out[0] + np.flatnonzero(lengths == 0).tolist())
     return out
 
 
