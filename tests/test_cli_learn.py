@@ -36,7 +36,7 @@ def memory_episodes(steps: int = 6000, seed: int = 0) -> EpisodeSet:
 @pytest.fixture
 def episodes_file(tmp_path):
     path = tmp_path / "episodes.json"
-    write_episodes(path, memory_episodes())
+    write_episodes(path, memory_episodes(3000))  # enough for a second core test, a fit of ~1 s
     return path
 
 

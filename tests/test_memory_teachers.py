@@ -77,6 +77,7 @@ def _class_bound(name: str, steps: int) -> tuple[float, float]:
     return tuple(np.mean(got, axis=0))
 
 
+@pytest.mark.slow  # the bound of the 2x target, over trials
 def test_random_switch_is_over_twice_the_oracle_even_in_the_true_class_from_the_truth():
     """Why issue 11's 2x target is not met on random-switch: its mode is not a function of the
     history, so the learner's data hold less than the oracle's, which counts at the true modes.
@@ -257,6 +258,7 @@ def test_refined_model_is_a_ppr_that_runs_and_is_more_likely(tmp_path):
     assert PPRLearner(epsilon=0.9).fit(train.data).refine_iterations_ == 0  # Algorithm 1 as is
 
 
+@pytest.mark.slow  # 36 fits: the rule's false-keep rate on the null family
 def test_one_core_test_never_keeps_the_context_on_reactive_teachers(monkeypatch):
     """Where discovery proposes one core test the context controller is scored against the counts
     per observation and must win by ONE_TEST_MARGIN standard errors over five folds. On reactive

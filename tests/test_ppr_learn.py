@@ -260,6 +260,7 @@ def persistence_test_set():
     return sample_stream(persistence_teacher(), 3000, 10, seed=999)
 
 
+@pytest.mark.slow  # fits of 10^5 steps: the consistency target, not a unit
 def test_consistency_rmsd_falls_with_data(persistence_test_set):
     teacher = persistence_teacher()
     test, truth = persistence_test_set
@@ -274,6 +275,7 @@ def test_consistency_rmsd_falls_with_data(persistence_test_set):
     assert ranks[100_000] == 2
 
 
+@pytest.mark.slow  # fits of 10^5 steps: the consistency target, not a unit
 def test_svd_discovery_is_consistent_too(persistence_test_set):
     test, truth = persistence_test_set
     data, _ = sample_stream(persistence_teacher(), 100_000, 10, seed=4)
