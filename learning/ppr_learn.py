@@ -37,6 +37,7 @@ from learning.ppr_merge import machine_to_ppr
 from learning.ppr_parameters import counting_parameters
 from learning.ppr_refine import refine_from_two_starts
 from learning.ppr_select import (
+    MAX_CONTEXT_PARAMETERS,
     beats_counts_over_folds,
     choose,
     context_candidate,
@@ -67,7 +68,8 @@ class PPRLearner:
     keeps it, written as a linear PPR, where it predicts the held-out fifth better than the
     refined PPR. ``context`` (None: on with the noise cutoff) also learns the context
     controller of :class:`learning.ppr_variants.ContextPPRLearner` on the same four fifths,
-    written as a PPR of at most ``learning.ppr_select.MAX_CONTEXT_PARAMETERS`` stored parameters,
+    written as a PPR of at most ``max_context_parameters`` stored parameters (None:
+    ``learning.ppr_select.MAX_CONTEXT_PARAMETERS``),
     and keeps it where it predicts the held-out fifth better than the choice among the others by
     more than one standard error. Where discovery proposes one core test (a reactive teacher's
     case) only the controller is scored, against the per-observation counts, and the five folds
@@ -75,7 +77,8 @@ class PPRLearner:
     ``groups`` (None: on with the noise cutoff) first splits the episodes into groups whose
     observations never meet (:mod:`learning.ppr_components`), learns each group apart with these
     same parameters (``max_core_tests`` and the candidates' budgets then hold per group) and
-    writes the models as one block-diagonal PPR that runs each group's model exactly.
+    writes the models as one block-diagonal PPR that runs each group's model exactly; the groups
+    share the context budget in proportion to their steps.
 
     Learned attributes: ``model_`` (a :class:`~learning.ppr.PPRModel`), ``core_tests_``, ``rank_``,
     ``pivots_``, ``discovered_tests_`` (before the cut), ``validation_scores_`` (held-out
@@ -99,6 +102,7 @@ class PPRLearner:
         alpha: float = 0.01, refit_iterations: int = 20, select_rank: bool | None = None,
         refine: bool | None = None, refine_iterations: int = 300, candidate_alpha: float | None = 0.2,
         merge: bool | None = None, context: bool | None = None, groups: bool | None = None,
+        max_context_parameters: int | None = None,
     ) -> None:
         self.method = method
         self.epsilon = epsilon
@@ -114,6 +118,7 @@ class PPRLearner:
         self.merge = merge
         self.context = context
         self.groups = groups
+        self.max_context_parameters = max_context_parameters
 
     def _check(self) -> None:
         if self.method not in ("gauss-jordan", "svd"):
@@ -130,6 +135,8 @@ class PPRLearner:
             raise UserInputError(f"alpha must be in (0, 1), got {self.alpha!r}")
         if self.refine_iterations < 0:
             raise UserInputError(f"refine_iterations must be at least 0, got {self.refine_iterations!r}")
+        if self.max_context_parameters is not None and self.max_context_parameters < 1:
+            raise UserInputError(f"max_context_parameters must be at least 1, got {self.max_context_parameters!r}")
 
     def fit(self, data: EpisodeSet) -> PPRLearner:
         from learning.episodes import check_episode_set  # the check every learner's fit shares
@@ -154,7 +161,10 @@ class PPRLearner:
         sets = [subset(data, g) for g in groups]
         names = [k for k in inspect.signature(PPRLearner.__init__).parameters if k != "self"]
         params = {k: getattr(self, k) for k in names} | {"groups": False}
-        self.groups_ = [PPRLearner(**params).fit(d) for d in sets]
+        # one context budget for the whole model, shared by the groups as their steps are
+        budget = MAX_CONTEXT_PARAMETERS if self.max_context_parameters is None else self.max_context_parameters
+        shares = [max(1, budget * d.n_steps // data.n_steps) for d in sets]
+        self.groups_ = [PPRLearner(**(params | {"max_context_parameters": b})).fit(d) for d, b in zip(sets, shares)]
         self.model_ = block_diagonal([g.model_ for g in self.groups_], sets)
         self.core_tests_ = [list(t) for t in self.model_.core_tests]
         self.rank_ = len(self.core_tests_)
@@ -224,13 +234,14 @@ class PPRLearner:
             over_folds = partial(beats_counts_over_folds, data, depth, tests, self.max_history,
                                  self.refit_iterations)
         if split is not None and context_on:
-            lp, keep_context = context_candidate(data, split[1], best_log_probs, over_folds)
+            lp, keep_context = context_candidate(data, split[1], best_log_probs, over_folds,
+                                                 self.max_context_parameters)
             if lp is not None:
                 self.context_score_ = float((split[1].count * lp).sum())
         self.kept_ = "context" if keep_context else "ppr" if alpha_merge is None else "machine"
         if keep_context:
             self.merge_alpha_ = None
-            context = ContextPPRLearner(max_core_tests=context_core_tests(data)).fit(data)
+            context = ContextPPRLearner(max_core_tests=context_core_tests(data, self.max_context_parameters)).fit(data)
             model = context.model_
             tests = [tuple(tuple(s) for s in t) for t in model.core_tests]
             initial, m_oa, m_oaq = model.initial, model.m_oa, model.m_oaq

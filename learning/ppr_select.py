@@ -45,8 +45,11 @@ MERGE_ALPHAS = (1e-2, 1e-3, 1e-4, 1e-5, 1e-6)
 #: (|O| |A| N^2; about 5 MB of ppr-model JSON).
 MAX_MERGED_PARAMETERS = 250_000
 #: The context controller's PPR (:func:`context_candidate`) is cut to the core tests that keep
-#: its stored parameters (observation blocks written, docs/spec.md, times |A| N^2) within this.
-MAX_CONTEXT_PARAMETERS = 250_000
+#: its stored parameters (observation blocks written, docs/spec.md, times |A| N^2) within this:
+#: about 13 MB of ppr-model JSON, within the 20 MB a model file may take. Groups of episodes
+#: learned apart share it in proportion to their steps, so the whole model keeps to it
+#: (docs/ppr.md, "The context budget").
+MAX_CONTEXT_PARAMETERS = 500_000
 #: Where discovery proposes one core test, the context controller must beat the per-observation
 #: counts by this many standard errors of the per-step difference summed over five folds (a
 #: one-sided level of about 0.1%; :func:`context_candidate`). On 256 reactive training sets the
@@ -54,13 +57,14 @@ MAX_CONTEXT_PARAMETERS = 250_000
 ONE_TEST_MARGIN = 3.0
 
 
-def context_core_tests(data: EpisodeSet) -> int:
-    """The cap on the context controller's core tests (``MAX_CONTEXT_PARAMETERS``): the observation
-    blocks a version-2 ``ppr-model`` writes are one per observation the data show and one shared
-    by all those they never show."""
+def context_core_tests(data: EpisodeSet, budget: int | None = None) -> int:
+    """The cap on the context controller's core tests for ``budget`` stored parameters (None:
+    ``MAX_CONTEXT_PARAMETERS``): the observation blocks a version-2 ``ppr-model`` writes are one
+    per observation the data show and one shared by all those they never show."""
+    budget = MAX_CONTEXT_PARAMETERS if budget is None else budget
     seen = len(np.unique(data.steps()[:, 0]))
     blocks = seen + (seen < len(data.observations))
-    return max(1, int(np.sqrt(MAX_CONTEXT_PARAMETERS / (blocks * len(data.actions)))))
+    return max(1, int(np.sqrt(budget / (blocks * len(data.actions)))))
 
 
 def _fold_episodes(data: EpisodeSet, fold: np.ndarray, k: int) -> tuple[list, list]:
@@ -331,9 +335,10 @@ def _beats(counts: np.ndarray, log_probs: np.ndarray, best: np.ndarray) -> bool:
 
 
 def context_candidate(data: EpisodeSet, val_tree: PrefixTree, best_log_probs: np.ndarray | None,
-                      over_folds=None):
+                      over_folds=None, budget: int | None = None):
     """The held-out log-probabilities per node of the context controller's PPR
-    (:class:`learning.ppr_variants.ContextPPRLearner`, cut at :func:`context_core_tests`)
+    (:class:`learning.ppr_variants.ContextPPRLearner`, cut at :func:`context_core_tests` of
+    ``budget``)
     learned on the four fifths, and whether it is to be kept: its held-out log-likelihood beats
     ``best_log_probs`` (the choice among the refined PPR and the machines) by more than one
     standard error of the per-step difference. A margin the other choices do without: the
@@ -356,7 +361,7 @@ def context_candidate(data: EpisodeSet, val_tree: PrefixTree, best_log_probs: np
         return lp, False
     if over_folds is not None and not over_folds(_gain(val_tree.count, lp, best_log_probs)):
         return lp, False
-    model = learner.to_ppr(fit.observations, fit.actions, context_core_tests(fit))
+    model = learner.to_ppr(fit.observations, fit.actions, context_core_tests(fit, budget))
     lp = held_out_log_probs(val_tree, model.initial, model.m_oa, model.m_oaq)
     return lp, fifth(val_tree.count, lp, best_log_probs)
 

@@ -67,3 +67,43 @@ def test_default_on_e_to_f(scores, repetitions):
     at 40) the context controller beats the counts beyond the margin over five folds and is kept
     (measured: 0.038 and 0.041 at 20, 0.009 and 0.023 at 40; 0.20 to 0.24 without it)."""
     assert scores[(repetitions, "E-F", "ppr")] <= 0.05
+
+
+@pytest.fixture(scope="module")
+def whole_route():
+    """The default learner on the whole route (one model, no segment named), 40 repetitions,
+    training seeds 101 and 102, each scored on 10 fresh traversals against the route floor (the
+    best any model of the whole route can do: sim.floor.route_floor)."""
+    import json
+
+    from sim.floor import route_floor, segment_models
+    from sim.maps import load_route
+
+    world = default_world()
+    route = load_route(world.map, world.map.path)
+    floor = route_floor(segment_models(world, route))
+    gaps, sizes = {}, []
+    for seed in (101, 102):
+        train = pathfinding_protocol(40, seed, world, route)
+        test = pathfinding_protocol(10, seed + 1000, world, route)
+        model = PPRLearner().fit(train.data).model_
+        sizes.append(len(json.dumps(model.to_json())))
+        for name in route.names():
+            idx = [i for i, n in enumerate(test.data.meta["segments"]) if n == name]
+            episodes = [test.data.episodes[i] for i in idx]
+            truth = [test.distributions[i] for i in idx]
+            gaps.setdefault(name, []).append(evaluate(model, episodes, truth)["rmsd"]
+                                             - evaluate(floor, episodes, truth)["rmsd"])
+    return {k: float(np.mean(v)) for k, v in gaps.items()}, sizes
+
+
+def test_one_model_of_the_whole_route_at_40_repetitions(whole_route):
+    """Issue 11's target in one model of the whole route: within 0.02 of the route floor on each
+    of A..E, E -> F at most 0.05 above it, and a model file of at most 20 MB. Measured on these
+    seeds with the context budget of 500,000 parameters: C-D and D-E are the closest (about
+    0.015); with 250,000 D-E was 0.026 (docs/ppr.md, "The context budget")."""
+    gaps, sizes = whole_route
+    for name in ("A-B", "B-C", "C-D", "D-E"):
+        assert gaps[name] <= 0.02, (name, gaps)
+    assert gaps["E-F"] <= 0.05, gaps
+    assert max(sizes) <= 20 * 2**20

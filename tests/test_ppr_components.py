@@ -73,3 +73,28 @@ def test_one_model_without_groups_and_for_algorithm_1(kwargs):
     data, _ = _union(600, 7)
     learner = PPRLearner(**kwargs).fit(data)
     assert learner.groups_ is None and learner.kept_ != "groups"
+
+
+
+def test_the_groups_share_one_context_budget_by_their_steps():
+    """The model of all the groups keeps to one context budget: each group's learner gets the
+    share of it its steps are, and its context PPR is cut to that share (three traversals of the
+    whole route: A..E keep the context controller, cut here to 15 core tests)."""
+    from learning.errors import UserInputError
+    from learning.ppr_select import context_core_tests
+    from sim.rollout import pathfinding_protocol
+
+    data = pathfinding_protocol(3, seed=0).data
+    learner = PPRLearner(max_context_parameters=20_000).fit(data)
+    parts = [subset(data, g) for g in observation_groups(data)]
+    shares = [g.max_context_parameters for g in learner.groups_]
+    assert len(parts) == 2 and shares == [20_000 * d.n_steps // data.n_steps for d in parts]
+    assert sum(shares) <= 20_000
+    kept = [(g, d) for g, d in zip(learner.groups_, parts) if g.kept_ == "context"]
+    assert kept
+    for g, d in kept:
+        assert g.rank_ == context_core_tests(d, g.max_context_parameters)  # the cut binds
+        assert (len(np.unique(d.steps()[:, 0])) + 1) * len(d.actions) * g.rank_ ** 2 <= g.max_context_parameters
+    assert PPRLearner().fit(data).rank_ > learner.rank_  # the default's budget cuts less
+    with pytest.raises(UserInputError, match="max_context_parameters"):
+        PPRLearner(max_context_parameters=0).fit(data)
