@@ -72,7 +72,7 @@ def test_default_on_e_to_f(scores, repetitions):
 @pytest.fixture(scope="module")
 def whole_route():
     """The default learner on the whole route (one model, no segment named), 40 repetitions,
-    training seeds 101 and 102, each scored on 10 fresh traversals against the route floor (the
+    training seeds 101 to 104, each scored on 20 fresh traversals against the route floor (the
     best any model of the whole route can do: sim.floor.route_floor)."""
     import json
 
@@ -83,9 +83,9 @@ def whole_route():
     route = load_route(world.map, world.map.path)
     floor = route_floor(segment_models(world, route))
     gaps, sizes = {}, []
-    for seed in (101, 102):
+    for seed in (101, 102, 103, 104):
         train = pathfinding_protocol(40, seed, world, route)
-        test = pathfinding_protocol(10, seed + 1000, world, route)
+        test = pathfinding_protocol(20, seed + 1000, world, route)
         model = PPRLearner().fit(train.data).model_
         sizes.append(len(json.dumps(model.to_json())))
         for name in route.names():
@@ -98,10 +98,11 @@ def whole_route():
 
 
 def test_one_model_of_the_whole_route_at_40_repetitions(whole_route):
-    """Issue 11's target in one model of the whole route: within 0.02 of the route floor on each
-    of A..E, E -> F at most 0.05 above it, and a model file of at most 20 MB. Measured on these
-    seeds with the context budget of 500,000 parameters: C-D and D-E are the closest (about
-    0.015); with 250,000 D-E was 0.026 (docs/ppr.md, "The context budget")."""
+    """Issue 11's target in one model of the whole route at 40 repetitions, as means over four
+    training sets: within 0.02 of the route floor on each of A..E, E -> F at most 0.05 above it,
+    and model files of at most 20 MB. Measured: 0.006, 0.017, 0.012, 0.014 and E -> F 0.033, files
+    9.8 to 15.2 MB; with the context budget of 250,000 D-E was 0.032 (docs/ppr.md, "The context
+    budget")."""
     gaps, sizes = whole_route
     for name in ("A-B", "B-C", "C-D", "D-E"):
         assert gaps[name] <= 0.02, (name, gaps)
