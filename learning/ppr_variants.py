@@ -67,6 +67,22 @@ class LinearPolicy:
         return u if self.basis is None else self.basis.T @ u
 
 
+def _max_abs(R: np.ndarray) -> np.ndarray:
+    """The largest |entry| of each row (without an |R| copy)."""
+    return np.maximum(R.max(axis=1), -R.min(axis=1))
+
+
+def _project_out(R: np.ndarray, e: np.ndarray, size: np.ndarray, block: int = 256) -> None:
+    """``R -= outer(R e, e)`` in place and ``size`` the rows' largest |entry| after it, a block of
+    rows at a time: the same arithmetic per entry as the whole-array expression, in passes that
+    stay in the cache (the residuals of a cut conversion are thousands of candidates by thousands
+    of states)."""
+    for i in range(0, len(R), block):
+        part = R[i:i + block]
+        part -= np.outer(np.einsum("cd,d->c", part, e), e)
+        size[i:i + block] = _max_abs(part)
+
+
 def linear_to_ppr(lin: LinearPolicy, tol: float = TOLERANCE, max_core_tests: int | None = None):
     """Core tests (compact ids), initial, m_oa, m_oaq of the PPR equal to ``lin``.
 
@@ -85,7 +101,11 @@ def linear_to_ppr(lin: LinearPolicy, tol: float = TOLERANCE, max_core_tests: int
     E = (first / np.linalg.norm(first))[None, :]  # orthonormal rows spanning the core columns
     cand_tests: list[tuple[tuple[int, int], ...]] = []
     cand_full: list[np.ndarray] = []
-    R = np.zeros((0, len(first)))  # residuals of the candidates
+    # the residuals of the candidates, rows of a buffer that grows by doubling (a copy of every
+    # row per new core test was a third of the time), and each row's largest |entry|
+    buffer = np.zeros((0, len(first)))
+    rows = 0
+    size = np.zeros(0)
     frontier = 0
     while True:
         if frontier < len(tests):  # the extensions of the newest core tests join the pool
@@ -98,13 +118,19 @@ def linear_to_ppr(lin: LinearPolicy, tol: float = TOLERANCE, max_core_tests: int
             V_new = lin.restrict(np.stack(new_full, axis=1)).T
             for _ in range(2):  # classical Gram-Schmidt twice (Kahan: twice is enough)
                 V_new = V_new - np.einsum("ck,kd->cd", np.einsum("cd,kd->ck", V_new, E), E)
-            R = np.concatenate([R, V_new])
+            if rows + len(V_new) > len(buffer):
+                grown = np.zeros((max(2 * len(buffer), rows + len(V_new)), len(first)))
+                grown[:rows] = buffer[:rows]
+                buffer = grown
+            buffer[rows:rows + len(V_new)] = V_new
+            rows += len(V_new)
+            size = np.concatenate([size, _max_abs(V_new)])
             cand_full += new_full
             cand_tests += new_tests
             frontier = len(tests)
         if max_core_tests is not None and len(tests) >= max_core_tests:
             break
-        size = np.abs(R).max(axis=1)
+        R = buffer[:rows]
         best = int(np.argmax(size))
         if size[best] <= tol:
             break
@@ -115,8 +141,9 @@ def linear_to_ppr(lin: LinearPolicy, tol: float = TOLERANCE, max_core_tests: int
         E = np.concatenate([E, e[None, :]])
         tests.append(cand_tests[best])
         full.append(cand_full[best])
-        R = R - np.outer(np.einsum("cd,d->c", R, e), e)
+        _project_out(R, e, size)
         R[best] = 0.0
+        size[best] = 0.0
     n = len(tests)
     V = lin.restrict(np.stack(full, axis=1))  # (r, N), full column rank
     Qb, Rb = np.linalg.qr(V)
