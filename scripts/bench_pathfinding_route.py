@@ -9,8 +9,11 @@ floor in expectation; the last two rows are the default's distance to each.
 
 Targets (issue 11): within 0.02 of the floor from 20 repetitions on A..E, E -> F at most 0.05 at
 20 repetitions; model file at most 20 MB. Each model is scored on ``--tests`` fresh traversals.
+``--budgets`` runs the default once per context budget (``max_context_parameters``) instead of
+once with its own, and ``--only-default`` leaves the two other learners out.
 
     .venv/bin/python scripts/bench_pathfinding_route.py --repetitions 20 40
+    .venv/bin/python scripts/bench_pathfinding_route.py --budgets 250000 500000 --seeds 101 102 103 104 --tests 20 --only-default
 """
 
 from __future__ import annotations
@@ -27,6 +30,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repetitions", type=int, nargs="+", default=[20, 40])
     parser.add_argument("--seeds", type=int, nargs="+", default=[101, 102])
     parser.add_argument("--tests", type=int, default=5)
+    parser.add_argument("--budgets", type=int, nargs="+", default=None,
+                        help="context budgets (stored parameters) to run the default with")
+    parser.add_argument("--only-default", action="store_true", help="leave out context=False and Algorithm 1")
     args = parser.parse_args(argv)
     from learning.metrics import evaluate
     from learning.ppr_learn import PPRLearner
@@ -41,14 +47,19 @@ def main(argv: list[str] | None = None) -> int:
     floors = {m.name: m.filter for m in models}
     whole = route_floor(models)
     names = route.names()
-    print(f"{'reps':>4} {'method':<13} " + " ".join(f"{n:>7}" for n in names) + f" {'MB':>6} {'s':>6}")
+    defaults = ([("default", PPRLearner)] if args.budgets is None else
+                [(f"budget {b}", lambda b=b: PPRLearner(max_context_parameters=b)) for b in args.budgets])
+    others = [] if args.only_default else [("no-context", lambda: PPRLearner(context=False)),
+                                           ("algorithm1", lambda: PPRLearner(epsilon=0.9))]
+    learners = defaults + others
+    width = max(13, *(len(m) for m, _ in learners))
+    print(f"{'reps':>4} {'method':<{width}} " + " ".join(f"{n:>7}" for n in names) + f" {'MB':>6} {'max MB':>6} {'s':>6}")
     for reps in args.repetitions:
         scores: dict = {}
         for seed in args.seeds:
             train = pathfinding_protocol(reps, seed, world, route)
             test = pathfinding_protocol(args.tests, seed + 1000, world, route)
-            for method, make in (("default", PPRLearner), ("no-context", lambda: PPRLearner(context=False)),
-                                 ("algorithm1", lambda: PPRLearner(epsilon=0.9))):
+            for method, make in learners:
                 start = time.perf_counter()
                 model = make().fit(train.data).model_
                 seconds = time.perf_counter() - start
@@ -59,17 +70,18 @@ def main(argv: list[str] | None = None) -> int:
                     eps = [test.data.episodes[i] for i in idx]
                     truth = [test.distributions[i] for i in idx]
                     scores.setdefault((method, name), []).append(evaluate(model, eps, truth)["rmsd"])
-                    if method == "default":
+                    if method == learners[0][0]:
                         scores.setdefault(("floor", name), []).append(evaluate(floors[name], eps, truth)["rmsd"])
                         scores.setdefault(("route floor", name), []).append(evaluate(whole, eps, truth)["rmsd"])
-        for method in ("default", "no-context", "algorithm1", "floor", "route floor"):
+        for method in [m for m, _ in learners] + ["floor", "route floor"]:
             cells = " ".join(f"{np.mean(scores[(method, n)]):>7.3f}" for n in names)
-            extra = (f" {np.mean(scores[(method, 'MB')]):>6.2f} {np.mean(scores[(method, 's')]):>6.1f}"
-                     if "floor" not in method else "")
-            print(f"{reps:>4} {method:<13} {cells}{extra}", flush=True)
-        for floor in ("floor", "route floor"):
-            cells = " ".join(f"{np.mean(scores[('default', n)]) - np.mean(scores[(floor, n)]):>+7.3f}" for n in names)
-            print(f"{reps:>4} {'- ' + floor:<13} {cells}", flush=True)
+            extra = (f" {np.mean(scores[(method, 'MB')]):>6.2f} {np.max(scores[(method, 'MB')]):>6.2f}"
+                     f" {np.mean(scores[(method, 's')]):>6.1f}" if "floor" not in method else "")
+            print(f"{reps:>4} {method:<{width}} {cells}{extra}", flush=True)
+        for method, _ in defaults:
+            for floor in ("floor", "route floor"):
+                cells = " ".join(f"{np.mean(scores[(method, n)]) - np.mean(scores[(floor, n)]):>+7.3f}" for n in names)
+                print(f"{reps:>4} {method + ' - ' + floor:<{width}} {cells}", flush=True)
     return 0
 
 
