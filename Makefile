@@ -19,7 +19,7 @@ demo: $(STAMP)
 # pytest exits 5 when it collected no test: that fails here like any other non-zero status.
 test: $(STAMP)
 	$(VENV)/bin/ruff check .
-	$(PY) -m pytest -q -n 2 --durations=10
+	$(PY) -m pytest -q -n 2 --dist loadgroup --durations=10
 
 # the loop for developers: everything but the statistical acceptance tests (marked slow) and
 # the tests on a local Ray (marked ray: Ray's start and workers are seconds of CPU per test)

@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 
+from sim.bullet.calibrate import observation_ids
 from sim.bullet.sensors import Reading, discretise
 from sim.bullet.twin import BulletTwin
 from sim.maps import parse_map
@@ -32,24 +33,53 @@ def default_twin():
     twin.close()
 
 
-def agreement(twin: BulletTwin, world: GridWorld, jitter: float = 0.0, seed: int = 0) -> list:
+def agreement(twin: BulletTwin, world: GridWorld, jitter: float = 0.0, seed: int = 0,
+              batch: bool = True) -> list:
+    """Every state of ``world``: the chair placed at its cell centre (``jitter`` m and up to 2
+    degrees per 3 cm off), the sensor's pose read from the placed chair, and the scan's
+    observations against the grid's. ``batch``: the scans of all the states in one
+    ``read_batch`` (what a single ``observe`` computes, tested below), else one ``observe`` each."""
     rng = np.random.default_rng(seed)
-    wrong = []
+    poses, wrong = [], []
     for s in range(world.n_states):
         x, y, k = world.state_tuple(s)
         cx, cy = twin.world.cell_centre(x, y)
         a, d = rng.uniform(0, 2 * math.pi), rng.uniform(0, jitter)
         yaw = k * math.pi / 4 + rng.uniform(-1, 1) * jitter * math.radians(2.0) / 0.03
         twin.place_pose(cx + d * math.cos(a), cy + d * math.sin(a), yaw)
+        if batch:
+            poses.append(twin.chair.sensor_pose())
+            continue
         for model in MODELS:
             if twin.observe(model) != world.observations[model][s]:
                 wrong.append((x, y, k, model))
+    if batch:
+        ids = observation_ids(*twin.scanner.read_batch(np.array(poses)))
+        for model in MODELS:
+            for s in np.flatnonzero(ids[model] != world.observations[model]):
+                wrong.append((*world.state_tuple(int(s)), model))
     return wrong
 
 
 def test_every_free_state_of_the_default_map(default_twin):
     world = GridWorld(default_twin.map)
-    assert agreement(default_twin, world) == []
+    assert agreement(default_twin, world, batch=False) == []  # the twin's own path, scan by scan
+
+
+def test_a_batch_of_scans_reads_what_single_scans_read(default_twin):
+    """The other maps and poses below are scanned in one batch: the same readings as one scan at
+    a time (200 states, off-centre; with noise the draws come per chunk: tests/test_sensor_model.py)."""
+    world = GridWorld(default_twin.map)
+    rng = np.random.default_rng(5)
+    poses = []
+    for s in rng.choice(world.n_states, 200, replace=False):
+        x, y, k = world.state_tuple(int(s))
+        cx, cy = default_twin.world.cell_centre(x, y)
+        default_twin.place_pose(cx + rng.uniform(-0.03, 0.03), cy + rng.uniform(-0.03, 0.03), k * math.pi / 4)
+        poses.append(default_twin.chair.sensor_pose())
+    batch = default_twin.scanner.read_batch(np.array(poses))
+    single = [default_twin.scanner.read(*p) for p in poses]
+    assert [(r.heading, r.neighbors, r.ahead, r.near) for r in single] == list(zip(*(b.tolist() for b in batch)))
 
 
 def test_off_centre_within_the_stopping_tolerance(default_twin):

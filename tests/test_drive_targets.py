@@ -7,7 +7,8 @@ from learning.ppr_learn import PPRLearner
 from sim.rollout import obstacle_protocol
 from wheelchair_ppr.experiments.driving import bullet_agreement, obstacle_imitation, shared_control
 
-pytestmark = pytest.mark.slow
+# one worker builds the module's fixtures once (make test runs with --dist loadgroup)
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("drive_targets")]
 
 
 def test_obstacle_imitation_is_as_close_as_the_sampling_noise(world):

@@ -7,7 +7,8 @@ from wheelchair_ppr.experiments.anomaly import classification_trial, sequence_tr
 from wheelchair_ppr.experiments.obstacle import obstacle_trial
 from wheelchair_ppr.experiments.tables import summarise
 
-pytestmark = pytest.mark.slow
+# one worker builds the module's fixtures once (make test runs with --dist loadgroup)
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("experiments")]
 
 
 @pytest.fixture(scope="module")

@@ -16,7 +16,8 @@ from sim.rollout import pathfinding_protocol
 from wheelchair_ppr.experiments.common import default_world
 from wheelchair_ppr.experiments.pathfinding import pathfinding_setup, select
 
-pytestmark = pytest.mark.slow
+# one worker builds the module's fixtures once (make test runs with --dist loadgroup)
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("pathfinding_targets")]
 
 
 @pytest.fixture(scope="module")
