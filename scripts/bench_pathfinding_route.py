@@ -40,6 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     from sim.maps import load_route
     from sim.rollout import pathfinding_protocol
     from wheelchair_ppr.experiments.common import default_world
+    from wheelchair_ppr.experiments.pathfinding import segment_test
 
     world = default_world()
     route = load_route(world.map, world.map.path)
@@ -66,9 +67,7 @@ def main(argv: list[str] | None = None) -> int:
                 scores.setdefault((method, "MB"), []).append(len(json.dumps(model.to_json())) / 2**20)
                 scores.setdefault((method, "s"), []).append(seconds)
                 for name in names:
-                    idx = [i for i, n in enumerate(test.data.meta["segments"]) if n == name]
-                    eps = [test.data.episodes[i] for i in idx]
-                    truth = [test.distributions[i] for i in idx]
+                    eps, truth = segment_test(test, name)
                     scores.setdefault((method, name), []).append(evaluate(model, eps, truth)["rmsd"])
                     if method == learners[0][0]:
                         scores.setdefault(("floor", name), []).append(evaluate(floors[name], eps, truth)["rmsd"])

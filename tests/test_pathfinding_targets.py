@@ -14,7 +14,7 @@ from learning.ppr_learn import PPRLearner
 from learning.ppr_variants import ContextPPRLearner
 from sim.rollout import pathfinding_protocol
 from wheelchair_ppr.experiments.common import default_world
-from wheelchair_ppr.experiments.pathfinding import pathfinding_setup, select
+from wheelchair_ppr.experiments.pathfinding import pathfinding_setup, segment_test, select
 
 # one worker builds the module's fixtures once (make test runs with --dist loadgroup)
 pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("pathfinding_targets")]
@@ -29,9 +29,7 @@ def scores():
         train = pathfinding_protocol(repetitions, seed, world, route)
         test = pathfinding_protocol(10, seed + 1000, world, route)
         for name in route.names():
-            idx = [i for i, n in enumerate(test.data.meta["segments"]) if n == name]
-            episodes = [test.data.episodes[i] for i in idx]
-            truth = [test.distributions[i] for i in idx]
+            episodes, truth = segment_test(test, name)
             data = select(train.data, name)
             for method, model in (("context", ContextPPRLearner().fit(data).model_),
                                   ("ppr", PPRLearner().fit(data).model_), ("floor", floors[name])):

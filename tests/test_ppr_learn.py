@@ -494,12 +494,11 @@ def test_the_context_candidate_is_kept_on_pathfinding_and_predicts_better(segmen
     from learning.ppr_select import context_core_tests
     from learning.ppr_variants import ContextPPRLearner
     from sim.rollout import pathfinding_protocol
-    from wheelchair_ppr.experiments.pathfinding import select
+    from wheelchair_ppr.experiments.pathfinding import segment_test, select
 
     data = select(pathfinding_protocol(20, seed=7).data, segment)
     test = pathfinding_protocol(5, seed=1007)
-    idx = [i for i, n in enumerate(test.data.meta["segments"]) if n == segment]
-    episodes, truth = [test.data.episodes[i] for i in idx], [test.distributions[i] for i in idx]
+    episodes, truth = segment_test(test, segment)
     default = PPRLearner().fit(data)
     without = PPRLearner(context=False).fit(data)
     assert default.kept_ == "context" and without.kept_ != "context"

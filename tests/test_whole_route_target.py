@@ -9,6 +9,7 @@ from learning.metrics import evaluate
 from learning.ppr_learn import PPRLearner
 from sim.rollout import pathfinding_protocol
 from wheelchair_ppr.experiments.common import default_world
+from wheelchair_ppr.experiments.pathfinding import segment_test
 
 pytestmark = pytest.mark.slow
 
@@ -33,9 +34,7 @@ def whole_route():
         model = PPRLearner().fit(train.data).model_
         sizes.append(len(json.dumps(model.to_json())))
         for name in route.names():
-            idx = [i for i, n in enumerate(test.data.meta["segments"]) if n == name]
-            episodes = [test.data.episodes[i] for i in idx]
-            truth = [test.distributions[i] for i in idx]
+            episodes, truth = segment_test(test, name)
             gaps.setdefault(name, []).append(evaluate(model, episodes, truth)["rmsd"]
                                              - evaluate(floor, episodes, truth)["rmsd"])
     return {k: float(np.mean(v)) for k, v in gaps.items()}, sizes

@@ -54,6 +54,13 @@ def select(data: EpisodeSet, name: str) -> EpisodeSet:
     return EpisodeSet(data.observations, data.actions, [e for e, n in zip(data.episodes, names) if n == name])
 
 
+def segment_test(test, name: str) -> tuple[list, list]:
+    """The episodes of segment ``name`` in the rollout ``test`` and the teacher's distributions
+    along them: the arguments of ``evaluate`` for that segment."""
+    idx = [i for i, n in enumerate(test.data.meta["segments"]) if n == name]
+    return [test.data.episodes[i] for i in idx], [test.distributions[i] for i in idx]
+
+
 def segment_scores(size: int, trial: int, fits: dict) -> list[tuple[str, str, int, float]]:
     """Figure 7's protocol for one size and trial: ``size`` repetitions of the route from seed
     ``seed_of(7, size, trial)`` (its stream 0), one fresh traversal (its stream 1); per segment of
