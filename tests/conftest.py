@@ -1,7 +1,15 @@
-import pytest
+import os
 
-from sim.maps import parse_map
-from sim.world import GridWorld
+# One BLAS thread per test process, set before numpy loads: make test runs two xdist workers on
+# two cores, and OpenBLAS's own threads spin against the other worker's (the sensor targets ran
+# 2 to 3 times slower; a lone process gains nothing from them on these small matrices).
+for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_name] = "1"
+
+import pytest  # noqa: E402 (after the BLAS variables)
+
+from sim.maps import parse_map  # noqa: E402
+from sim.world import GridWorld  # noqa: E402
 
 # The fuzz suite's Hypothesis budgets are set in tests/test_fuzz.py, its only user: importing
 # Hypothesis here cost every pytest process about 0.2 s of CPU.
