@@ -39,6 +39,7 @@ from learning.ppr_refine import refine_from_two_starts
 from learning.ppr_select import (
     MAX_CONTEXT_PARAMETERS,
     beats_counts_over_folds,
+    beats_machine_over_folds,
     choose,
     context_candidate,
     context_core_tests,
@@ -234,8 +235,11 @@ class PPRLearner:
             over_folds = partial(beats_counts_over_folds, data, depth, tests, self.max_history,
                                  self.refit_iterations)
         if split is not None and context_on:
+            # where the machine is the choice and the fifth cannot tell, five folds decide
+            undecided = (partial(beats_machine_over_folds, data, depth, alpha_merge)
+                         if alpha_merge is not None else None)
             lp, keep_context = context_candidate(data, split[1], best_log_probs, over_folds,
-                                                 self.max_context_parameters)
+                                                 self.max_context_parameters, undecided)
             if lp is not None:
                 self.context_score_ = float((split[1].count * lp).sum())
         self.kept_ = "context" if keep_context else "ppr" if alpha_merge is None else "machine"

@@ -312,6 +312,27 @@ def beats_counts_over_folds(data: EpisodeSet, depth, tests, max_history, refit_i
     return bool(total > ONE_TEST_MARGIN * np.sqrt(var))
 
 
+def beats_machine_over_folds(data: EpisodeSet, depth, alpha: float, first: tuple[float, float]) -> bool:
+    """Whether the context controller beats the merged-histories machine of level ``alpha`` by
+    more than one standard error over five folds: ``first`` is the fixed fifth's (gain, variance)
+    (:func:`_gain`), folds 1 to 4 are learned and scored here, each machine merged on its own
+    four fifths as :func:`merge_candidates` merges them.
+
+    Asked only where the fifth cannot tell the two (the gain within one standard error either
+    way): on a route segment at 20 repetitions the fifth is 4 or 5 episodes, and on B -> C it
+    chose the machine in two training sets of ten (one by 10 nats) that five folds reject by
+    about 4 standard errors and that predicts 2 to 3 times worse on fresh traversals
+    (docs/ppr.md, "The context candidate")."""
+    total, var = first
+    for fit, held in other_fold_sets(data):
+        fit_tree, val_tree = PrefixTree.from_episodes(fit, depth), PrefixTree.from_episodes(held, depth)
+        _, initial, m_oa, m_oaq = machine_to_ppr(merge_states(fit_tree, alpha))
+        g, v = _gain(val_tree.count, _controller(fit, val_tree)[1],
+                     held_out_log_probs(val_tree, initial, m_oa, m_oaq))
+        total, var = total + g, var + v
+    return bool(total > np.sqrt(var))
+
+
 def one_test_log_probs(split: tuple[PrefixTree, PrefixTree], tests, max_history,
                        refit_iterations: int) -> np.ndarray:
     """The held-out log-probabilities per node of the PPR of the one core test proposed, learned
@@ -334,8 +355,15 @@ def _beats(counts: np.ndarray, log_probs: np.ndarray, best: np.ndarray) -> bool:
     return _higher(counts, log_probs, best) and not within_one_se(counts, log_probs, best)
 
 
+def _undecided(counts: np.ndarray, log_probs: np.ndarray, best: np.ndarray) -> bool:
+    """Whether the held-out log-likelihoods of ``log_probs`` and ``best`` are within one standard
+    error of each other, either way (:func:`_gain`)."""
+    total, var = _gain(counts, log_probs, best)
+    return abs(total) <= float(np.sqrt(var))
+
+
 def context_candidate(data: EpisodeSet, val_tree: PrefixTree, best_log_probs: np.ndarray | None,
-                      over_folds=None, budget: int | None = None):
+                      over_folds=None, budget: int | None = None, undecided=None):
     """The held-out log-probabilities per node of the context controller's PPR
     (:class:`learning.ppr_variants.ContextPPRLearner`, cut at :func:`context_core_tests` of
     ``budget``)
@@ -350,19 +378,29 @@ def context_candidate(data: EpisodeSet, val_tree: PrefixTree, best_log_probs: np
     five folds confirm, :func:`beats_counts_over_folds`) is the decision of the one-core-test
     case; there the fifth only screens (a higher score, no margin), because the fifth of 20
     episodes (5 of them) can refuse by chance what five folds confirm (E -> F at 20 repetitions: +6.4 nats,
-    0.6 standard errors on the fifth). (None, False) when there is no choice to beat."""
+    0.6 standard errors on the fifth). ``undecided`` (given the fifth's (gain, variance),
+    whether five folds prefer the controller, :func:`beats_machine_over_folds`) decides where the
+    fifth cannot tell the controller from the choice, within one standard error either way; the
+    cut PPR is then kept unless the fifth finds it worse than the choice by more than one.
+    (None, False) when there is no choice to beat."""
     if best_log_probs is None:
         return None, False
     # with the five folds to decide, the fifth only screens: a higher score is enough there
     fifth = _beats if over_folds is None else _higher
     fit = four_fifths(data)
     learner, lp = _controller(fit, val_tree)
-    if not fifth(val_tree.count, lp, best_log_probs):
+    by_folds = undecided is not None and _undecided(val_tree.count, lp, best_log_probs)
+    if by_folds:
+        if not undecided(_gain(val_tree.count, lp, best_log_probs)):
+            return lp, False
+    elif not fifth(val_tree.count, lp, best_log_probs):
         return lp, False
     if over_folds is not None and not over_folds(_gain(val_tree.count, lp, best_log_probs)):
         return lp, False
     model = learner.to_ppr(fit.observations, fit.actions, context_core_tests(fit, budget))
     lp = held_out_log_probs(val_tree, model.initial, model.m_oa, model.m_oaq)
+    if by_folds:
+        return lp, not _beats(val_tree.count, best_log_probs, lp)
     return lp, fifth(val_tree.count, lp, best_log_probs)
 
 

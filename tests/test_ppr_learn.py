@@ -509,6 +509,47 @@ def test_the_context_candidate_is_kept_on_pathfinding_and_predicts_better(segmen
     np.testing.assert_array_equal(alone.m_oaq, default.model_.m_oaq)
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [102, 103])
+def test_where_the_fifth_cannot_tell_the_context_from_the_machine_five_folds_decide(seed):
+    """B -> C from 20 repetitions, two of ten training sets (seeds 101 to 110) where the default
+    kept the merged machine: the fifth (4 or 5 episodes) puts the context controller within one
+    standard error of the machine (seed 102: 10 nats below it), five folds prefer the controller
+    by about 4 standard errors (measured +111 and +110 nats), and the default keeps it. On fresh
+    traversals it predicts 2 to 3 times better (measured RMSD above the floor 0.026 against
+    0.086, and 0.015 against 0.048)."""
+    from learning.metrics import evaluate
+    from learning.ppr_select import (
+        _controller,
+        _gain,
+        _undecided,
+        beats_machine_over_folds,
+        four_fifths,
+        held_out_split,
+        merge_candidates,
+    )
+    from sim.rollout import pathfinding_protocol
+    from wheelchair_ppr.experiments.common import default_world
+    from wheelchair_ppr.experiments.pathfinding import pathfinding_setup, segment_test, select
+
+    world = default_world()
+    route, floors, _ = pathfinding_setup()
+    data = select(pathfinding_protocol(20, seed, world, route).data, "B-C")
+    without = PPRLearner(context=False).fit(data)
+    assert without.kept_ == "machine"
+    split = held_out_split(data, None)
+    machine = merge_candidates(split, without.max_core_tests).log_probs[without.merge_alpha_]
+    context = _controller(four_fifths(data), split[1])[1]
+    assert _undecided(split[1].count, context, machine)
+    assert beats_machine_over_folds(data, None, without.merge_alpha_, _gain(split[1].count, context, machine))
+    default = PPRLearner().fit(data)
+    assert default.kept_ == "context"
+    episodes, truth = segment_test(pathfinding_protocol(10, seed + 1000, world, route), "B-C")
+    floor = evaluate(floors["B-C"], episodes, truth)["rmsd"]
+    gaps = [evaluate(m.model_, episodes, truth)["rmsd"] - floor for m in (default, without)]
+    assert gaps[0] < 0.6 * gaps[1]
+
+
 def test_where_one_core_test_is_proposed_the_fifth_only_screens():
     """E -> F from 20 repetitions (Figure 7's trial 13): discovery proposes one core test; the
     context controller scores 6.4 nats higher on the fifth (5 episodes), only 0.6 of a standard
