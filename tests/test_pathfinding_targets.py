@@ -44,12 +44,16 @@ def test_context_ppr_near_the_floor(scores, segment, repetitions, gap):
     assert context - floor <= gap
 
 
-@pytest.mark.parametrize("repetitions, gap", [(20, 0.03), (40, 0.02)])
+@pytest.mark.parametrize("repetitions, gap", [(20, 0.02), (40, 0.02)])
 def test_default_near_the_floor_on_a_to_e(scores, repetitions, gap):
     """The default keeps the context controller where the held-out fifth prefers it by more than
-    a standard error: over A..E it is then within ``gap`` of the floor on average (measured 0.021
-    and 0.013; without the candidate 0.062 and 0.037). Not on every segment: where the fifth
-    keeps the machine, B-C is 0.035 to 0.055 above."""
+    a standard error, or, where the fifth cannot tell it from the merged machine, where five
+    folds prefer it: over A..E it is then within issue 11's 0.02 of the floor on average
+    (measured 0.014 and 0.007; 0.021 and 0.013 with the fifth alone, when B-C at 20 repetitions
+    kept a machine on seed 102; without the candidate 0.062 and 0.037). On these eight training
+    sets it keeps the controller on every segment of A..E; per segment at 20 repetitions B-C
+    (0.025) and D-E (0.022) are above 0.02 on these two seeds, within it over Figure 7's 20
+    trials (0.019 and 0.014)."""
     gaps = [scores[(repetitions, s, "ppr")] - scores[(repetitions, s, "floor")] for s in ("A-B", "B-C", "C-D", "D-E")]
     assert np.mean(gaps) <= gap
 
