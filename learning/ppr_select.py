@@ -292,6 +292,19 @@ def _controller(fit: EpisodeSet, val_tree: PrefixTree):
     return learner, learner.controller_.node_log_probs(val_tree, learner.mapping_, HELD_OUT_FLOOR)
 
 
+def _summed_over_folds(data: EpisodeSet, depth, first: tuple[float, float], base) -> tuple[float, float]:
+    """The context controller's held-out gain over ``base`` and its variance (:func:`_gain`)
+    summed over five folds: ``first`` is the fixed fifth's, folds 1 to 4 are learned and scored
+    here; ``base(split)`` gives the other model's held-out log-probabilities per node, learned on
+    the fold's four fifths (``split`` the fold's (learned on, held out) trees)."""
+    total, var = first
+    for fit, held in other_fold_sets(data):
+        split = PrefixTree.from_episodes(fit, depth), PrefixTree.from_episodes(held, depth)
+        g, v = _gain(split[1].count, _controller(fit, split[1])[1], base(split))
+        total, var = total + g, var + v
+    return total, var
+
+
 def beats_counts_over_folds(data: EpisodeSet, depth, tests, max_history, refit_iterations: int,
                             first: tuple[float, float]) -> bool:
     """Whether the context controller beats the PPR of one core test (the per-observation
@@ -303,12 +316,8 @@ def beats_counts_over_folds(data: EpisodeSet, depth, tests, max_history, refit_i
     controller is the counts per observation, smoothed), so on a reactive teacher the fifth's
     gain is about as often positive as negative, and one standard error is passed in about one
     fit in six by chance (Figure 3's obstacle fits: 14 of 160)."""
-    total, var = first
-    for fit, held in other_fold_sets(data):
-        split = PrefixTree.from_episodes(fit, depth), PrefixTree.from_episodes(held, depth)
-        g, v = _gain(split[1].count, _controller(fit, split[1])[1],
-                     one_test_log_probs(split, tests, max_history, refit_iterations))
-        total, var = total + g, var + v
+    total, var = _summed_over_folds(data, depth, first,
+                                    lambda split: one_test_log_probs(split, tests, max_history, refit_iterations))
     return bool(total > ONE_TEST_MARGIN * np.sqrt(var))
 
 
@@ -323,13 +332,11 @@ def beats_machine_over_folds(data: EpisodeSet, depth, alpha: float, first: tuple
     chose the machine in two training sets of ten (one by 10 nats) that five folds reject by
     about 4 standard errors and that predicts 2 to 3 times worse on fresh traversals
     (docs/ppr.md, "The context candidate")."""
-    total, var = first
-    for fit, held in other_fold_sets(data):
-        fit_tree, val_tree = PrefixTree.from_episodes(fit, depth), PrefixTree.from_episodes(held, depth)
-        _, initial, m_oa, m_oaq = machine_to_ppr(merge_states(fit_tree, alpha))
-        g, v = _gain(val_tree.count, _controller(fit, val_tree)[1],
-                     held_out_log_probs(val_tree, initial, m_oa, m_oaq))
-        total, var = total + g, var + v
+    def machine(split):
+        _, initial, m_oa, m_oaq = machine_to_ppr(merge_states(split[0], alpha))
+        return held_out_log_probs(split[1], initial, m_oa, m_oaq)
+
+    total, var = _summed_over_folds(data, depth, first, machine)
     return bool(total > np.sqrt(var))
 
 
