@@ -1,10 +1,12 @@
 import os
 
-# One BLAS thread per test process, set before numpy loads: make test runs two xdist workers on
-# two cores, and OpenBLAS's own threads spin against the other worker's (the sensor targets ran
-# 2 to 3 times slower; a lone process gains nothing from them on these small matrices).
-for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ[_name] = "1"
+from wheelchair_ppr.parallel import BLAS_THREADS  # loads no numpy
+
+# One BLAS thread per test process, set before numpy loads (the variables the process pool and
+# Ray workers get): make test runs two xdist workers on two cores, and OpenBLAS's own threads
+# spin against the other worker's (the sensor targets ran 2 to 3 times slower; a lone process
+# gains nothing from them on these small matrices).
+os.environ.update(BLAS_THREADS)
 
 import pytest  # noqa: E402 (after the BLAS variables)
 
@@ -39,7 +41,7 @@ def pytest_collection_modifyitems(items):
 def ray_cluster():
     """A local Ray for the session's Ray tests: 2 CPUs, loopback only, no dashboard; shut down at
     the end. The tests' own task functions travel by value (Ray's workers cannot import tests/)."""
-    from wheelchair_ppr.parallel import BLAS_THREADS, import_ray
+    from wheelchair_ppr.parallel import import_ray
 
     ray = import_ray(local=True)
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, object_store_memory=200 * 2**20,
