@@ -362,10 +362,10 @@ def _beats(counts: np.ndarray, log_probs: np.ndarray, best: np.ndarray) -> bool:
     return _higher(counts, log_probs, best) and not within_one_se(counts, log_probs, best)
 
 
-def _undecided(counts: np.ndarray, log_probs: np.ndarray, best: np.ndarray) -> bool:
-    """Whether the held-out log-likelihoods of ``log_probs`` and ``best`` are within one standard
-    error of each other, either way (:func:`_gain`)."""
-    total, var = _gain(counts, log_probs, best)
+def _undecided(gain: tuple[float, float]) -> bool:
+    """Whether a held-out gain and its variance (:func:`_gain`) are within one standard error of
+    0, either way: the fifth cannot tell the two models apart."""
+    total, var = gain
     return abs(total) <= float(np.sqrt(var))
 
 
@@ -396,13 +396,14 @@ def context_candidate(data: EpisodeSet, val_tree: PrefixTree, best_log_probs: np
     fifth = _beats if over_folds is None else _higher
     fit = four_fifths(data)
     learner, lp = _controller(fit, val_tree)
-    by_folds = undecided is not None and _undecided(val_tree.count, lp, best_log_probs)
+    gain = _gain(val_tree.count, lp, best_log_probs)  # the fifth's, for the folds to add to
+    by_folds = undecided is not None and _undecided(gain)
     if by_folds:
-        if not undecided(_gain(val_tree.count, lp, best_log_probs)):
+        if not undecided(gain):
             return lp, False
     elif not fifth(val_tree.count, lp, best_log_probs):
         return lp, False
-    if over_folds is not None and not over_folds(_gain(val_tree.count, lp, best_log_probs)):
+    if over_folds is not None and not over_folds(gain):
         return lp, False
     model = learner.to_ppr(fit.observations, fit.actions, context_core_tests(fit, budget))
     lp = held_out_log_probs(val_tree, model.initial, model.m_oa, model.m_oaq)

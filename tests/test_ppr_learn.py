@@ -540,8 +540,9 @@ def test_where_the_fifth_cannot_tell_the_context_from_the_machine_five_folds_dec
     split = held_out_split(data, None)
     machine = merge_candidates(split, without.max_core_tests).log_probs[without.merge_alpha_]
     context = _controller(four_fifths(data), split[1])[1]
-    assert _undecided(split[1].count, context, machine)
-    assert beats_machine_over_folds(data, None, without.merge_alpha_, _gain(split[1].count, context, machine))
+    fifth = _gain(split[1].count, context, machine)
+    assert _undecided(fifth)
+    assert beats_machine_over_folds(data, None, without.merge_alpha_, fifth)
     default = PPRLearner().fit(data)
     assert default.kept_ == "context"
     episodes, truth = segment_test(pathfinding_protocol(10, seed + 1000, world, route), "B-C")
