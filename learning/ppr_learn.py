@@ -27,6 +27,8 @@ from __future__ import annotations
 import inspect
 from functools import partial
 
+import numpy as np
+
 from learning.counting import PrefixTree
 from learning.episodes import EpisodeSet
 from learning.errors import UserInputError
@@ -38,6 +40,7 @@ from learning.ppr_parameters import counting_parameters
 from learning.ppr_refine import refine_from_two_starts
 from learning.ppr_select import (
     MAX_CONTEXT_PARAMETERS,
+    OneTestFolds,
     beats_counts_over_folds,
     beats_machine_over_folds,
     choose,
@@ -45,6 +48,7 @@ from learning.ppr_select import (
     context_core_tests,
     final_machine,
     held_out_split,
+    machine_over_counts,
     merge_candidates,
     one_test_log_probs,
     select_rank,
@@ -201,7 +205,8 @@ class PPRLearner:
         self.refine_iterations_ = 0
         merge_on = self.epsilon is None if self.merge is None else self.merge
         context_on = self.epsilon is None if self.context is None else self.context
-        # one core test proposed: only the context controller is scored, with evidence over five folds
+        # one core test proposed: the machines and the context controller are scored against the
+        # counts with evidence over five folds
         one_test = (context_on and data is not None and not tree.exact and len(tests) == 1
                     and len(data.episodes) >= 10)
         split = (held_out_split(data, depth)
@@ -226,18 +231,25 @@ class PPRLearner:
             alpha_merge = choose(split[1], ppr_log_probs, merged, len(tests))
             if alpha_merge is not None:
                 best_log_probs = merged.log_probs[alpha_merge]
-        self.merge_alpha_ = alpha_merge
         self.context_score_ = None
         keep_context = False
         over_folds = None
         if split is not None and one_test:
+            # the counts are the choice to beat: a machine, then the controller, each confirmed
+            # over five folds, the controller only beyond the machine's five-fold gain
             best_log_probs = one_test_log_probs(split, tests, self.max_history, self.refit_iterations)
-            over_folds = partial(beats_counts_over_folds, data, depth, tests, self.max_history,
-                                 self.refit_iterations)
+            folds = OneTestFolds(data, depth, tests, self.max_history, self.refit_iterations)
+            machine_gain = -np.inf
+            if merge_on:
+                merged = merge_candidates(split, self.max_core_tests)
+                self.merge_scores_ = merged.scores
+                alpha_merge, machine_gain = machine_over_counts(split[1], best_log_probs, merged, folds)
+            over_folds = partial(beats_counts_over_folds, folds, machine_gain)
+        self.merge_alpha_ = alpha_merge
         if split is not None and context_on:
             # where the machine is the choice and the fifth cannot tell, five folds decide
             undecided = (partial(beats_machine_over_folds, data, depth, alpha_merge)
-                         if alpha_merge is not None else None)
+                         if alpha_merge is not None and not one_test else None)
             lp, keep_context = context_candidate(data, split[1], best_log_probs, over_folds,
                                                  self.max_context_parameters, undecided)
             if lp is not None:

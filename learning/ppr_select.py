@@ -305,20 +305,90 @@ def _summed_over_folds(data: EpisodeSet, depth, first: tuple[float, float], base
     return total, var
 
 
-def beats_counts_over_folds(data: EpisodeSet, depth, tests, max_history, refit_iterations: int,
-                            first: tuple[float, float]) -> bool:
+def _machine_log_probs(split: tuple[PrefixTree, PrefixTree], alpha: float) -> np.ndarray:
+    """The held-out log-probabilities per node of the machine merged at level ``alpha`` on the
+    split's four fifths, as :func:`merge_candidates` merges it."""
+    _, initial, m_oa, m_oaq = machine_to_ppr(merge_states(split[0], alpha))
+    return held_out_log_probs(split[1], initial, m_oa, m_oaq)
+
+
+class OneTestFolds:
+    """Where discovery proposes one core test, the candidates (the context controller, the
+    machines) are judged against the PPR of that test, the per-observation counts, over five
+    folds: the fixed fifth and folds 1 to 4. This holds folds 1 to 4, built on first use and
+    shared by the candidates: each fold's episodes learned on, its (learned on, held out) trees
+    and the counts' held-out log-probabilities."""
+
+    def __init__(self, data: EpisodeSet, depth, tests, max_history, refit_iterations: int) -> None:
+        self.data, self.depth, self.tests = data, depth, tests
+        self.max_history, self.refit_iterations = max_history, refit_iterations
+        self._splits: list | None = None
+
+    def splits(self) -> list:
+        """Per fold 1 to 4: (episodes learned on, (learned on, held out) trees, counts' log-probs)."""
+        if self._splits is None:
+            self._splits = []
+            for fit, held in other_fold_sets(self.data):
+                split = PrefixTree.from_episodes(fit, self.depth), PrefixTree.from_episodes(held, self.depth)
+                base = one_test_log_probs(split, self.tests, self.max_history, self.refit_iterations)
+                self._splits.append((fit, split, base))
+        return self._splits
+
+    def gain(self, first: tuple[float, float], log_probs_of) -> tuple[float, float]:
+        """A candidate's held-out gain over the counts and its variance (:func:`_gain`) summed
+        over five folds: ``first`` is the fixed fifth's; ``log_probs_of(fit, split)`` gives the
+        candidate's held-out log-probabilities per node learned on a fold's four fifths."""
+        total, var = first
+        for fit, split, base in self.splits():
+            g, v = _gain(split[1].count, log_probs_of(fit, split), base)
+            total, var = total + g, var + v
+        return total, var
+
+
+def _confirmed(gain: tuple[float, float]) -> bool:
+    """Whether a gain over the counts summed over five folds is beyond ``ONE_TEST_MARGIN``
+    standard errors."""
+    total, var = gain
+    return bool(total > ONE_TEST_MARGIN * np.sqrt(var))
+
+
+def machine_over_counts(val_tree: PrefixTree, counts_log_probs: np.ndarray, merged: MergeCandidates,
+                        folds: OneTestFolds) -> tuple[float | None, float]:
+    """Where discovery proposes one core test: the merge level whose machine beats the counts by
+    more than ``ONE_TEST_MARGIN`` standard errors over five folds (the rule the context
+    controller meets there), of those the one with the largest five-fold gain, and that gain;
+    ``(None, -inf)`` when none does. The fixed fifth screens first (a higher score than the
+    counts'), so on a reactive teacher about half the levels are never learned on the folds.
+
+    Why the machines are candidates here too: a teacher whose memory is a few states that the
+    observations seldom show (E -> F, the 2-phase corner teacher) can make discovery propose one
+    core test on little data while the merged machine of 2 states already predicts better than
+    the context controller (docs/ppr.md, "Machines where one core test is proposed")."""
+    best, best_gain = None, -np.inf
+    for alpha in merged.sizes:
+        first = _gain(val_tree.count, merged.log_probs[alpha], counts_log_probs)
+        if first[0] <= 0:
+            continue
+        gain = folds.gain(first, lambda fit, split, a=alpha: _machine_log_probs(split, a))
+        if _confirmed(gain) and gain[0] > best_gain:
+            best, best_gain = alpha, gain[0]
+    return best, best_gain
+
+
+def beats_counts_over_folds(folds: OneTestFolds, to_beat: float, first: tuple[float, float]) -> bool:
     """Whether the context controller beats the PPR of one core test (the per-observation
-    counts) by more than ``ONE_TEST_MARGIN`` standard errors over five folds: ``first`` is the
-    fixed fifth's (gain, variance) (:func:`_gain`), folds 1 to 4 are learned and scored here
-    (only where the fifth's gain is positive: on reactive data from 3000 steps it never was).
+    counts) by more than ``ONE_TEST_MARGIN`` standard errors over five folds, and by more than
+    ``to_beat`` (the five-fold gain of the machine :func:`machine_over_counts` chose; -inf when
+    none): ``first`` is the fixed fifth's (gain, variance) (:func:`_gain`), folds 1 to 4 are
+    learned and scored here (only where the fifth's gain is positive: on reactive data from
+    3000 steps it never was).
 
     Why a margin of its own: with one core test proposed the two models nearly nest (an order-0
     controller is the counts per observation, smoothed), so on a reactive teacher the fifth's
     gain is about as often positive as negative, and one standard error is passed in about one
     fit in six by chance (Figure 3's obstacle fits: 14 of 160)."""
-    total, var = _summed_over_folds(data, depth, first,
-                                    lambda split: one_test_log_probs(split, tests, max_history, refit_iterations))
-    return bool(total > ONE_TEST_MARGIN * np.sqrt(var))
+    gain = folds.gain(first, lambda fit, split: _controller(fit, split[1])[1])
+    return _confirmed(gain) and gain[0] > to_beat
 
 
 def beats_machine_over_folds(data: EpisodeSet, depth, alpha: float, first: tuple[float, float]) -> bool:
@@ -332,11 +402,7 @@ def beats_machine_over_folds(data: EpisodeSet, depth, alpha: float, first: tuple
     chose the machine in two training sets of ten (one by 10 nats) that five folds reject by
     about 4 standard errors and that predicts 2 to 3 times worse on fresh traversals
     (docs/ppr.md, "The context candidate")."""
-    def machine(split):
-        _, initial, m_oa, m_oaq = machine_to_ppr(merge_states(split[0], alpha))
-        return held_out_log_probs(split[1], initial, m_oa, m_oaq)
-
-    total, var = _summed_over_folds(data, depth, first, machine)
+    total, var = _summed_over_folds(data, depth, first, lambda split: _machine_log_probs(split, alpha))
     return bool(total > np.sqrt(var))
 
 

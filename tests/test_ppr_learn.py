@@ -551,6 +551,52 @@ def test_where_the_fifth_cannot_tell_the_context_from_the_machine_five_folds_dec
     assert gaps[0] < 0.6 * gaps[1]
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [107, 108])
+def test_where_one_core_test_is_proposed_a_machine_confirmed_over_five_folds_is_kept(seed):
+    """E -> F from 20 repetitions, two of the twenty training sets (seeds 101 to 120) where
+    discovery proposes one core test and the merged machine beats the counts over five folds by
+    more than ONE_TEST_MARGIN standard errors and by more than the context controller does: the
+    default keeps the machine of 2 states (the corner teacher's two phases). Without the machines
+    (``merge=False``, the rule before) it keeps the controller, which predicts about twice as
+    badly on fresh traversals (measured RMSD 0.016 against 0.032 and 0.018 against 0.037)."""
+    from learning.metrics import evaluate
+    from learning.ppr_select import (
+        OneTestFolds,
+        _controller,
+        _gain,
+        four_fifths,
+        held_out_split,
+        machine_over_counts,
+        merge_candidates,
+        one_test_log_probs,
+    )
+    from sim.rollout import pathfinding_protocol
+    from wheelchair_ppr.experiments.common import default_world
+    from wheelchair_ppr.experiments.pathfinding import pathfinding_setup, segment_test, select
+
+    world = default_world()
+    route = pathfinding_setup()[0]
+    data = select(pathfinding_protocol(20, seed, world, route).data, "E-F")
+    default = PPRLearner().fit(data)
+    assert len(default.discovered_tests_) == 1
+    assert default.kept_ == "machine" and default.n_states_ == 2
+    # the machine's five-fold gain over the counts is beyond the margin and beyond the controller's
+    split = held_out_split(data, None)
+    counts = one_test_log_probs(split, [()], None, default.refit_iterations)
+    folds = OneTestFolds(data, None, [()], None, default.refit_iterations)
+    alpha, machine_gain = machine_over_counts(split[1], counts, merge_candidates(split, default.max_core_tests), folds)
+    assert alpha == default.merge_alpha_
+    first = _gain(split[1].count, _controller(four_fifths(data), split[1])[1], counts)
+    context_gain = folds.gain(first, lambda fit, sp: _controller(fit, sp[1])[1])[0]
+    assert 0 < context_gain < machine_gain
+    before = PPRLearner(merge=False).fit(data)
+    assert before.kept_ == "context"
+    episodes, truth = segment_test(pathfinding_protocol(20, seed + 1000, world, route), "E-F")
+    rmsd = [evaluate(m.model_, episodes, truth)["rmsd"] for m in (default, before)]
+    assert rmsd[0] < 0.7 * rmsd[1]
+
+
 def test_where_one_core_test_is_proposed_the_fifth_only_screens():
     """E -> F from 20 repetitions (Figure 7's trial 13): discovery proposes one core test; the
     context controller scores 6.4 nats higher on the fifth (5 episodes), only 0.6 of a standard
