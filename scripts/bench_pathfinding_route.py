@@ -10,10 +10,13 @@ floor in expectation; the last two rows are the default's distance to each.
 Targets (issue 11): within 0.02 of the floor from 20 repetitions on A..E, E -> F at most 0.05 at
 20 repetitions; model file at most 20 MB. Each model is scored on ``--tests`` fresh traversals.
 ``--budgets`` runs the default once per context budget (``max_context_parameters``) instead of
-once with its own, and ``--only-default`` leaves the two other learners out.
+once with its own, and ``--only-default`` leaves the two other learners out. ``--told`` adds the
+default told the segment: learned on each segment's episodes alone and scored on that segment
+(what a model of the whole route gives up for not being told, docs/ppr.md "Known limits").
 
     .venv/bin/python scripts/bench_pathfinding_route.py --repetitions 20 40
     .venv/bin/python scripts/bench_pathfinding_route.py --budgets 250000 500000 --seeds 101 102 103 104 --tests 20 --only-default
+    .venv/bin/python scripts/bench_pathfinding_route.py --repetitions 20 --seeds 101 102 --tests 20 --only-default --told
 """
 
 from __future__ import annotations
@@ -33,6 +36,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--budgets", type=int, nargs="+", default=None,
                         help="context budgets (stored parameters) to run the default with")
     parser.add_argument("--only-default", action="store_true", help="leave out context=False and Algorithm 1")
+    parser.add_argument("--told", action="store_true",
+                        help="also the default learned on each segment alone (told the segment)")
     args = parser.parse_args(argv)
     from learning.metrics import evaluate
     from learning.ppr_learn import PPRLearner
@@ -40,7 +45,7 @@ def main(argv: list[str] | None = None) -> int:
     from sim.maps import load_route
     from sim.rollout import pathfinding_protocol
     from wheelchair_ppr.experiments.common import default_world
-    from wheelchair_ppr.experiments.pathfinding import segment_test
+    from wheelchair_ppr.experiments.pathfinding import segment_test, select
 
     world = default_world()
     route = load_route(world.map, world.map.path)
@@ -72,12 +77,16 @@ def main(argv: list[str] | None = None) -> int:
                     if method == learners[0][0]:
                         scores.setdefault(("floor", name), []).append(evaluate(floors[name], eps, truth)["rmsd"])
                         scores.setdefault(("route floor", name), []).append(evaluate(whole, eps, truth)["rmsd"])
-        for method in [m for m, _ in learners] + ["floor", "route floor"]:
+            for name in names if args.told else []:
+                eps, truth = segment_test(test, name)
+                told = PPRLearner().fit(select(train.data, name)).model_
+                scores.setdefault(("told", name), []).append(evaluate(told, eps, truth)["rmsd"])
+        for method in [m for m, _ in learners] + ["told"] * args.told + ["floor", "route floor"]:
             cells = " ".join(f"{np.mean(scores[(method, n)]):>7.3f}" for n in names)
             extra = (f" {np.mean(scores[(method, 'MB')]):>6.2f} {np.max(scores[(method, 'MB')]):>6.2f}"
-                     f" {np.mean(scores[(method, 's')]):>6.1f}" if "floor" not in method else "")
+                     f" {np.mean(scores[(method, 's')]):>6.1f}" if (method, "s") in scores else "")
             print(f"{reps:>4} {method:<{width}} {cells}{extra}", flush=True)
-        for method, _ in defaults:
+        for method in [m for m, _ in defaults] + ["told"] * args.told:
             for floor in ("floor", "route floor"):
                 cells = " ".join(f"{np.mean(scores[(method, n)]) - np.mean(scores[(floor, n)]):>+7.3f}" for n in names)
                 print(f"{reps:>4} {method + ' - ' + floor:<{width}} {cells}", flush=True)
