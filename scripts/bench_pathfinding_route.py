@@ -13,6 +13,8 @@ Targets (issue 11): within 0.02 of the floor from 20 repetitions on A..E, E -> F
 once with its own, and ``--only-default`` leaves the two other learners out. ``--told`` adds the
 default told the segment: learned on each segment's episodes alone and scored on that segment
 (what a model of the whole route gives up for not being told, docs/ppr.md "Known limits").
+``--controller`` adds the context controller of each group of episodes itself, before the
+default converts it to a PPR cut to its budget (not a PPR: what the cut costs).
 
     .venv/bin/python scripts/bench_pathfinding_route.py --repetitions 20 40
     .venv/bin/python scripts/bench_pathfinding_route.py --budgets 250000 500000 --seeds 101 102 103 104 --tests 20 --only-default
@@ -28,6 +30,27 @@ import time
 import numpy as np
 
 
+class GroupControllers:
+    """The context controller of ``ppr-context`` learned on each group of episodes (the default's
+    groups, ``learning.ppr_components.observation_groups``), each episode predicted by the group
+    its first observation belongs to: a policy model for ``learning.metrics.evaluate``."""
+
+    def __init__(self, data) -> None:
+        from learning.ppr_components import observation_groups, subset
+        from learning.ppr_variants import ContextPPRLearner
+
+        self.n_actions = data.n_actions
+        self.groups = [ContextPPRLearner().fit_controller(subset(data, g)) for g in observation_groups(data)]
+
+    def predict_episodes(self, episodes) -> list[np.ndarray]:
+        out = []
+        for e in episodes:
+            g = next((g for g in self.groups if e[0, 0] in set(g.used_.tolist())), self.groups[0])
+            compact = np.column_stack([g.mapping_[e[:, 0]], e[:, 1]])
+            out.append(g.controller_.predict_episode(compact))
+        return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repetitions", type=int, nargs="+", default=[20, 40])
@@ -38,6 +61,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--only-default", action="store_true", help="leave out context=False and Algorithm 1")
     parser.add_argument("--told", action="store_true",
                         help="also the default learned on each segment alone (told the segment)")
+    parser.add_argument("--controller", action="store_true",
+                        help="also each group's context controller itself, before the PPR conversion")
     args = parser.parse_args(argv)
     from learning.metrics import evaluate
     from learning.ppr_learn import PPRLearner
@@ -77,16 +102,21 @@ def main(argv: list[str] | None = None) -> int:
                     if method == learners[0][0]:
                         scores.setdefault(("floor", name), []).append(evaluate(floors[name], eps, truth)["rmsd"])
                         scores.setdefault(("route floor", name), []).append(evaluate(whole, eps, truth)["rmsd"])
+            ctl = GroupControllers(train.data) if args.controller else None
+            for name in names if args.controller else []:
+                eps, truth = segment_test(test, name)
+                scores.setdefault(("controller", name), []).append(evaluate(ctl, eps, truth)["rmsd"])
             for name in names if args.told else []:
                 eps, truth = segment_test(test, name)
                 told = PPRLearner().fit(select(train.data, name)).model_
                 scores.setdefault(("told", name), []).append(evaluate(told, eps, truth)["rmsd"])
-        for method in [m for m, _ in learners] + ["told"] * args.told + ["floor", "route floor"]:
+        extra_rows = ["told"] * args.told + ["controller"] * args.controller
+        for method in [m for m, _ in learners] + extra_rows + ["floor", "route floor"]:
             cells = " ".join(f"{np.mean(scores[(method, n)]):>7.3f}" for n in names)
             extra = (f" {np.mean(scores[(method, 'MB')]):>6.2f} {np.max(scores[(method, 'MB')]):>6.2f}"
                      f" {np.mean(scores[(method, 's')]):>6.1f}" if (method, "s") in scores else "")
             print(f"{reps:>4} {method:<{width}} {cells}{extra}", flush=True)
-        for method in [m for m, _ in defaults] + ["told"] * args.told:
+        for method in [m for m, _ in defaults] + extra_rows:
             for floor in ("floor", "route floor"):
                 cells = " ".join(f"{np.mean(scores[(method, n)]) - np.mean(scores[(floor, n)]):>+7.3f}" for n in names)
                 print(f"{reps:>4} {method + ' - ' + floor:<{width}} {cells}", flush=True)
