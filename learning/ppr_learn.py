@@ -46,6 +46,7 @@ from learning.ppr_select import (
     choose,
     context_candidate,
     context_core_tests,
+    context_parameters,
     final_machine,
     held_out_split,
     machine_over_counts,
@@ -83,7 +84,8 @@ class PPRLearner:
     observations never meet (:mod:`learning.ppr_components`), learns each group apart with these
     same parameters (``max_core_tests`` and the candidates' budgets then hold per group) and
     writes the models as one block-diagonal PPR that runs each group's model exactly; the groups
-    share the context budget in proportion to their steps.
+    share the context budget in proportion to their steps, the smallest first, each passing on
+    what it does not use.
 
     Learned attributes: ``model_`` (a :class:`~learning.ppr.PPRModel`), ``core_tests_``, ``rank_``,
     ``pivots_``, ``discovered_tests_`` (before the cut), ``validation_scores_`` (held-out
@@ -166,10 +168,17 @@ class PPRLearner:
         sets = [subset(data, g) for g in groups]
         names = [k for k in inspect.signature(PPRLearner.__init__).parameters if k != "self"]
         params = {k: getattr(self, k) for k in names} | {"groups": False}
-        # one context budget for the whole model, shared by the groups as their steps are
-        budget = MAX_CONTEXT_PARAMETERS if self.max_context_parameters is None else self.max_context_parameters
-        shares = [max(1, budget * d.n_steps // data.n_steps) for d in sets]
-        self.groups_ = [PPRLearner(**(params | {"max_context_parameters": b})).fit(d) for d, b in zip(sets, shares)]
+        # one context budget for the whole model, shared by the groups as their steps are; the
+        # smallest go first and pass on what they do not use (a group whose controller has few
+        # contexts, or that keeps no controller), so the largest is cut no more than it must be
+        left = MAX_CONTEXT_PARAMETERS if self.max_context_parameters is None else self.max_context_parameters
+        left_steps = data.n_steps
+        self.groups_ = [None] * len(sets)
+        for k in sorted(range(len(sets)), key=lambda k: (sets[k].n_steps, k)):
+            share = max(1, left * sets[k].n_steps // left_steps)
+            self.groups_[k] = PPRLearner(**(params | {"max_context_parameters": share})).fit(sets[k])
+            left = max(0, left - min(share, context_parameters(sets[k], self.groups_[k].rank_)))
+            left_steps -= sets[k].n_steps
         self.model_ = block_diagonal([g.model_ for g in self.groups_], sets)
         self.core_tests_ = [list(t) for t in self.model_.core_tests]
         self.rank_ = len(self.core_tests_)

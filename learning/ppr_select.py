@@ -47,8 +47,8 @@ MAX_MERGED_PARAMETERS = 250_000
 #: The context controller's PPR (:func:`context_candidate`) is cut to the core tests that keep
 #: its stored parameters (observation blocks written, docs/spec.md, times |A| N^2) within this:
 #: about 13 MB of ppr-model JSON, within the 20 MB a model file may take. Groups of episodes
-#: learned apart share it in proportion to their steps, so the whole model keeps to it
-#: (docs/ppr.md, "The context budget").
+#: learned apart share it in proportion to their steps, the smallest first, each passing on what
+#: it does not use, so the whole model keeps to it (docs/ppr.md, "The context budget").
 MAX_CONTEXT_PARAMETERS = 500_000
 #: Where discovery proposes one core test, the context controller must beat the per-observation
 #: counts by this many standard errors of the per-step difference summed over five folds (a
@@ -62,9 +62,18 @@ def context_core_tests(data: EpisodeSet, budget: int | None = None) -> int:
     ``MAX_CONTEXT_PARAMETERS``): the observation blocks a version-2 ``ppr-model`` writes are one
     per observation the data show and one shared by all those they never show."""
     budget = MAX_CONTEXT_PARAMETERS if budget is None else budget
+    return max(1, int(np.sqrt(budget / (_observation_blocks(data) * len(data.actions)))))
+
+
+def context_parameters(data: EpisodeSet, n_core_tests: int) -> int:
+    """The stored parameters :func:`context_core_tests` counts for a PPR of ``n_core_tests``
+    learned on ``data``: its inverse, what a group of episodes takes of the context budget."""
+    return _observation_blocks(data) * len(data.actions) * n_core_tests ** 2
+
+
+def _observation_blocks(data: EpisodeSet) -> int:
     seen = len(np.unique(data.steps()[:, 0]))
-    blocks = seen + (seen < len(data.observations))
-    return max(1, int(np.sqrt(budget / (blocks * len(data.actions)))))
+    return seen + (seen < len(data.observations))
 
 
 def _fold_episodes(data: EpisodeSet, fold: np.ndarray, k: int) -> tuple[list, list]:

@@ -77,19 +77,27 @@ def test_one_model_without_groups_and_for_algorithm_1(kwargs):
 
 
 def test_the_groups_share_one_context_budget_by_their_steps():
-    """The model of all the groups keeps to one context budget: each group's learner gets the
-    share of it its steps are, and its context PPR is cut to that share (three traversals of the
-    whole route: A..E keep the context controller, cut here to 15 core tests)."""
+    """The model of all the groups keeps to one context budget: the smaller group's learner gets
+    the share of it its steps are, the larger what the smaller did not use, and a context PPR is
+    cut to its share (three traversals of the whole route: A..E keep the context controller, cut
+    here to 16 core tests; E -> F's model takes less than its share)."""
     from learning.errors import UserInputError
-    from learning.ppr_select import context_core_tests
+    from learning.ppr_select import context_core_tests, context_parameters
     from sim.rollout import pathfinding_protocol
 
     data = pathfinding_protocol(3, seed=0).data
-    learner = PPRLearner(max_context_parameters=20_000).fit(data)
+    # on three traversals the cut controller's score on the fifth is not monotone in its core
+    # tests (kept cut at 16 and 24, not at 17 or 19): a budget where it is kept, so the cut is seen
+    learner = PPRLearner(max_context_parameters=17_000).fit(data)
     parts = [subset(data, g) for g in observation_groups(data)]
     shares = [g.max_context_parameters for g in learner.groups_]
-    assert len(parts) == 2 and shares == [20_000 * d.n_steps // data.n_steps for d in parts]
-    assert sum(shares) <= 20_000
+    used = [min(b, context_parameters(d, g.rank_)) for b, d, g in zip(shares, parts, learner.groups_)]
+    assert len(parts) == 2
+    small, large = sorted(range(2), key=lambda k: parts[k].n_steps)
+    assert shares[small] == 17_000 * parts[small].n_steps // data.n_steps
+    assert used[small] < shares[small]  # so the larger group gets more than its steps' share
+    assert shares[large] == 17_000 - used[small]
+    assert sum(used) <= 17_000
     kept = [(g, d) for g, d in zip(learner.groups_, parts) if g.kept_ == "context"]
     assert kept
     for g, d in kept:
