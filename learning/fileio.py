@@ -72,26 +72,47 @@ def _replace(tmp: str, path: Path) -> None:
 _STAGED: list[list[tuple[str, Path]]] = []
 
 
+#: The lines :func:`announce` holds back for each open block, innermost last.
+_ANNOUNCED: list[list[str]] = []
+
+
 @contextmanager
 def deferred_writes() -> Iterator[None]:
     """Every :func:`atomic_write_bytes` inside the block is written to its temporary file at
     once but renamed into place only when the block ends without an exception; on any exception
-    (an interrupt included) the temporary files are removed and no output appears."""
+    (an interrupt included) the temporary files are removed and no output appears. The lines
+    given to :func:`announce` inside the block are printed once the outputs are in place."""
     staged: list[tuple[str, Path]] = []
+    lines: list[str] = []
     _STAGED.append(staged)
+    _ANNOUNCED.append(lines)
     try:
         yield
     except BaseException:
         _STAGED.pop()
+        _ANNOUNCED.pop()
         _discard(staged)
         raise
     _STAGED.pop()
+    _ANNOUNCED.pop()
     try:
         for i, (tmp, path) in enumerate(staged):
             _replace(tmp, path)
             staged[i] = ("", path)
     finally:
         _discard(staged)
+    for line in lines:
+        announce(line)
+
+
+def announce(line: str) -> None:
+    """Print a line about the outputs written ("wrote FILE"): at once outside
+    :func:`deferred_writes`, and inside it only when its outputs are in place, so that a run that
+    fails after writing one output never reports it."""
+    if _ANNOUNCED:
+        _ANNOUNCED[-1].append(line)
+    else:
+        print(line, flush=True)
 
 
 def _discard(staged: list[tuple[str, Path]]) -> None:
@@ -220,6 +241,8 @@ def check_header(path: str | os.PathLike, obj: Any, fmt: str, version: int | tup
     one supported or a tuple of them. Returns the file's version."""
     if not isinstance(obj, dict):
         raise UserInputError(f"{path}: expected a JSON object with \"format\": \"{fmt}\"")
+    if "format" not in obj:
+        raise UserInputError(f"{path}: no \"format\" key; expected \"format\": \"{fmt}\"")
     if obj.get("format") != fmt:
         raise UserInputError(f"{path}: format is {obj.get('format')!r}, expected {fmt!r}")
     supported = version if isinstance(version, tuple) else (version,)

@@ -21,4 +21,6 @@ def load_model(path: str | os.PathLike) -> PolicyModel:
         from learning.fsc import FSCModel
 
         return FSCModel.from_json(obj, path)
+    if fmt is None:
+        raise UserInputError(f"{path}: not a model file (no \"format\" key; expected 'ppr-model' or 'fsc-model')")
     raise UserInputError(f"{path}: format is {fmt!r}, expected 'ppr-model' or 'fsc-model'")

@@ -7,6 +7,7 @@ A map file is plain text, one line per row, the first line the north-most row: `
 
 from __future__ import annotations
 
+import json
 import os
 from collections import deque
 from dataclasses import dataclass
@@ -79,6 +80,9 @@ def parse_map(text: str, path: str = "<map>", required_waypoints: str = "") -> G
         lines.pop()
     if not lines:
         raise MapError(f"{path}: the map is empty")
+    if text.lstrip().startswith(("{", "[")):
+        raise MapError(f"{path}:1:1: this is JSON, not a map (a map is rows of '#' walls, '.' free cells "
+                       "and waypoint letters; docs/grid-world.md)")
     width = len(lines[0])
     if width < 3 or len(lines) < 3:
         raise MapError(f"{path}:1:1: a map needs at least 3 rows and 3 columns")
@@ -240,6 +244,10 @@ def load_route(grid: GridMap, map_path: str | os.PathLike | None = None) -> Rout
             isinstance(c, list) and len(c) == 2 and all(type(v) is int for v in c) for c in cells
         ):
             raise MapError(f"{path}: segment {a}-{b} needs \"cells\", a list of [x, y] pairs")
+        for key, want in (("from", a), ("to", b)):
+            if key in seg and seg[key] != want:
+                raise MapError(f"{path}: segment {i + 1} has \"{key}\": {json.dumps(seg[key])}; the segments are "
+                               f"A-B, B-C, C-D, D-E, E-F in that order, so it must be {want!r}")
         segments.append((a, b, [(int(c[0]), int(c[1])) for c in cells]))
     route = Route(segments, start_heading=heading)
     check_route(grid, route, str(path))

@@ -88,6 +88,24 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+def given_options(parser: argparse.ArgumentParser, words: list[str]) -> set[str]:
+    """The ``dest`` of every option the user typed (``--name``, ``--name=value`` or a prefix
+    argparse accepts for it), so that a command can refuse one its run would ignore."""
+    options = {s: a.dest for a in parser._actions for s in a.option_strings}
+    given = set()
+    for word in words:
+        if word == "--":
+            break
+        name = word.split("=", 1)[0]
+        if name in options:
+            given.add(options[name])
+        elif name.startswith("--"):
+            matches = {d for s, d in options.items() if s.startswith(name)}
+            if len(matches) == 1:
+                given |= matches
+    return given
+
+
 def declared_paths(args: argparse.Namespace) -> tuple[list[tuple[str, Path]], list[tuple[str, Path]]]:
     """The (option, path) pairs of the files a parsed command reads and writes."""
     from wheelchair_ppr.commands.common import map_files
@@ -120,11 +138,16 @@ def main(argv: list[str] | None = None) -> int:
     if argv is not None and any("\x00" in str(a) for a in argv):  # no shell passes one; Python may
         parser.error("an argument holds a NUL character")
     args = parser.parse_args(argv)
+    if hasattr(args, "_parser"):
+        args._given = given_options(args._parser, [str(w) for w in words])
     try:
         with _terminate_as_exception(), deferred_writes():
             finish = getattr(args._module, "finish_arguments", None)
             if finish is not None:
                 finish(args)
+            for dest in (*getattr(args._module, "INPUTS", ()), *getattr(args._module, "OUTPUTS", ())):
+                if getattr(args, dest, None) == "":  # Path("") is the current folder: say what was typed
+                    raise UserInputError(f"{dest.removesuffix('_path')}: an empty file name")
             check_paths(*declared_paths(args))
             return int(args._run(args) or 0)
     except UserInputError as exc:

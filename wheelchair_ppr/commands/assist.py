@@ -13,7 +13,7 @@ import argparse
 import json
 
 from learning.errors import UserInputError
-from learning.fileio import atomic_write_text
+from learning.fileio import announce, atomic_write_text
 from wheelchair_ppr.commands.common import (
     add_map_argument,
     limited_int,
@@ -93,10 +93,10 @@ def run(args: argparse.Namespace) -> int:
                "takeover": args.takeover, "sim": args.sim, "seed": args.seed, "summary": s,
                "runs": [{**r, "seed": list(r["seed"])} for r in rows]}
         atomic_write_text(args.json, json.dumps(out, indent=1) + "\n")
-        print(f"wrote {args.json}")
+        announce(f"wrote {args.json}")
     if first is not None:
         from wheelchair_ppr.plotting import assist_timeline
 
         assist_timeline(first, args.picture, f"shared control, --takeover {args.takeover} (run {seeds[0]})", ONSET, END)
-        print(f"wrote {args.picture}")
+        announce(f"wrote {args.picture}")
     return 0

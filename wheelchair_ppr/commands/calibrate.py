@@ -7,6 +7,7 @@ import argparse
 
 import numpy as np
 
+from learning.fileio import announce
 from wheelchair_ppr.commands.common import (
     add_map_argument,
     limited_int,
@@ -48,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
         model = calibrate(world.map, noise, args.samples, args.seed, args.pose_primitives, progress=bar.update)
     model.save(args.out, world)
     pe = model.meta["pose_errors"]
-    print(f"wrote {args.out}: {world.n_states} states x {args.samples} scans ({model.noise_name} noise), "
+    announce(f"wrote {args.out}: {world.n_states} states x {args.samples} scans ({model.noise_name} noise), "
           f"{model.meta['cpu_seconds']['total']:.0f} s CPU")
     print(f"pose errors ({pe['poses']} poses): sd along {1000 * pe['sd']['along']:.1f} mm, "
           f"across {1000 * pe['sd']['cross']:.1f} mm, yaw {np.degrees(pe['sd']['yaw']):.2f} deg")

@@ -52,9 +52,11 @@ def reader_limits() -> dict[str, int]:
             "map bytes": MAX_MAP_BYTES}
 
 
-def limited_int(name: str):
-    """An argument type: a whole number within ``LIMITS[name]``."""
+def limited_int(name: str, option: str | None = None):
+    """An argument type: a whole number within ``LIMITS[name]``, for the option ``--option``
+    (default ``--name``; the option the message names where two share one limit)."""
     low, high = LIMITS[name]
+    option = name if option is None else option
 
     def parse(text: str) -> int:
         try:
@@ -63,7 +65,7 @@ def limited_int(name: str):
             raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
         if not low <= value <= high:
             raise argparse.ArgumentTypeError(
-                f"expected a whole number from {low} to {high:,} (the limit of --{name}), got {value}"
+                f"expected a whole number from {low} to {high:,} (the limit of --{option}), got {value}"
             )
         return value
 
@@ -227,6 +229,8 @@ def parse_noise(text):
             spec["preset"] = term
             continue
         key, _, value = term.partition("=")
+        if not key:
+            raise UserInputError(f"--noise: {term!r} names no parameter (KEY=VALUE, e.g. dropout=0.1)")
         try:
             spec[key] = float(value)
         except ValueError:
@@ -235,8 +239,8 @@ def parse_noise(text):
         if list(spec) == ["preset"]:
             return noise_model(spec["preset"])
         return noise_model(spec)
-    except ValueError as exc:
-        raise UserInputError(f"--noise: {exc}") from None
+    except ValueError as exc:  # the API's wording names a dict, which the command line spells KEY=VALUE
+        raise UserInputError(f"--noise: {str(exc).replace(' or pass a dict', ', then KEY=VALUE terms if any')}") from None
 
 
 def add_physics_argument(parser: argparse.ArgumentParser) -> None:
@@ -252,3 +256,14 @@ def parse_physics(name: str):
     from sim.bullet.physics import physics_profile
 
     return physics_profile(name)
+
+
+def refuse_options(args: argparse.Namespace, dests: list[str] | tuple[str, ...], why: str) -> None:
+    """Refuse an option the user typed that this run would ignore (``args._given``, filled by
+    the command line; a caller building ``args`` itself is never refused): one line naming it and
+    ``why``."""
+    given = getattr(args, "_given", set())
+    for dest in dests:
+        if dest in given:
+            option = next((a.option_strings[-1] for a in args._parser._actions if a.dest == dest), f"--{dest}")
+            raise UserInputError(f"{option} {why}")

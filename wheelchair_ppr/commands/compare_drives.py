@@ -14,7 +14,7 @@ import json
 
 from learning.episodes import read_episodes
 from learning.errors import UserInputError
-from learning.fileio import atomic_write_text
+from learning.fileio import announce, atomic_write_text
 from wheelchair_ppr.commands.common import load_world, output_path
 
 NAME = "compare-drives"
@@ -83,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
                   f"  {_f(rb, 'median_steps_to_goal', 14)}  {_f(ra, 'on_route_fraction', 10)}  {_f(rb, 'on_route_fraction', 10)}")
     if args.json:
         atomic_write_text(args.json, json.dumps(out, indent=1) + "\n")
-        print(f"wrote {args.json}")
+        announce(f"wrote {args.json}")
     if args.picture:
         from sim.maps import load_map, load_route
         from wheelchair_ppr.plotting import compare_picture
@@ -92,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
         route = load_route(grid, grid.path) if out["task"] == "pathfinding" else None
         compare_picture(grid, route, [read_episodes(args.a), read_episodes(args.b)],
                         [f"A: {_who(a)}", f"B: {_who(b)}"], args.picture, f"{out['task']}: A against B")
-        print(f"wrote {args.picture}")
+        announce(f"wrote {args.picture}")
     return 0
 
 

@@ -40,7 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=output_folder, default="demo-output", help="folder for the demo's files")
     parser.add_argument("--seed", type=non_negative_int, default=0)
     parser.add_argument("--steps", type=limited_int("steps"), default=600, help="primitives of the bullet rollout")
-    parser.add_argument("--drive-steps", type=limited_int("steps"), default=100,
+    parser.add_argument("--drive-steps", type=limited_int("steps", "drive-steps"), default=100,
                         help="primitives of the closing drive by the learned model (default 100)")
 
 

@@ -9,7 +9,7 @@ import io
 from learning.anomaly import BehaviourFilter, alarms
 from learning.episodes import read_episodes
 from learning.errors import UserInputError
-from learning.fileio import atomic_write_text
+from learning.fileio import announce, atomic_write_text
 from learning.models import load_model
 from wheelchair_ppr.commands.common import output_path, probability
 
@@ -34,11 +34,18 @@ def run(args: argparse.Namespace) -> int:
     abnormal = load_model(args.abnormal)
     data = read_episodes(args.episodes)
     for name, model in (("--normal", normal), ("--abnormal", abnormal)):
+        path = getattr(args, name.strip("-"))
         if model.n_observations != data.n_observations or model.n_actions != data.n_actions:
             raise UserInputError(
-                f"{getattr(args, name.strip('-'))}: the model has {model.n_observations} observations and "
+                f"{path}: the model has {model.n_observations} observations and "
                 f"{model.n_actions} actions, {args.episodes} has {data.n_observations} and {data.n_actions}"
             )
+        # by name too: ids matched by position would read one vocabulary as another
+        for kind, mine, theirs in (("observations", model.observations, data.observations),
+                                   ("actions", model.actions, data.actions)):
+            if list(mine) != list(theirs):
+                raise UserInputError(f"{path}: the model's {kind} {_names(mine)} are not {args.episodes}'s "
+                                     f"{_names(theirs)}")
     beliefs = BehaviourFilter(normal, abnormal, rho=args.rho).run(data.episodes)
     raised = alarms(beliefs)
     if args.csv:
@@ -56,5 +63,10 @@ def run(args: argparse.Namespace) -> int:
             print(f"{i:4d}  {pn:10.4f}  {pa:12.4f}{mark}")
     print(f"alarms at steps: {', '.join(map(str, raised)) if raised else 'none'} ({len(beliefs)} steps, rho {args.rho})")
     if args.csv:
-        print(f"wrote {args.csv}")
+        announce(f"wrote {args.csv}")
     return 0
+
+
+def _names(names) -> str:
+    names = list(names)
+    return "[" + ", ".join(names[:4]) + (", ..." if len(names) > 4 else "") + "]"

@@ -13,7 +13,7 @@ import json
 
 from learning.episodes import write_episodes
 from learning.errors import UserInputError
-from learning.fileio import atomic_write_text, read_json
+from learning.fileio import announce, atomic_write_text, read_json
 from wheelchair_ppr.commands.common import (
     add_map_argument,
     limited_int,
@@ -22,6 +22,7 @@ from wheelchair_ppr.commands.common import (
     output_path,
     parse_noise,
     progress_bar,
+    refuse_options,
 )
 
 NAME = "drive"
@@ -47,7 +48,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=non_negative_int, default=0, help="seed of every random draw (default 0)")
     parser.add_argument("--greedy", action="store_true", help="take the most likely action instead of drawing one")
     parser.add_argument("--noise", default="ideal", help="bullet sensors: ideal or realistic")
-    parser.add_argument("--max-steps", type=limited_int("steps"), default=None,
+    parser.add_argument("--max-steps", type=limited_int("steps", "max-steps"), default=None,
                         help="pathfinding: step limit of a run (default 200, the protocol's)")
     parser.add_argument("--episode-length", type=limited_int("episode-length"), default=3,
                         help="obstacle: reset point every N steps (default 3, the protocol's)")
@@ -92,6 +93,8 @@ def run(args: argparse.Namespace) -> int:
             raise UserInputError("--task obstacle takes --steps N; --runs, --segment and --max-steps are for pathfinding")
     elif args.steps is not None:
         raise UserInputError("--task pathfinding takes --runs R (runs per segment), not --steps")
+    else:
+        refuse_options(args, ["episode_length"], "is for --task obstacle (a pathfinding run ends at the goal)")
     noise = parse_noise(args.noise) if args.sim == "bullet" else None
     if args.sim == "grid" and args.noise != "ideal":
         raise UserInputError("--noise is for --sim bullet (the grid is ideal)")
@@ -151,7 +154,7 @@ def run(args: argparse.Namespace) -> int:
         summary = {"task": "obstacle", "driver": meta["driver"], "sim": args.sim, "seed": args.seed,
                    **{k: v for k, v in stats.items() if k not in ("action_counts", "occupancy")},
                    "action_frequencies": _frequencies(stats["action_counts"], data.observations, data.actions)}
-        print(f"wrote {args.out}: {summary['steps']} steps driven by {_who(meta['driver'])} ({args.sim}, seed {args.seed})")
+        print(f"{summary['steps']} steps driven by {_who(meta['driver'])} ({args.sim}, seed {args.seed})")
         print(f"  bumps per 100 steps {summary['bumps_per_100']:.2f}, approaches per 100 {summary['approaches_per_100']:.2f}, "
               f"mean run length between turns {summary['mean_run_length']:.2f}")
         for name, row in summary["action_frequencies"].items():
@@ -160,19 +163,20 @@ def run(args: argparse.Namespace) -> int:
         per = pathfinding_stats(data, world, route, str(args.out))
         summary = {"task": "pathfinding", "driver": meta["driver"], "sim": args.sim, "seed": args.seed,
                    "max_steps": max_steps, "segments": per}
-        print(f"wrote {args.out}: {len(data.episodes)} runs driven by {_who(meta['driver'])} ({args.sim}, seed {args.seed})")
+        print(f"{len(data.episodes)} runs driven by {_who(meta['driver'])} ({args.sim}, seed {args.seed})")
         print("  segment  runs  reach rate  median steps to goal  on route")
         for name, row in per.items():
             med = "-" if row["median_steps_to_goal"] is None else f"{row['median_steps_to_goal']:.0f}"
             print(f"  {name:7s}  {row['runs']:4d}  {row['reach_rate']:10.2f}  {med:>20s}  {row['on_route_fraction']:8.2f}")
+    announce(f"wrote {args.out}")
     if args.summary:
         atomic_write_text(args.summary, json.dumps(summary, indent=1) + "\n")
-        print(f"wrote {args.summary}")
+        announce(f"wrote {args.summary}")
     if args.picture:
         from wheelchair_ppr.plotting import drive_picture
 
         drive_picture(world.map, route, data, args.picture, f"{_who(meta['driver'])} drives ({args.sim}, seed {args.seed})")
-        print(f"wrote {args.picture}")
+        announce(f"wrote {args.picture}")
     return 0
 
 

@@ -15,6 +15,7 @@ from wheelchair_ppr.commands.common import (
     limited_int,
     load_world,
     non_negative_int,
+    refuse_options,
 )
 
 NAME = "evaluate"
@@ -41,17 +42,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.task == "pathfinding":
+        refuse_options(args, ["steps"], "is for the obstacle tasks (pathfinding tests whole traversals: --trials)")
+    else:
+        refuse_options(args, ["segment"], "is for --task pathfinding")
     model = load_model(args.model)
     if args.task == "pathfinding":
         if args.sensor is not None:
             raise UserInputError("--sensor is for the obstacle tasks")
         return _pathfinding(args, model, *load_world(args.map_path, with_route=True))
     world = load_world(args.map_path)
+    from sim.drive import check_model
     from sim.rollout import obstacle_protocol
+    from sim.world import observation_names
 
-    if model.n_observations != 3 or model.n_actions != 3:
-        raise UserInputError(f"{args.model}: an obstacle model has 3 observations and 3 actions, "
-                             f"this one {model.n_observations} and {model.n_actions}")
+    # by name, not only by count: columns matched by position would score a model of another task
+    check_model(model, observation_names("obstacle"), "obstacle", args.model)
     abnormal = args.task == "obstacle-abnormal"
     sensor = floor = None
     if args.sensor is not None:
@@ -71,12 +77,11 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _pathfinding(args, model, world, route) -> int:
+    from sim.drive import check_model
     from sim.floor import segment_models
     from sim.rollout import pathfinding_observations, pathfinding_protocol
 
-    if model.n_observations != len(pathfinding_observations()):
-        raise UserInputError(f"{args.model}: a pathfinding model has {len(pathfinding_observations())} "
-                             f"observations, this one {model.n_observations}")
+    check_model(model, pathfinding_observations(), "pathfinding", args.model)
     floors = {m.name: m.filter for m in segment_models(world, route)}
     names = [args.segment] if args.segment else route.names()
     if args.segment and args.segment not in floors:

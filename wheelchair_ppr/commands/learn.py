@@ -13,9 +13,15 @@ from collections.abc import Callable
 
 from learning.episodes import EpisodeSet, read_episodes
 from learning.errors import UserInputError
+from learning.fileio import announce
 from learning.policy import PolicyModel
 from learning.ppr_learn import PPRLearner
-from wheelchair_ppr.commands.common import limited_int, non_negative_int, output_path
+from wheelchair_ppr.commands.common import (
+    limited_int,
+    non_negative_int,
+    output_path,
+    refuse_options,
+)
 
 NAME = "learn"
 HELP = "learn a policy model (PPR by default) from a ppr-episodes file"
@@ -93,6 +99,14 @@ METHODS["fsc"] = fit_fsc
 METHOD_ARGUMENTS.append(add_fsc_arguments)
 
 
+#: The options of the ppr and fsc groups, and those each built-in method would ignore (refused
+#: when typed; a method registered later reads whichever it likes).
+PPR_OPTIONS = ("epsilon", "max_length")
+FSC_OPTIONS = ("states", "restarts", "max_iter", "tol", "smoothing")
+IGNORED_OPTIONS = {"ppr": FSC_OPTIONS, "ppr-svd": FSC_OPTIONS, "ppr-context": PPR_OPTIONS + FSC_OPTIONS,
+                   "fsc": PPR_OPTIONS}
+
+
 def add_method_arguments(parser: argparse.ArgumentParser) -> None:
     for add in METHOD_ARGUMENTS:
         add(parser)
@@ -118,6 +132,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    ignored = IGNORED_OPTIONS.get(args.method, ())
+    refuse_options(args, [d for d in FSC_OPTIONS if d in ignored], "is for --method fsc")
+    refuse_options(args, [d for d in PPR_OPTIONS if d in ignored], "is for --method ppr or ppr-svd")
     data = read_episodes(args.episodes)
     if args.segment is not None:
         data = _one_segment(args.episodes, data, args.segment)
@@ -138,7 +155,7 @@ def run(args: argparse.Namespace) -> int:
         what = type(model).__name__
     if getattr(args, "kept", None):
         what += f" ({args.kept}, chosen on held-out episodes)"
-    print(f"wrote {args.out}: {args.method} model, {what}, from {len(data.episodes)} episodes "
+    announce(f"wrote {args.out}: {args.method} model, {what}, from {len(data.episodes)} episodes "
           f"({data.n_steps} steps)")
     return 0
 

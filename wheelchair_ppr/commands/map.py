@@ -6,6 +6,7 @@ import argparse
 
 from learning.episodes import read_episodes
 from learning.errors import UserInputError
+from learning.fileio import announce
 from wheelchair_ppr.commands.common import add_map_argument, limited_int, output_path
 
 NAME = "map"
@@ -24,14 +25,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sim.maps import MapError, load_map, load_route
+    from sim.maps import ROUTE_WAYPOINTS, load_map, load_route
     from wheelchair_ppr.plotting import draw_map, new_figure, save_figure
 
     grid = load_map(args.map_path)
-    try:
-        route = load_route(grid, grid.path)
-    except MapError:
-        route = None  # a map without waypoints A..F has no route to draw
+    # a map without waypoints A..F has no route to draw; one with them must have a valid route
+    route = load_route(grid, grid.path) if all(w in grid.waypoints for w in ROUTE_WAYPOINTS) else None
     trajectory = None
     title = f"{grid.path.split('/')[-1]}: {grid.n_free} free cells, {8 * grid.n_free} states"
     if args.episodes:
@@ -55,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
     fig, ax = new_figure()
     draw_map(ax, grid, route, trajectory, title)
     save_figure(fig, args.out)
-    print(f"wrote {args.out}")
+    announce(f"wrote {args.out}")
     return 0
 
 

@@ -8,7 +8,7 @@ import io
 import numpy as np
 
 from learning.errors import UserInputError
-from learning.fileio import atomic_write_bytes
+from learning.fileio import announce, atomic_write_bytes
 from wheelchair_ppr.commands.common import (
     add_map_argument,
     limited_int,
@@ -65,5 +65,5 @@ def run(args: argparse.Namespace) -> int:
     finally:
         twin.close()
     atomic_write_bytes(args.out, png_bytes(image))
-    print(f"wrote {args.out}: the chair at state ({x}, {y}, {k}), {args.width} x {args.height}")
+    announce(f"wrote {args.out}: the chair at state ({x}, {y}, {k}), {args.width} x {args.height}")
     return 0

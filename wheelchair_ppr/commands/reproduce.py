@@ -5,13 +5,14 @@ from __future__ import annotations
 import argparse
 import csv
 import io
+import math
 import os
 import sys
 import time
 from pathlib import Path
 
 from learning.errors import UserInputError
-from learning.fileio import MAX_FILE_BYTES, atomic_write_text
+from learning.fileio import MAX_FILE_BYTES, announce, atomic_write_text
 from wheelchair_ppr.commands.common import LIMITS, limited_int, output_folder, progress_bar
 from wheelchair_ppr.experiments import FIGURES, PAPER_FIGURES
 from wheelchair_ppr.parallel import TaskFailed, add_backend_arguments, check_backend, run_tasks
@@ -80,6 +81,8 @@ def read_csv(path: Path) -> list[dict]:
                 raise UserInputError(f"{path}:1: expected the columns {', '.join(COLUMNS)}")
             for r in reader:
                 where = f"{path}:{reader.line_num}"
+                if None in r or None in r.values():
+                    raise UserInputError(f"{where}: expected {len(reader.fieldnames)} fields, as the header has")
                 try:
                     rows.append({**r, "figure": int(r["figure"]) if r["figure"].isdigit() else r["figure"],
                                  "size": int(r["size"]), "trial": int(r["trial"]), "seed": int(r["seed"]),
@@ -87,6 +90,8 @@ def read_csv(path: Path) -> list[dict]:
                 except (TypeError, ValueError):
                     raise UserInputError(f"{where}: size, trial and seed must be whole numbers and "
                                          "value a number") from None
+                if not math.isfinite(rows[-1]["value"]):
+                    raise UserInputError(f"{where}: value must be a finite number, got {r['value']}")
     except UnicodeDecodeError:
         raise UserInputError(f"{path}: not UTF-8 text") from None
     except csv.Error as exc:
@@ -126,7 +131,7 @@ def run(args: argparse.Namespace) -> int:
         csv_path, png_path = out / f"figure{key}.csv", out / f"figure{key}.png"
         write_csv(csv_path, mine)
         FIGURES[key].plot(mine, png_path)
-        print(f"wrote {csv_path} ({len(mine)} rows) and {png_path}")
+        announce(f"wrote {csv_path} ({len(mine)} rows) and {png_path}")
     where = args.backend if args.backend == "local" else f"ray{' at ' + args.address if args.address else ''}"
     print(f"{len(tasks)} trials in {time.perf_counter() - t0:.0f} s with {args.jobs} jobs ({where})")
     return 0

@@ -28,7 +28,10 @@ def run(args: argparse.Namespace) -> int:
         path = args.folder / f"figure{key}.csv"
         if not path.exists():
             continue
-        lines = fig.table(read_csv(path))
+        rows = read_csv(path)
+        if not rows:
+            raise UserInputError(f"{path}: a header and no rows")
+        lines = fig.table(rows)
         if len(lines) > 2:
             print(f"#### {fig.title}\n")
             print("\n".join(lines))

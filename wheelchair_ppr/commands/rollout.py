@@ -8,6 +8,7 @@ import sys
 
 from learning.episodes import write_episodes
 from learning.errors import UserInputError
+from learning.fileio import announce
 from sim.rollout import BLOCK_EPISODES, BLOCK_REPETITIONS, block_seed, block_sizes, merge_blocks
 from wheelchair_ppr.commands.common import (
     NOISE_PRESETS,
@@ -21,6 +22,7 @@ from wheelchair_ppr.commands.common import (
     parse_physics,
     probability,
     progress_bar,
+    refuse_options,
 )
 from wheelchair_ppr.parallel import TaskFailed, add_backend_arguments, check_backend, map_tasks
 
@@ -65,6 +67,11 @@ def run(args: argparse.Namespace) -> int:
         raise UserInputError("--task pathfinding takes --repetitions R, not --steps")
     if args.task != "pathfinding" and args.steps is None:
         raise UserInputError(f"--task {args.task} takes --steps N, not --repetitions")
+    if args.sim == "grid":
+        refuse_options(args, ["noise", "physics"], "is for --sim bullet (the grid world is ideal and has no physics)")
+    if args.task == "pathfinding":
+        refuse_options(args, ["episode_length"], "is for the obstacle tasks (a pathfinding episode is one "
+                                                 "segment's traversal)")
     if args.sensor is not None and (args.sim != "grid" or args.task == "pathfinding"):
         raise UserInputError("--sensor is for --sim grid with the obstacle tasks (the bullet world reads its own scan)")
     check_backend(args.backend, args.address)
@@ -83,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
     if data.n_steps <= MAX_STATES_KEPT:
         data.meta["states"] = rollout.state_triples(world)
     write_episodes(args.out, data)
-    print(f"wrote {args.out}: {len(data.episodes)} episodes, {data.n_steps} steps ({args.sim}, {args.task}, seed {args.seed})")
+    announce(f"wrote {args.out}: {len(data.episodes)} episodes, {data.n_steps} steps ({args.sim}, {args.task}, seed {args.seed})")
     return 0
 
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from learning.fileio import atomic_write_text
+from learning.fileio import announce, atomic_write_text
 from wheelchair_ppr.commands.common import (
     NOISE_PRESETS,
     add_map_argument,
@@ -79,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
     plot = args.plot or Path(args.out).with_suffix(".png")
     draw_report(rep, plot)  # both files appear together when the run ends (cli.main)
     print(summary(rep))
-    print(f"wrote {args.out} and {plot}")
+    announce(f"wrote {args.out} and {plot}")
     return 0
 
 
