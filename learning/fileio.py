@@ -101,8 +101,8 @@ def deferred_writes() -> Iterator[None]:
             staged[i] = ("", path)
     finally:
         _discard(staged)
-    for line in lines:
-        announce(line)
+    for line in lines:  # this block's outputs are in place now, whatever an enclosing block does
+        print(line, flush=True)
 
 
 def announce(line: str) -> None:

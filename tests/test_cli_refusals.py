@@ -157,3 +157,23 @@ def test_given_options_reads_what_argparse_reads():
     assert given_options(command, ["learn", "E.json", "--eps=0.9", "--states", "3", "--out", "m.json"]) == \
         {"epsilon", "states", "out"}
     assert given_options(command, ["learn", "--", "--states"]) == set()  # after --, a value
+
+
+def test_announce_waits_for_its_own_block_only(tmp_path, capsys):
+    """A line is printed when the block that wrote the file has put it in place: at once outside
+    any block, at the end of the innermost one (a demo's step inside the demo), never on failure."""
+    from learning.fileio import announce, atomic_write_text, deferred_writes
+
+    announce("outside")
+    assert capsys.readouterr().out == "outside\n"
+    with deferred_writes():
+        with deferred_writes():
+            atomic_write_text(tmp_path / "a.txt", "a")
+            announce("wrote a")
+            assert capsys.readouterr().out == "" and not (tmp_path / "a.txt").exists()
+        assert capsys.readouterr().out == "wrote a\n" and (tmp_path / "a.txt").exists()
+        with pytest.raises(RuntimeError), deferred_writes():
+            atomic_write_text(tmp_path / "b.txt", "b")
+            announce("wrote b")
+            raise RuntimeError
+    assert capsys.readouterr().out == "" and not (tmp_path / "b.txt").exists()
