@@ -40,7 +40,6 @@ from learning.ppr_parameters import counting_parameters
 from learning.ppr_refine import refine_from_two_starts
 from learning.ppr_select import (
     MAX_CONTEXT_PARAMETERS,
-    OneTestFolds,
     beats_counts_over_folds,
     beats_machine_over_folds,
     choose,
@@ -51,6 +50,7 @@ from learning.ppr_select import (
     held_out_split,
     machine_over_counts,
     merge_candidates,
+    one_test_folds,
     one_test_log_probs,
     select_rank,
 )
@@ -247,7 +247,7 @@ class PPRLearner:
             # the counts are the choice to beat: a machine, then the controller, each confirmed
             # over five folds, the controller only beyond the machine's five-fold gain
             best_log_probs = one_test_log_probs(split, tests, self.max_history, self.refit_iterations)
-            folds = OneTestFolds(data, depth, tests, self.max_history, self.refit_iterations)
+            folds = one_test_folds(data, depth, tests, self.max_history, self.refit_iterations)
             machine_gain = -np.inf
             if merge_on:
                 merged = merge_candidates(split, self.max_core_tests)

@@ -301,19 +301,6 @@ def _controller(fit: EpisodeSet, val_tree: PrefixTree):
     return learner, learner.controller_.node_log_probs(val_tree, learner.mapping_, HELD_OUT_FLOOR)
 
 
-def _summed_over_folds(data: EpisodeSet, depth, first: tuple[float, float], base) -> tuple[float, float]:
-    """The context controller's held-out gain over ``base`` and its variance (:func:`_gain`)
-    summed over five folds: ``first`` is the fixed fifth's, folds 1 to 4 are learned and scored
-    here; ``base(split)`` gives the other model's held-out log-probabilities per node, learned on
-    the fold's four fifths (``split`` the fold's (learned on, held out) trees)."""
-    total, var = first
-    for fit, held in other_fold_sets(data):
-        split = PrefixTree.from_episodes(fit, depth), PrefixTree.from_episodes(held, depth)
-        g, v = _gain(split[1].count, _controller(fit, split[1])[1], base(split))
-        total, var = total + g, var + v
-    return total, var
-
-
 def _machine_log_probs(split: tuple[PrefixTree, PrefixTree], alpha: float) -> np.ndarray:
     """The held-out log-probabilities per node of the machine merged at level ``alpha`` on the
     split's four fifths, as :func:`merge_candidates` merges it."""
@@ -321,30 +308,30 @@ def _machine_log_probs(split: tuple[PrefixTree, PrefixTree], alpha: float) -> np
     return held_out_log_probs(split[1], initial, m_oa, m_oaq)
 
 
-class OneTestFolds:
-    """Where discovery proposes one core test, the candidates (the context controller, the
-    machines) are judged against the PPR of that test, the per-observation counts, over five
-    folds: the fixed fifth and folds 1 to 4. This holds folds 1 to 4, built on first use and
-    shared by the candidates: each fold's episodes learned on, its (learned on, held out) trees
-    and the counts' held-out log-probabilities."""
+class OtherFolds:
+    """Folds 1 to 4 beside the fixed fifth, for judging candidates against one baseline model
+    over five folds: each fold's episodes learned on, its (learned on, held out) trees and the
+    baseline's held-out log-probabilities (``base(split)``, learned on the fold's four fifths),
+    built on first use and shared by the candidates judged against that baseline. Where
+    discovery proposes one core test the baseline is the counts (:func:`one_test_log_probs`) and
+    the candidates the machines and the context controller; where the fifth cannot tell the
+    controller from a machine, the baseline is the machine (:func:`beats_machine_over_folds`)."""
 
-    def __init__(self, data: EpisodeSet, depth, tests, max_history, refit_iterations: int) -> None:
-        self.data, self.depth, self.tests = data, depth, tests
-        self.max_history, self.refit_iterations = max_history, refit_iterations
+    def __init__(self, data: EpisodeSet, depth, base) -> None:
+        self.data, self.depth, self.base = data, depth, base
         self._splits: list | None = None
 
     def splits(self) -> list:
-        """Per fold 1 to 4: (episodes learned on, (learned on, held out) trees, counts' log-probs)."""
+        """Per fold 1 to 4: (episodes learned on, (learned on, held out) trees, baseline log-probs)."""
         if self._splits is None:
             self._splits = []
             for fit, held in other_fold_sets(self.data):
                 split = PrefixTree.from_episodes(fit, self.depth), PrefixTree.from_episodes(held, self.depth)
-                base = one_test_log_probs(split, self.tests, self.max_history, self.refit_iterations)
-                self._splits.append((fit, split, base))
+                self._splits.append((fit, split, self.base(split)))
         return self._splits
 
     def gain(self, first: tuple[float, float], log_probs_of) -> tuple[float, float]:
-        """A candidate's held-out gain over the counts and its variance (:func:`_gain`) summed
+        """A candidate's held-out gain over the baseline and its variance (:func:`_gain`) summed
         over five folds: ``first`` is the fixed fifth's; ``log_probs_of(fit, split)`` gives the
         candidate's held-out log-probabilities per node learned on a fold's four fifths."""
         total, var = first
@@ -352,6 +339,17 @@ class OneTestFolds:
             g, v = _gain(split[1].count, log_probs_of(fit, split), base)
             total, var = total + g, var + v
         return total, var
+
+
+def one_test_folds(data: EpisodeSet, depth, tests, max_history, refit_iterations: int) -> OtherFolds:
+    """The five folds where discovery proposes one core test: the counts, the PPR of that test,
+    are the baseline the machines and the context controller must beat."""
+    return OtherFolds(data, depth, lambda split: one_test_log_probs(split, tests, max_history, refit_iterations))
+
+
+def _controller_log_probs(fit: EpisodeSet, split: tuple[PrefixTree, PrefixTree]) -> np.ndarray:
+    """The context controller's held-out log-probabilities per node, learned on ``fit``."""
+    return _controller(fit, split[1])[1]
 
 
 def _confirmed(gain: tuple[float, float]) -> bool:
@@ -362,7 +360,7 @@ def _confirmed(gain: tuple[float, float]) -> bool:
 
 
 def machine_over_counts(val_tree: PrefixTree, counts_log_probs: np.ndarray, merged: MergeCandidates,
-                        folds: OneTestFolds) -> tuple[float | None, float]:
+                        folds: OtherFolds) -> tuple[float | None, float]:
     """Where discovery proposes one core test: the merge level whose machine beats the counts by
     more than ``ONE_TEST_MARGIN`` standard errors over five folds (the rule the context
     controller meets there), of those the one with the largest five-fold gain, and that gain;
@@ -384,7 +382,7 @@ def machine_over_counts(val_tree: PrefixTree, counts_log_probs: np.ndarray, merg
     return best, best_gain
 
 
-def beats_counts_over_folds(folds: OneTestFolds, to_beat: float, first: tuple[float, float]) -> bool:
+def beats_counts_over_folds(folds: OtherFolds, to_beat: float, first: tuple[float, float]) -> bool:
     """Whether the context controller beats the PPR of one core test (the per-observation
     counts) by more than ``ONE_TEST_MARGIN`` standard errors over five folds, and by more than
     ``to_beat`` (the five-fold gain of the machine :func:`machine_over_counts` chose; -inf when
@@ -396,7 +394,7 @@ def beats_counts_over_folds(folds: OneTestFolds, to_beat: float, first: tuple[fl
     controller is the counts per observation, smoothed), so on a reactive teacher the fifth's
     gain is about as often positive as negative, and one standard error is passed in about one
     fit in six by chance (Figure 3's obstacle fits: 14 of 160)."""
-    gain = folds.gain(first, lambda fit, split: _controller(fit, split[1])[1])
+    gain = folds.gain(first, _controller_log_probs)
     return _confirmed(gain) and gain[0] > to_beat
 
 
@@ -411,7 +409,8 @@ def beats_machine_over_folds(data: EpisodeSet, depth, alpha: float, first: tuple
     chose the machine in two training sets of ten (one by 10 nats) that five folds reject by
     about 4 standard errors and that predicts 2 to 3 times worse on fresh traversals
     (docs/ppr.md, "The context candidate")."""
-    total, var = _summed_over_folds(data, depth, first, lambda split: _machine_log_probs(split, alpha))
+    folds = OtherFolds(data, depth, lambda split: _machine_log_probs(split, alpha))
+    total, var = folds.gain(first, _controller_log_probs)
     return bool(total > np.sqrt(var))
 
 

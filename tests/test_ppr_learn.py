@@ -562,13 +562,13 @@ def test_where_one_core_test_is_proposed_a_machine_confirmed_over_five_folds_is_
     badly on fresh traversals (measured RMSD 0.016 against 0.032 and 0.018 against 0.037)."""
     from learning.metrics import evaluate
     from learning.ppr_select import (
-        OneTestFolds,
         _controller,
         _gain,
         four_fifths,
         held_out_split,
         machine_over_counts,
         merge_candidates,
+        one_test_folds,
         one_test_log_probs,
     )
     from sim.rollout import pathfinding_protocol
@@ -584,7 +584,7 @@ def test_where_one_core_test_is_proposed_a_machine_confirmed_over_five_folds_is_
     # the machine's five-fold gain over the counts is beyond the margin and beyond the controller's
     split = held_out_split(data, None)
     counts = one_test_log_probs(split, [()], None, default.refit_iterations)
-    folds = OneTestFolds(data, None, [()], None, default.refit_iterations)
+    folds = one_test_folds(data, None, [()], None, default.refit_iterations)
     alpha, machine_gain = machine_over_counts(split[1], counts, merge_candidates(split, default.max_core_tests), folds)
     assert alpha == default.merge_alpha_
     first = _gain(split[1].count, _controller(four_fifths(data), split[1])[1], counts)
