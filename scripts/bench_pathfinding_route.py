@@ -41,11 +41,12 @@ class GroupControllers:
 
         self.n_actions = data.n_actions
         self.groups = [ContextPPRLearner().fit_controller(subset(data, g)) for g in observation_groups(data)]
+        self.seen = [set(g.used_.tolist()) for g in self.groups]  # the observations each group shows
 
     def predict_episodes(self, episodes) -> list[np.ndarray]:
         out = []
         for e in episodes:
-            g = next((g for g in self.groups if e[0, 0] in set(g.used_.tolist())), self.groups[0])
+            g = next((g for g, seen in zip(self.groups, self.seen) if e[0, 0] in seen), self.groups[0])
             compact = np.column_stack([g.mapping_[e[:, 0]], e[:, 1]])
             out.append(g.controller_.predict_episode(compact))
         return out

@@ -210,10 +210,15 @@ def check_route(grid: GridMap, route: Route, where: str) -> None:
                 )
 
 
+def missing_waypoints(grid: GridMap) -> list[str]:
+    """The route's waypoints A..F the map does not mark: a map lacking any has no route."""
+    return [w for w in ROUTE_WAYPOINTS if w not in grid.waypoints]
+
+
 def load_route(grid: GridMap, map_path: str | os.PathLike | None = None) -> Route:
     """The route kept with the map, or, for a map without a route file, shortest chains
     between consecutive waypoints A..F (documented in docs/grid-world.md)."""
-    missing = [w for w in ROUTE_WAYPOINTS if w not in grid.waypoints]
+    missing = missing_waypoints(grid)
     if missing:
         raise MapError(f"{grid.path}: pathfinding needs waypoints A..F; missing {', '.join(missing)}")
     path = route_path_for(map_path if map_path is not None else default_map_path())

@@ -25,12 +25,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sim.maps import ROUTE_WAYPOINTS, load_map, load_route
+    from sim.maps import load_map, load_route, missing_waypoints
     from wheelchair_ppr.plotting import draw_map, new_figure, save_figure
 
     grid = load_map(args.map_path)
     # a map without waypoints A..F has no route to draw; one with them must have a valid route
-    route = load_route(grid, grid.path) if all(w in grid.waypoints for w in ROUTE_WAYPOINTS) else None
+    route = None if missing_waypoints(grid) else load_route(grid, grid.path)
     trajectory = None
     title = f"{grid.path.split('/')[-1]}: {grid.n_free} free cells, {8 * grid.n_free} states"
     if args.episodes:
