@@ -17,10 +17,12 @@ run obtained (CPU seconds of this process and all its descendants, Ray's workers
 its daemons left out, sampled every half second, over the wall seconds). A speed-up cannot exceed the cores obtained:
 on a loaded machine that column says why a target was missed. Each command runs as a user runs
 it, in a fresh ``wheelchair-ppr`` process (imports counted); the Ray runs join the local Ray this
-benchmark starts first (its start-up is a figure of its own). The ratios are of runs made one
-after another in this one run.
+benchmark starts first (its start-up is a figure of its own). The ratios are of runs made in this
+one run: each command runs ``--rounds`` times (default 2), the configurations interleaved, and
+the fastest round of each counts (every round's wall seconds are printed beside it; one slow
+spell of a shared machine had made a single ``--jobs 1`` run take 18.8 s where it takes 10.3 to 12.2).
 
-    python scripts/bench_ray.py [--primitives N] [--trials T] [--tasks M] [--skip-reproduce] [--skip-rollout]
+    python scripts/bench_ray.py [--rounds R] [--primitives N] [--trials T] [--tasks M] [--skip-reproduce] [--skip-rollout]
 """
 
 from __future__ import annotations
@@ -217,6 +219,26 @@ def parts(table: Table, trials_option: int | None) -> None:
               ">= 1.7x", yes(serial / two >= 1.7))
 
 
+def rounds(count: int, commands: dict) -> dict[str, list[Run]]:
+    """Each command ``count`` times, interleaved (all once, then all again, ...), so that a slow
+    spell of a shared machine falls on every configuration alike rather than on one."""
+    runs: dict[str, list[Run]] = {name: [] for name in commands}
+    for r in range(count):
+        for name, command in commands.items():
+            runs[name].append(command(r))
+    return runs
+
+
+def fastest(runs: list[Run]) -> Run:
+    """The round with the least wall time: what the configuration costs when nothing else runs
+    (the other rounds' excess is the machine's, not the command's; as ``timeit`` takes the least)."""
+    return min(runs, key=lambda run: run.wall)
+
+
+def walls(runs: list[Run]) -> str:
+    return "" if len(runs) < 2 else "; rounds " + ", ".join(f"{run.wall:.1f}" for run in runs)
+
+
 def yes(ok: bool) -> str:
     return "yes" if ok else "**no**"
 
@@ -227,9 +249,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--tasks", type=int, default=400, help="no-op tasks for the overhead (default 400)")
     parser.add_argument("--trials", type=int, default=None,
                         help="reproduce --trials T on the quick figure (default: the quick figure as it is)")
+    parser.add_argument("--rounds", type=int, default=2,
+                        help="runs of each timed command, interleaved; the fastest counts (default 2)")
     parser.add_argument("--skip-reproduce", action="store_true")
     parser.add_argument("--skip-rollout", action="store_true")
     args = parser.parse_args(argv)
+    if args.rounds < 1:
+        parser.error(f"--rounds must be at least 1, got {args.rounds}")
     ray = import_ray(local=True)
     print(f"machine: {os.cpu_count()} cores, load average {' '.join(f'{x:.2f}' for x in os.getloadavg())} "
           f"at the start; Ray {ray.__version__}, Python {sys.version.split()[0]}", flush=True)
@@ -255,38 +281,42 @@ def main(argv: list[str] | None = None) -> int:
 
     if not args.skip_reproduce:
         base = ["reproduce", "--figure", "sim", "--quick", *(["--trials", str(args.trials)] if args.trials else [])]
-        r1 = quiet([*base, "--jobs", "1", "--out", str(work / "j1")])
-        serial = r1.wall
-        table.add(f"{' '.join(base)}, --jobs 1", f"{serial:.1f} s ({r1.cpu:.1f} CPU s)", run=r1)
-        rp = quiet([*base, "--jobs", "2", "--out", str(work / "pool")])
-        pool = rp.wall
-        table.add("  local pool, --jobs 2", f"{pool:.1f} s ({rp.cpu:.1f} CPU s) = {serial / pool:.2f}x --jobs 1", run=rp)
-        rr = quiet([*base, "--jobs", "2", "--backend", "ray", "--out", str(work / "ray")], address)
-        on_ray = rr.wall
-        table.add("  Ray, 2 CPUs (the Ray started above)", f"{on_ray:.1f} s ({rr.cpu:.1f} CPU s) = {serial / on_ray:.2f}x --jobs 1",
-                  ">= 1.7x", yes(serial / on_ray >= 1.7), run=rr)
+        runs = rounds(args.rounds, {
+            "j1": lambda r: quiet([*base, "--jobs", "1", "--out", str(work / f"j1-{r}")]),
+            "pool": lambda r: quiet([*base, "--jobs", "2", "--out", str(work / f"pool-{r}")]),
+            "ray": lambda r: quiet([*base, "--jobs", "2", "--backend", "ray", "--out", str(work / f"ray-{r}")], address),
+        })
+        r1, rp, rr = fastest(runs["j1"]), fastest(runs["pool"]), fastest(runs["ray"])
+        serial, pool, on_ray = r1.wall, rp.wall, rr.wall
+        table.add(f"{' '.join(base)}, --jobs 1", f"{serial:.1f} s ({r1.cpu:.1f} CPU s{walls(runs['j1'])})", run=r1)
+        table.add("  local pool, --jobs 2", f"{pool:.1f} s ({rp.cpu:.1f} CPU s{walls(runs['pool'])}) = "
+                  f"{serial / pool:.2f}x --jobs 1", run=rp)
+        table.add("  Ray, 2 CPUs (the Ray started above)", f"{on_ray:.1f} s ({rr.cpu:.1f} CPU s{walls(runs['ray'])}) = "
+                  f"{serial / on_ray:.2f}x --jobs 1", ">= 1.7x", yes(serial / on_ray >= 1.7), run=rr)
         table.add("  Ray, counting its start", f"{on_ray + ray_start:.1f} s = {serial / (on_ray + ray_start):.2f}x --jobs 1")
         table.add("  local pool against Ray", f"{on_ray / pool:.2f}x Ray's speed", ">= 1x", yes(pool <= on_ray))
-        same = csvs(work / "j1") == csvs(work / "pool") == csvs(work / "ray") != {}
-        table.add("  CSVs byte-identical (jobs 1, pool, Ray)", yes(same), "yes", yes(same))
+        outputs = [csvs(work / f"{c}-{r}") for r in range(args.rounds) for c in ("j1", "pool", "ray")]
+        same = outputs[0] != {} and all(o == outputs[0] for o in outputs)
+        table.add("  CSVs byte-identical (jobs 1, pool, Ray; every round)", yes(same), "yes", yes(same))
         parts(table, args.trials)
 
     if not args.skip_rollout:
         n = args.primitives
         base = ["rollout", "--sim", "bullet", "--task", "obstacle", "--steps", str(n), "--seed", "0",
                 "--noise", "realistic"]
-        r1 = quiet([*base, "--workers", "1", "--out", str(work / "w1.json")])
-        one = r1.wall
+        runs = rounds(args.rounds, {
+            "w1": lambda r: quiet([*base, "--workers", "1", "--out", str(work / f"w1-{r}.json")]),
+            "w2": lambda r: quiet([*base, "--workers", "2", "--out", str(work / f"w2-{r}.json")]),
+            "ray": lambda r: quiet([*base, "--workers", "2", "--backend", "ray", "--out", str(work / f"ray-{r}.json")], address),
+        })
+        r1, r2, rr = fastest(runs["w1"]), fastest(runs["w2"]), fastest(runs["ray"])
+        one, two, on_ray = r1.wall, r2.wall, rr.wall
         table.add(f"bullet rollout, {n} primitives realistic, 1 worker",
-                  f"{one:.1f} s ({r1.cpu:.1f} CPU s), {n / one:.1f} primitives/s", run=r1)
-        r2 = quiet([*base, "--workers", "2", "--out", str(work / "w2.json")])
-        two = r2.wall
-        table.add("  2 workers, local pool", f"{two:.1f} s ({r2.cpu:.1f} CPU s), {n / two:.1f} primitives/s = {one / two:.2f}x",
-                  ">= 1.8x", yes(one / two >= 1.8), run=r2)
-        rr = quiet([*base, "--workers", "2", "--backend", "ray", "--out", str(work / "ray.json")], address)
-        on_ray = rr.wall
-        table.add("  2 workers, Ray", f"{on_ray:.1f} s ({rr.cpu:.1f} CPU s), {n / on_ray:.1f} primitives/s = {one / on_ray:.2f}x",
-                  ">= 1.8x", yes(one / on_ray >= 1.8), run=rr)
+                  f"{one:.1f} s ({r1.cpu:.1f} CPU s{walls(runs['w1'])}), {n / one:.1f} primitives/s", run=r1)
+        table.add("  2 workers, local pool", f"{two:.1f} s ({r2.cpu:.1f} CPU s{walls(runs['w2'])}), {n / two:.1f} primitives/s"
+                  f" = {one / two:.2f}x", ">= 1.8x", yes(one / two >= 1.8), run=r2)
+        table.add("  2 workers, Ray", f"{on_ray:.1f} s ({rr.cpu:.1f} CPU s{walls(runs['ray'])}), {n / on_ray:.1f} primitives/s"
+                  f" = {one / on_ray:.2f}x", ">= 1.8x", yes(one / on_ray >= 1.8), run=rr)
         # Amdahl for this command: the parent's start-up is serial, each worker starts up (imports the
         # package) before its first block, and the blocks split evenly over the two workers.
         start = import_cpu("wheelchair_ppr.commands.rollout")
@@ -295,9 +325,9 @@ def main(argv: list[str] | None = None) -> int:
         table.add("  speed-up its serial parts allow on 2 idle cores",
                   f"{bound:.2f}x (start-up {start:.1f} s, a worker's {worker:.1f} s, blocks {one - start:.1f} s)",
                   ">= 1.8x", yes(bound >= 1.8))
-        files = [(work / f).read_bytes() for f in ("w1.json", "w2.json", "ray.json")]
-        same = files[0] == files[1] == files[2]
-        table.add("  files byte-identical (1, 2 workers, Ray)", yes(same), "yes", yes(same))
+        files = [(work / f"{c}-{r}.json").read_bytes() for r in range(args.rounds) for c in ("w1", "w2", "ray")]
+        same = all(f == files[0] for f in files)
+        table.add("  files byte-identical (1, 2 workers, Ray; every round)", yes(same), "yes", yes(same))
 
     ray.shutdown()
     print()
