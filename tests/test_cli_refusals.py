@@ -60,6 +60,10 @@ CASES = [
     ("rollout --task obstacle --steps 30 --physics accurate --out {d}/x.json", r"--physics is for --sim bullet"),
     ("rollout --task pathfinding --repetitions 1 --episode-length 4 --out {d}/x.json", r"--episode-length is for the obstacle"),
     ("drive --driver floor --task pathfinding --runs 1 --episode-length 5 --out {d}/x.json", r"--episode-length is for --task obstacle"),
+    # typed on the grid, --noise is refused whatever its value (it would be ignored), as rollout does
+    ("rollout --task obstacle --steps 30 --noise ideal --out {d}/x.json", r"--noise is for --sim bullet"),
+    ("drive --driver teacher --task obstacle --steps 30 --noise ideal --out {d}/x.json", r"--noise is for --sim bullet"),
+    ("assist --normal {d}/M.json --abnormal {d}/M.json --noise ideal --seeds 1", r"--noise is for --sim bullet"),
     ("learn {d}/E.json --states 3 --out {d}/x.json", r"--states is for --method fsc"),
     ("learn {d}/E.json --method ppr-context --smoothing 0.5 --out {d}/x.json", r"--smoothing is for --method fsc"),
     ("learn {d}/E.json --method fsc --epsilon 0.9 --out {d}/x.json", r"--epsilon is for --method ppr or ppr-svd"),

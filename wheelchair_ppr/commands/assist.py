@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import json
 
-from learning.errors import UserInputError
 from learning.fileio import announce, atomic_write_text
 from wheelchair_ppr.commands.common import (
     add_map_argument,
@@ -23,6 +22,7 @@ from wheelchair_ppr.commands.common import (
     parse_noise,
     probability,
     progress_bar,
+    refuse_options,
 )
 
 NAME = "assist"
@@ -58,8 +58,8 @@ def run(args: argparse.Namespace) -> int:
     normal, abnormal = load_model(args.normal), load_model(args.abnormal)
     for path, model in ((args.normal, normal), (args.abnormal, abnormal)):
         check_model(model, observation_names("obstacle"), "obstacle", path)
-    if args.sim == "grid" and args.noise != "ideal":
-        raise UserInputError("--noise is for --sim bullet (the grid is ideal)")
+    if args.sim == "grid":  # typed, even as "ideal", it would be ignored: refused as rollout does
+        refuse_options(args, ["noise"], "is for --sim bullet (the grid world is ideal)")
     world = load_world(args.map_path)
     chair = GridChair(world) if args.sim == "grid" else BulletChair(world, noise=parse_noise(args.noise))
     prior = (args.prior_normal, 1.0 - args.prior_normal)

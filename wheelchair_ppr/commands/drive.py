@@ -96,8 +96,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         refuse_options(args, ["episode_length"], "is for --task obstacle (a pathfinding run ends at the goal)")
     noise = parse_noise(args.noise) if args.sim == "bullet" else None
-    if args.sim == "grid" and args.noise != "ideal":
-        raise UserInputError("--noise is for --sim bullet (the grid is ideal)")
+    if args.sim == "grid":  # typed, even as "ideal", it would be ignored: refused as rollout does
+        refuse_options(args, ["noise"], "is for --sim bullet (the grid world is ideal)")
     model = load_model(args.model) if args.model is not None else None
     kind = args.driver or "model"
     world = load_world(args.map_path)
