@@ -40,10 +40,10 @@ from learning.ppr_parameters import counting_parameters
 from learning.ppr_refine import refine_from_two_starts
 from learning.ppr_select import (
     MAX_CONTEXT_PARAMETERS,
+    ContextCandidate,
     beats_counts_over_folds,
     beats_machine_over_folds,
     choose,
-    context_candidate,
     context_core_tests,
     context_parameters,
     final_machine,
@@ -52,6 +52,7 @@ from learning.ppr_select import (
     merge_candidates,
     one_test_folds,
     one_test_log_probs,
+    ranks_over_folds,
     select_rank,
 )
 from learning.ppr_variants import ContextPPRLearner
@@ -222,26 +223,55 @@ class PPRLearner:
                  if (held_out and (select or refine_on or merge_on or context_on)) or one_test else None)
         ranks = None
         if held_out and (select or refine_on):
+            # where the context controller is a candidate, the five folds over the numbers of core
+            # tests wait: they are run only if their choice could change the model (below)
             ranks = select_rank(split, tests, self.max_history, self.refit_iterations,
-                                self.refine_iterations, select, refine_on, data, depth)
-            keep, self.validation_scores_ = ranks.keep, ranks.scores
-            self.cross_validation_scores_ = ranks.cross_validation_scores
-            tests, columns = tests[:keep], columns[:keep]
-            iterations = ranks.iterations[keep - 1]
+                                self.refine_iterations, select, refine_on, data, depth,
+                                cross_validate=not context_on)
         self.merge_scores_: dict[float, float] = {}
         self.n_states_ = None
-        alpha_merge = None
-        ppr_log_probs = ranks.log_probs.get(len(tests)) if ranks is not None else None
-        best_log_probs = ppr_log_probs
+        merged = None
         if held_out and split is not None and merge_on:
             # merged histories against the refined PPR, on the same held-out fifth
             merged = merge_candidates(split, self.max_core_tests)
             self.merge_scores_ = merged.scores
-            alpha_merge = choose(split[1], ppr_log_probs, merged, len(tests))
-            if alpha_merge is not None:
-                best_log_probs = merged.log_probs[alpha_merge]
+        candidate = (ContextCandidate(data, split[1], self.max_context_parameters)
+                     if split is not None and context_on else None)
+        machine_by_folds: dict[float, bool] = {}
+
+        def context_against(rank: int):
+            """The choice among the refined PPR of ``rank`` core tests and the machines (the merge
+            level or None, its held-out log-probabilities), and the context controller's verdict
+            against it."""
+            ppr_log_probs = ranks.log_probs.get(rank) if ranks is not None else None
+            alpha = choose(split[1], ppr_log_probs, merged, rank) if merged is not None else None
+            best = merged.log_probs[alpha] if alpha is not None else ppr_log_probs
+            if candidate is None:
+                return alpha, best, (None, False)
+            undecided = None
+            if alpha is not None:  # where the machine is the choice and the fifth cannot tell, five folds decide
+                def undecided(gain, alpha=alpha):
+                    if alpha not in machine_by_folds:
+                        machine_by_folds[alpha] = beats_machine_over_folds(data, depth, alpha, gain)
+                    return machine_by_folds[alpha]
+            return alpha, best, candidate.decide(best, None, undecided)
+
+        if ranks is not None and ranks.undecided:
+            # The folds choose among the numbers the fifth scored. Where the controller beats the
+            # choice of every one of them it is kept whatever they choose, so they are not run
+            # (the same model, without their cost: 35 of 48 s on one whole route of 40
+            # repetitions); otherwise they decide as always.
+            order = [ranks.keep] + [r for r in range(1, len(ranks.scores) + 1) if r != ranks.keep]
+            if not all(context_against(r)[2][1] for r in order):
+                ranks = ranks_over_folds(ranks, data, depth, tests, self.max_history, self.refit_iterations,
+                                         self.refine_iterations, refine_on)
+        if ranks is not None:
+            keep, self.validation_scores_ = ranks.keep, ranks.scores
+            self.cross_validation_scores_ = ranks.cross_validation_scores
+            tests, columns = tests[:keep], columns[:keep]
+            iterations = ranks.iterations[keep - 1]
+        alpha_merge, best_log_probs, (lp, keep_context) = context_against(len(tests))
         self.context_score_ = None
-        keep_context = False
         over_folds = None
         if split is not None and one_test:
             # the counts are the choice to beat: a machine, then the controller, each confirmed
@@ -254,15 +284,11 @@ class PPRLearner:
                 self.merge_scores_ = merged.scores
                 alpha_merge, machine_gain = machine_over_counts(split[1], best_log_probs, merged, folds)
             over_folds = partial(beats_counts_over_folds, folds, machine_gain)
+            lp, keep_context = (candidate.decide(best_log_probs, over_folds) if candidate is not None
+                                else (None, False))
         self.merge_alpha_ = alpha_merge
-        if split is not None and context_on:
-            # where the machine is the choice and the fifth cannot tell, five folds decide
-            undecided = (partial(beats_machine_over_folds, data, depth, alpha_merge)
-                         if alpha_merge is not None and not one_test else None)
-            lp, keep_context = context_candidate(data, split[1], best_log_probs, over_folds,
-                                                 self.max_context_parameters, undecided)
-            if lp is not None:
-                self.context_score_ = float((split[1].count * lp).sum())
+        if lp is not None:
+            self.context_score_ = float((split[1].count * lp).sum())
         self.kept_ = "context" if keep_context else "ppr" if alpha_merge is None else "machine"
         if keep_context:
             self.merge_alpha_ = None

@@ -17,7 +17,7 @@ docs/ppr.md gives the reasons and the measurements.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -181,6 +181,7 @@ class RankSelection:
     iterations: list[int]
     log_probs: dict[int, np.ndarray] = field(default_factory=dict)
     cross_validation_scores: list[float] = field(default_factory=list)
+    undecided: bool = False  # the fifth could not tell and the five folds are still to run (ranks_over_folds)
 
 
 def _rank_candidate(fit_tree: PrefixTree, columns, r: int, max_history, refit_iterations: int,
@@ -197,7 +198,8 @@ def _rank_candidate(fit_tree: PrefixTree, columns, r: int, max_history, refit_it
 
 def select_rank(split: tuple[PrefixTree, PrefixTree] | None, tests, max_history: int | None,
                 refit_iterations: int, refine_iterations: int, select: bool = True,
-                refine_on: bool = False, data: EpisodeSet | None = None, depth=None) -> RankSelection:
+                refine_on: bool = False, data: EpisodeSet | None = None, depth=None,
+                cross_validate: bool = True) -> RankSelection:
     """How many of the discovered core tests (in their order of discovery, each test's tail
     comes before it) give the best log-likelihood of held-out episodes, and for each number
     the refinement iterations after which the held-out likelihood was best (0: none).
@@ -208,6 +210,9 @@ def select_rank(split: tuple[PrefixTree, PrefixTree] | None, tests, max_history:
     on the fifth for a spurious second core test, -32 over five folds; a 1000-step flip teacher:
     +5.7 on the fifth, standard error 18, for a real one, +96 over five folds; docs/ppr.md).
     Without ``select`` only the full number is scored (for the refinement's stopping point).
+    Without ``cross_validate`` the folds are left to the caller: ``undecided`` says they are
+    due, :func:`ranks_over_folds` runs them (the learner skips them where the context controller
+    wins whatever they decide).
     """
     if split is None:
         return RankSelection(len(tests), [], [0] * len(tests))
@@ -228,17 +233,27 @@ def select_rank(split: tuple[PrefixTree, PrefixTree] | None, tests, max_history:
     if not select:
         return RankSelection(len(tests), scores, its, log_probs)
     keep = int(np.argmax(scores)) + 1
-    cv: list[float] = []
-    if data is not None and fewest_within_one_se(val_tree.count, [log_probs[r] for r in range(1, len(scores) + 1)]) < keep:
-        cv = list(scores)
-        for fit_k, val_k in other_folds(data, depth):
-            columns_k = columns_for(fit_k, tests)
-            for r in range(1, len(scores) + 1):
-                initial, m_oa, m_oaq, _ = _rank_candidate(fit_k, columns_k, r, max_history, refit_iterations,
-                                                          refine_iterations, refine_on)
-                cv[r - 1] += float((val_k.count * held_out_log_probs(val_k, initial, m_oa, m_oaq)).sum())
-        keep = int(np.argmax(cv)) + 1
-    return RankSelection(keep, scores, its, log_probs, cv)
+    undecided = (data is not None and
+                 fewest_within_one_se(val_tree.count, [log_probs[r] for r in range(1, len(scores) + 1)]) < keep)
+    selection = RankSelection(keep, scores, its, log_probs, [], undecided)
+    if undecided and cross_validate:
+        selection = ranks_over_folds(selection, data, depth, tests, max_history, refit_iterations,
+                                     refine_iterations, refine_on)
+    return selection
+
+
+def ranks_over_folds(selection: RankSelection, data: EpisodeSet, depth, tests, max_history: int | None,
+                     refit_iterations: int, refine_iterations: int, refine_on: bool) -> RankSelection:
+    """Where the fifth could not tell (``selection.undecided``): the numbers of core tests it
+    scored, learned and scored on the other four folds too, the sum over the five deciding."""
+    cv = list(selection.scores)
+    for fit_k, val_k in other_folds(data, depth):
+        columns_k = columns_for(fit_k, tests)
+        for r in range(1, len(cv) + 1):
+            initial, m_oa, m_oaq, _ = _rank_candidate(fit_k, columns_k, r, max_history, refit_iterations,
+                                                      refine_iterations, refine_on)
+            cv[r - 1] += float((val_k.count * held_out_log_probs(val_k, initial, m_oa, m_oaq)).sum())
+    return replace(selection, keep=int(np.argmax(cv)) + 1, cross_validation_scores=cv, undecided=False)
 
 
 @dataclass
@@ -443,47 +458,73 @@ def _undecided(gain: tuple[float, float]) -> bool:
     return abs(total) <= float(np.sqrt(var))
 
 
-def context_candidate(data: EpisodeSet, val_tree: PrefixTree, best_log_probs: np.ndarray | None,
-                      over_folds=None, budget: int | None = None, undecided=None):
-    """The held-out log-probabilities per node of the context controller's PPR
-    (:class:`learning.ppr_variants.ContextPPRLearner`, cut at :func:`context_core_tests` of
-    ``budget``)
-    learned on the four fifths, and whether it is to be kept: its held-out log-likelihood beats
-    ``best_log_probs`` (the choice among the refined PPR and the machines) by more than one
-    standard error of the per-step difference. A margin the other choices do without: the
-    controller is a family of its own, chosen by its own cross-validation on the same four
-    fifths, and on small data it can win the fifth by a nat while predicting far worse
-    (docs/ppr.md, "The context candidate"). The controller itself is scored first: its PPR, cut
-    to fewer core tests than its rank, predicts no better than it, so where the controller does
-    not win the PPR is not built. ``over_folds`` (given the fifth's (gain, variance), whether
-    five folds confirm, :func:`beats_counts_over_folds`) is the decision of the one-core-test
-    case; there the fifth only screens (a higher score, no margin), because the fifth of 20
-    episodes (5 of them) can refuse by chance what five folds confirm (E -> F at 20 repetitions: +6.4 nats,
-    0.6 standard errors on the fifth). ``undecided`` (given the fifth's (gain, variance),
-    whether five folds prefer the controller, :func:`beats_machine_over_folds`) decides where the
-    fifth cannot tell the controller from the choice, within one standard error either way; the
-    cut PPR is then kept unless the fifth finds it worse than the choice by more than one.
-    (None, False) when there is no choice to beat."""
-    if best_log_probs is None:
-        return None, False
-    # with the five folds to decide, the fifth only screens: a higher score is enough there
-    fifth = _beats if over_folds is None else _higher
-    fit = four_fifths(data)
-    learner, lp = _controller(fit, val_tree)
-    gain = _gain(val_tree.count, lp, best_log_probs)  # the fifth's, for the folds to add to
-    by_folds = undecided is not None and _undecided(gain)
-    if by_folds:
-        if not undecided(gain):
+class ContextCandidate:
+    """The context controller (:class:`learning.ppr_variants.ContextPPRLearner`) learned on the
+    four fifths of ``data``, scored on the fifth ``val_tree``, and its PPR cut at
+    :func:`context_core_tests` of ``budget``: each built on first use and kept, so that the
+    learner can ask :meth:`decide` against more than one choice (the choice of each number of
+    core tests the five folds could keep) for the price of one."""
+
+    def __init__(self, data: EpisodeSet, val_tree: PrefixTree, budget: int | None = None) -> None:
+        self.data = data
+        self.val_tree = val_tree
+        self.budget = budget
+        self._fit = self._controller = self._ppr_log_probs = None
+
+    def controller(self):
+        """(the learner, its held-out log-probabilities per node)."""
+        if self._controller is None:
+            self._fit = four_fifths(self.data)
+            self._controller = _controller(self._fit, self.val_tree)
+        return self._controller
+
+    def ppr_log_probs(self) -> np.ndarray:
+        """The held-out log-probabilities per node of the controller's PPR, cut at the budget."""
+        if self._ppr_log_probs is None:
+            learner, _ = self.controller()
+            fit = self._fit
+            model = learner.to_ppr(fit.observations, fit.actions, context_core_tests(fit, self.budget))
+            self._ppr_log_probs = held_out_log_probs(self.val_tree, model.initial, model.m_oa, model.m_oaq)
+        return self._ppr_log_probs
+
+    def decide(self, best_log_probs: np.ndarray | None, over_folds=None, undecided=None):
+        """The held-out log-probabilities per node of the controller's PPR learned on the four
+        fifths, and whether it is to be kept: its held-out log-likelihood beats
+        ``best_log_probs`` (the choice among the refined PPR and the machines) by more than one
+        standard error of the per-step difference. A margin the other choices do without: the
+        controller is a family of its own, chosen by its own cross-validation on the same four
+        fifths, and on small data it can win the fifth by a nat while predicting far worse
+        (docs/ppr.md, "The context candidate"). The controller itself is scored first: its PPR,
+        cut to fewer core tests than its rank, predicts no better than it, so where the
+        controller does not win the PPR is not built. ``over_folds`` (given the fifth's (gain,
+        variance), whether five folds confirm, :func:`beats_counts_over_folds`) is the decision
+        of the one-core-test case; there the fifth only screens (a higher score, no margin),
+        because the fifth of 20 episodes (5 of them) can refuse by chance what five folds
+        confirm (E -> F at 20 repetitions: +6.4 nats, 0.6 standard errors on the fifth).
+        ``undecided`` (given the fifth's (gain, variance), whether five folds prefer the
+        controller, :func:`beats_machine_over_folds`) decides where the fifth cannot tell the
+        controller from the choice, within one standard error either way; the cut PPR is then
+        kept unless the fifth finds it worse than the choice by more than one. (None, False)
+        when there is no choice to beat."""
+        if best_log_probs is None:
+            return None, False
+        val_tree = self.val_tree
+        # with the five folds to decide, the fifth only screens: a higher score is enough there
+        fifth = _beats if over_folds is None else _higher
+        _, lp = self.controller()
+        gain = _gain(val_tree.count, lp, best_log_probs)  # the fifth's, for the folds to add to
+        by_folds = undecided is not None and _undecided(gain)
+        if by_folds:
+            if not undecided(gain):
+                return lp, False
+        elif not fifth(val_tree.count, lp, best_log_probs):
             return lp, False
-    elif not fifth(val_tree.count, lp, best_log_probs):
-        return lp, False
-    if over_folds is not None and not over_folds(gain):
-        return lp, False
-    model = learner.to_ppr(fit.observations, fit.actions, context_core_tests(fit, budget))
-    lp = held_out_log_probs(val_tree, model.initial, model.m_oa, model.m_oaq)
-    if by_folds:
-        return lp, not _beats(val_tree.count, best_log_probs, lp)
-    return lp, fifth(val_tree.count, lp, best_log_probs)
+        if over_folds is not None and not over_folds(gain):
+            return lp, False
+        lp = self.ppr_log_probs()
+        if by_folds:
+            return lp, not _beats(val_tree.count, best_log_probs, lp)
+        return lp, fifth(val_tree.count, lp, best_log_probs)
 
 
 def final_machine(tree: PrefixTree, alpha: float, n_states: int) -> StateMachine:

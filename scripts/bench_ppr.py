@@ -12,6 +12,8 @@ episode and one step at a time (``predict_episode``) and every episode at once
 
     .venv/bin/python scripts/bench_ppr.py            # every case
     .venv/bin/python scripts/bench_ppr.py --quick    # the small ones
+    .venv/bin/python scripts/bench_ppr.py --cases pathfinding:40 --methods gauss-jordan --seeds 101 102 103
+                                                     # one case over training seeds (the data's seed; default 1)
 """
 
 from __future__ import annotations
@@ -31,14 +33,14 @@ CASES = [
 QUICK = [("obstacle", 10_000), ("obstacle", 100_000), ("pathfinding", 20), ("pathfinding", 40)]
 
 
-def one(task: str, size: int, method: str) -> dict:
+def one(task: str, size: int, method: str, seed: int = 1) -> dict:
     """Run in the child: make the data, learn, report."""
     import resource
 
     from learning.ppr_learn import PPRLearner
     from sim.rollout import obstacle_protocol, pathfinding_protocol
 
-    data = (obstacle_protocol(size, seed=1) if task == "obstacle" else pathfinding_protocol(size, seed=1)).data
+    data = (obstacle_protocol(size, seed=seed) if task == "obstacle" else pathfinding_protocol(size, seed=seed)).data
     rss_data = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     start = time.perf_counter()
     learner = (PPRLearner(epsilon=0.9) if method == "algorithm1" else PPRLearner(method=method)).fit(data)
@@ -58,43 +60,59 @@ def one(task: str, size: int, method: str) -> dict:
     model.predict_episodes(episodes)
     batch_us = (time.perf_counter() - start) / total * 1e6
     return {
-        "task": task, "size": size, "method": method, "steps": data.n_steps,
+        "task": task, "size": size, "method": method, "seed": seed, "steps": data.n_steps,
         "episodes": len(data.episodes), "nodes": sum(g.tree_.n_nodes for g in learner.groups_ or [learner]), "core_tests": learner.rank_,
         "seconds": seconds, "model_mb": len(json.dumps(learner.model_.to_json())) / 2**20, "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "data_mb": rss_data, "step_us": step_us, "batch_us": batch_us,
     }
 
 
+def case(text: str) -> tuple[str, int]:
+    """``TASK:SIZE``, e.g. ``pathfinding:40`` or ``obstacle:100000``."""
+    task, _, size = text.partition(":")
+    if task not in ("obstacle", "pathfinding") or not size.isdigit() or int(size) < 1:
+        raise argparse.ArgumentTypeError(f"expected obstacle:STEPS or pathfinding:REPETITIONS, got {text!r}")
+    return task, int(size)
+
+
+METHODS = ("gauss-jordan", "svd", "algorithm1")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="only the small cases")
+    parser.add_argument("--cases", nargs="+", type=case, metavar="TASK:SIZE", help="these cases instead")
+    parser.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS))
+    parser.add_argument("--seeds", nargs="+", type=int, default=[1], metavar="S",
+                        help="training seeds of the data, each case learned on each (default 1)")
     parser.add_argument("--one", nargs=3, metavar=("TASK", "SIZE", "METHOD"), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.one:
-        print(json.dumps(one(args.one[0], int(args.one[1]), args.one[2])))
+        print(json.dumps(one(args.one[0], int(args.one[1]), args.one[2], args.seeds[0])))
         return 0
-    print(f"{'data':<22} {'method':<13} {'steps':>9} {'nodes':>9} {'core':>5} {'learn s':>8} "
+    print(f"{'data':<22} {'seed':>5} {'method':<13} {'steps':>9} {'nodes':>9} {'core':>5} {'learn s':>8} "
           f"{'model MB':>8} {'peak MB':>8} {'(data MB)':>9} {'step us':>8} {'batch us':>8}")
     ok = True
-    for task, size in QUICK if args.quick else CASES:
-        for method in ("gauss-jordan", "svd", "algorithm1"):
-            proc = subprocess.run(
-                [sys.executable, __file__, "--one", task, str(size), method],
-                capture_output=True, text=True, cwd=ROOT,
-            )
-            if proc.returncode != 0:
-                print(f"{task} {size} {method}: failed\n{proc.stderr}", file=sys.stderr)
-                return 1
-            r = json.loads(proc.stdout.strip().splitlines()[-1])
-            label = f"{task} {size:,}" + (" reps" if task == "pathfinding" else " steps")
-            print(f"{label:<22} {method:<13} {r['steps']:>9,} {r['nodes']:>9,} {r['core_tests']:>5} "
-                  f"{r['seconds']:>8.2f} {r['model_mb']:>8.2f} {r['peak_mb']:>8.0f} {r['data_mb']:>9.0f} "
-                  f"{r['step_us']:>8.1f} {r['batch_us']:>8.2f}", flush=True)
-            if task == "obstacle":
-                limit = 2.0 if r["steps"] <= 100_000 else 20.0
-            else:
-                limit = 10.0 if size <= 40 else float("inf")
-            ok &= r["seconds"] < limit and r["peak_mb"] < 2048 and r["model_mb"] <= 20
+    for task, size in args.cases or (QUICK if args.quick else CASES):
+        for seed in args.seeds:
+            for method in args.methods:
+                proc = subprocess.run(
+                    [sys.executable, __file__, "--one", task, str(size), method, "--seeds", str(seed)],
+                    capture_output=True, text=True, cwd=ROOT,
+                )
+                if proc.returncode != 0:
+                    print(f"{task} {size} {method} seed {seed}: failed\n{proc.stderr}", file=sys.stderr)
+                    return 1
+                r = json.loads(proc.stdout.strip().splitlines()[-1])
+                label = f"{task} {size:,}" + (" reps" if task == "pathfinding" else " steps")
+                print(f"{label:<22} {seed:>5} {method:<13} {r['steps']:>9,} {r['nodes']:>9,} {r['core_tests']:>5} "
+                      f"{r['seconds']:>8.2f} {r['model_mb']:>8.2f} {r['peak_mb']:>8.0f} {r['data_mb']:>9.0f} "
+                      f"{r['step_us']:>8.1f} {r['batch_us']:>8.2f}", flush=True)
+                if task == "obstacle":
+                    limit = 2.0 if r["steps"] <= 100_000 else 20.0
+                else:
+                    limit = 10.0 if size <= 40 else float("inf")
+                ok &= r["seconds"] < limit and r["peak_mb"] < 2048 and r["model_mb"] <= 20
     print("targets (obstacle 1e5 steps < 2 s, 1e6 < 20 s, pathfinding 40 reps < 10 s, peak < 2 GB, "
           "model <= 20 MB):", "met" if ok else "NOT met")
     return 0 if ok else 1

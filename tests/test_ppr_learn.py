@@ -446,6 +446,32 @@ def test_a_reactive_teacher_keeps_one_core_test_when_the_second_is_noise():
     assert ppr == pytest.approx(oracle, abs=1e-9)
 
 
+def test_the_folds_over_ranks_wait_until_the_context_controller_could_lose(monkeypatch):
+    """two-back at 1000 steps (bench_memory_teachers' trial 1): the fifth cannot tell two numbers
+    of core tests apart, and the context controller beats the choice of each. The folds are then
+    not run, and the model is bit for bit the one the folds-first order gives (measured: 4.7 ->
+    1.1 s)."""
+    import learning.ppr_learn as ppr_learn
+    from learning.ppr_select import select_rank
+    from sim.memory_teachers import FAMILY, sample
+
+    teacher = FAMILY["two-back"]()
+    data = sample(teacher, 1000, seed=2000, world=teacher.world()).data
+    waited = PPRLearner().fit(data)
+
+    def folds_first(*args, **kwargs):
+        return select_rank(*args, **(kwargs | {"cross_validate": True}))
+
+    monkeypatch.setattr(ppr_learn, "select_rank", folds_first)
+    first = PPRLearner().fit(data)
+    assert first.cross_validation_scores_, "the fifth was expected to be unsure"
+    assert waited.cross_validation_scores_ == []
+    assert waited.kept_ == first.kept_ == "context"
+    assert waited.model_.core_tests == first.model_.core_tests
+    for name in ("initial", "m_oa", "m_oaq"):
+        assert np.array_equal(getattr(waited.model_, name), getattr(first.model_, name)), name
+
+
 @pytest.mark.parametrize("name, steps, seed", [("flip", 1000, 2000), ("random-switch", 3000, 3000)])
 def test_five_folds_keep_a_real_second_core_test_the_fifth_cannot_tell(name, steps, seed):
     """Teachers with memory (tests/test_memory_teachers.py's training sets) where the fifth
