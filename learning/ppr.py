@@ -67,11 +67,22 @@ def eq4_update(m_oaq_rows: np.ndarray, states: np.ndarray, initial: np.ndarray, 
     [0, 1] and ``p[0]`` set to 1. With ``parts`` also what a backward pass needs: whether each
     state's quotient was used, the state before clipping and the denominators.
     """
-    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # guarded below
-        num = np.einsum("...ij,...j->...i", m_oaq_rows, states)
-        den = num[..., 0]
-        ok = den > DENOMINATOR_FLOOR
-        u = num / den[..., None]
+    with np.errstate(**QUIET):  # guarded in the update
+        return eq4_update_quiet(m_oaq_rows, states, initial, parts)
+
+
+#: numpy's floating-point warnings that eq. 4 guards against itself (an overflow, 0 / 0).
+QUIET = {"over": "ignore", "invalid": "ignore", "divide": "ignore"}
+
+
+def eq4_update_quiet(m_oaq_rows: np.ndarray, states: np.ndarray, initial: np.ndarray, parts: bool = False):
+    """:func:`eq4_update` for a caller that holds ``np.errstate(**QUIET)`` around a loop of many
+    small batches (entering it costs about a fifth of a small batch's update): the same
+    arithmetic, the same results."""
+    num = np.einsum("...ij,...j->...i", m_oaq_rows, states)
+    den = num[..., 0]
+    ok = den > DENOMINATOR_FLOOR
+    u = num / den[..., None]
     if not ok.all():
         u[~ok] = initial
     if not np.isfinite(u).all():  # rare: one reduction tells whether to look row by row
@@ -157,12 +168,13 @@ class PPRModel(PolicyModel):
         negative = -lengths[order]  # ascending
         pred = np.empty((len(steps), self.n_actions))
         P = np.broadcast_to(self.initial, (len(eps), self.n_core_tests)).copy()
-        for t in range(int(lengths.max())):
-            alive = int(np.searchsorted(negative, -t, side="left"))  # episodes longer than t
-            rows = starts[order[:alive]] + t
-            o, a = steps[rows, 0], steps[rows, 1]
-            pred[rows] = eq5_predict(self.m_oa[o], P[:alive])
-            P[:alive] = eq4_update(self.m_oaq[o, a], P[:alive], self.initial)
+        with np.errstate(**QUIET):
+            for t in range(int(lengths.max())):
+                alive = int(np.searchsorted(negative, -t, side="left"))  # episodes longer than t
+                rows = starts[order[:alive]] + t
+                o, a = steps[rows, 0], steps[rows, 1]
+                pred[rows] = eq5_predict(self.m_oa[o], P[:alive])
+                P[:alive] = eq4_update_quiet(self.m_oaq[o, a], P[:alive], self.initial)
         for i, (s, n) in enumerate(zip(starts, lengths)):
             out[i][:] = pred[s: s + n]
         return out

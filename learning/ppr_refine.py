@@ -64,7 +64,9 @@ class TreeLikelihood:
         self.scatter = []
         for _idx, parent, _key in levels:
             parents, place = np.unique(parent, return_inverse=True)
-            self.scatter.append((parents, place.ravel()))
+            # None where every node of the level has a parent of its own (deep in the tree, most
+            # levels): then each row adds straight into its parent, the same sums without add.at
+            self.scatter.append((parents, place.ravel()) if len(parents) < len(parent) else None)
 
     @classmethod
     def of(cls, tree: PrefixTree) -> TreeLikelihood:
@@ -112,19 +114,27 @@ class TreeLikelihood:
         np.add.at(dP, tree.on_node, contrib)
         d_init = np.zeros(k)
         grads = []
-        for (idx, _parent, _key), (ok, u, den, rows), (parents, place) in zip(
+        for (idx, parent, _key), (ok, u, den, rows), scatter in zip(
                 reversed(self.filter.levels), reversed(saved), reversed(self.scatter)):
             g = dP[idx] * ((u > 0.0) & (u < 1.0))
             g[:, 0] = 0.0
-            if not ok.all():
+            if ok.all():  # the usual case: no state restarted at this depth (the same numbers, fewer steps)
+                a = g / den[:, None]
+                a[:, 0] -= (a * u).sum(axis=1)  # d/d den = -(g . num) / den^2, den = row 0 of M
+            else:
                 d_init += g[~ok].sum(axis=0)
                 g = np.where(ok[:, None], g, 0.0)
-            a = g / np.where(ok, den, 1.0)[:, None]
-            a[:, 0] -= (a * u).sum(axis=1) * ok  # d/d den = -(g . num) / den^2, den = row 0 of M
+                a = g / np.where(ok, den, 1.0)[:, None]
+                a[:, 0] -= (a * u).sum(axis=1) * ok
             grads.append(a)
-            into = np.zeros((len(parents), k))
-            np.add.at(into, place, np.einsum("nij,ni->nj", rows, a))
-            dP[parents] += into
+            back = np.einsum("nij,ni->nj", rows, a)
+            if scatter is None:
+                dP[parent] += back
+            else:
+                parents, place = scatter
+                into = np.zeros((len(parents), k))
+                np.add.at(into, place, back)
+                dP[parents] += into
         # d M for every node at once: sum over the nodes of each (o, a) of outer(a, p(parent))
         a_all = np.concatenate(grads[::-1])
         outer = (a_all[:, :, None] * P[self.all_parent][:, None, :]).reshape(len(a_all), -1)

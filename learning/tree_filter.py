@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from learning.counting import PrefixTree
-from learning.ppr import eq4_update, eq5_predict
+from learning.ppr import QUIET, eq4_update_quiet, eq5_predict
 
 
 class TreeFilter:
@@ -53,11 +53,12 @@ class TreeFilter:
         P = np.empty((self.tree.n_nodes, k))
         P[0] = initial
         saved = []
-        for idx, parent, key in self.levels:
-            rows = flat[key]
-            new, ok, u, den = eq4_update(rows, P[parent], initial, parts=True)
-            P[idx] = new
-            saved.append((ok, u, den, rows))
+        with np.errstate(**QUIET):  # once for every depth (eq. 4 guards itself)
+            for idx, parent, key in self.levels:
+                rows = flat[key]
+                new, ok, u, den = eq4_update_quiet(rows, P[parent], initial, parts=True)
+                P[idx] = new
+                saved.append((ok, u, den, rows))
         return P, saved
 
 
