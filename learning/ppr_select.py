@@ -10,7 +10,7 @@ for each r and keeps the best; where a smaller r is within one standard error of
 (:func:`other_folds`); :func:`merge_candidates` scores the merged-histories machine
 (learning/ppr_merge.py) at each level of ``MERGE_ALPHAS``; :func:`choose` picks the level to keep,
 or None for the PPR; :func:`final_machine` relearns the chosen machine on all the episodes;
-:func:`context_candidate` scores the context controller of :mod:`learning.ppr_variants` against
+:class:`ContextCandidate` scores the context controller of :mod:`learning.ppr_variants` against
 that choice, kept only beyond one standard error.
 docs/ppr.md gives the reasons and the measurements.
 """
@@ -44,7 +44,7 @@ MERGE_ALPHAS = (1e-2, 1e-3, 1e-4, 1e-5, 1e-6)
 #: A merged machine is a candidate only if its PPR has at most this many parameters
 #: (|O| |A| N^2; about 5 MB of ppr-model JSON).
 MAX_MERGED_PARAMETERS = 250_000
-#: The context controller's PPR (:func:`context_candidate`) is cut to the core tests that keep
+#: The context controller's PPR (:class:`ContextCandidate`) is cut to the core tests that keep
 #: its stored parameters (observation blocks written, docs/spec.md, times |A| N^2) within this:
 #: about 13 MB of ppr-model JSON, within the 20 MB a model file may take. Groups of episodes
 #: learned apart share it in proportion to their steps, the smallest first, each passing on what
@@ -52,7 +52,7 @@ MAX_MERGED_PARAMETERS = 250_000
 MAX_CONTEXT_PARAMETERS = 500_000
 #: Where discovery proposes one core test, the context controller must beat the per-observation
 #: counts by this many standard errors of the per-step difference summed over five folds (a
-#: one-sided level of about 0.1%; :func:`context_candidate`). On 256 reactive training sets the
+#: one-sided level of about 0.1%; :class:`ContextCandidate`). On 256 reactive training sets the
 #: largest seen was 2.75; on teachers with memory it was 2.2 to 10 (docs/ppr.md).
 ONE_TEST_MARGIN = 3.0
 
