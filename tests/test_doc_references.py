@@ -9,8 +9,6 @@ import importlib
 import re
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = sorted((ROOT / "docs").glob("*.md")) + [ROOT / "README.md"]
 DOTTED = re.compile(r"`((?:learning|sim|wheelchair_ppr)(?:\.[A-Za-z_][A-Za-z0-9_]*)+)(?:\([^`]*\))?`")
@@ -40,9 +38,9 @@ def test_the_docs_name_code():
     assert len(_references(DOTTED)) >= 50 and len(_references(PATH)) >= 100  # the patterns still match the docs
 
 
-@pytest.mark.parametrize("doc, name", _references(DOTTED))
-def test_a_dotted_name_in_the_docs_resolves(doc, name):
-    assert _resolves(name), f"{doc} names `{name}`, which does not exist"
+def test_every_dotted_name_in_the_docs_resolves():
+    stale = [f"{doc}: `{name}`" for doc, name in _references(DOTTED) if not _resolves(name)]
+    assert not stale, "the docs name code that does not exist: " + "; ".join(stale)
 
 
 def test_a_stale_name_would_be_caught():
@@ -50,6 +48,6 @@ def test_a_stale_name_would_be_caught():
     assert _resolves("learning.ppr_select.ContextCandidate")
 
 
-@pytest.mark.parametrize("doc, path", _references(PATH))
-def test_a_path_in_the_docs_exists(doc, path):
-    assert (ROOT / path.split("::")[0]).exists(), f"{doc} names `{path}`, which is not in the checkout"
+def test_every_path_in_the_docs_exists():
+    missing = [f"{doc}: `{path}`" for doc, path in _references(PATH) if not (ROOT / path.split("::")[0]).exists()]
+    assert not missing, "the docs name paths that are not in the checkout: " + "; ".join(missing)
