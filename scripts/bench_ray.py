@@ -229,6 +229,16 @@ def rounds(count: int, commands: dict) -> dict[str, list[Run]]:
     return runs
 
 
+def backends(count: int, base: list[str], workers: str, stem: Path, suffix: str, address: str) -> dict[str, list[Run]]:
+    """``base`` on 1 worker (``workers`` is the command's option for them), 2 of the local pool
+    and 2 Ray CPUs, each ``count`` times (:func:`rounds`); the outputs ``{stem}-{one|pool|ray}-{round}{suffix}``."""
+    configurations = {"one": ([workers, "1"], None), "pool": ([workers, "2"], None),
+                      "ray": ([workers, "2", "--backend", "ray"], address)}
+    return rounds(count, {name: (lambda r, name=name, extra=extra, at=at:
+                                 quiet([*base, *extra, "--out", f"{stem}-{name}-{r}{suffix}"], at))
+                          for name, (extra, at) in configurations.items()})
+
+
 def fastest(runs: list[Run]) -> Run:
     """The round with the least wall time: what the configuration costs when nothing else runs
     (the other rounds' excess is the machine's, not the command's; as ``timeit`` takes the least)."""
@@ -281,21 +291,17 @@ def main(argv: list[str] | None = None) -> int:
 
     if not args.skip_reproduce:
         base = ["reproduce", "--figure", "sim", "--quick", *(["--trials", str(args.trials)] if args.trials else [])]
-        runs = rounds(args.rounds, {
-            "j1": lambda r: quiet([*base, "--jobs", "1", "--out", str(work / f"j1-{r}")]),
-            "pool": lambda r: quiet([*base, "--jobs", "2", "--out", str(work / f"pool-{r}")]),
-            "ray": lambda r: quiet([*base, "--jobs", "2", "--backend", "ray", "--out", str(work / f"ray-{r}")], address),
-        })
-        r1, rp, rr = fastest(runs["j1"]), fastest(runs["pool"]), fastest(runs["ray"])
+        runs = backends(args.rounds, base, "--jobs", work / "figure", "", address)
+        r1, rp, rr = fastest(runs["one"]), fastest(runs["pool"]), fastest(runs["ray"])
         serial, pool, on_ray = r1.wall, rp.wall, rr.wall
-        table.add(f"{' '.join(base)}, --jobs 1", f"{serial:.1f} s ({r1.cpu:.1f} CPU s{walls(runs['j1'])})", run=r1)
+        table.add(f"{' '.join(base)}, --jobs 1", f"{serial:.1f} s ({r1.cpu:.1f} CPU s{walls(runs['one'])})", run=r1)
         table.add("  local pool, --jobs 2", f"{pool:.1f} s ({rp.cpu:.1f} CPU s{walls(runs['pool'])}) = "
                   f"{serial / pool:.2f}x --jobs 1", run=rp)
         table.add("  Ray, 2 CPUs (the Ray started above)", f"{on_ray:.1f} s ({rr.cpu:.1f} CPU s{walls(runs['ray'])}) = "
                   f"{serial / on_ray:.2f}x --jobs 1", ">= 1.7x", yes(serial / on_ray >= 1.7), run=rr)
         table.add("  Ray, counting its start", f"{on_ray + ray_start:.1f} s = {serial / (on_ray + ray_start):.2f}x --jobs 1")
         table.add("  local pool against Ray", f"{on_ray / pool:.2f}x Ray's speed", ">= 1x", yes(pool <= on_ray))
-        outputs = [csvs(work / f"{c}-{r}") for r in range(args.rounds) for c in ("j1", "pool", "ray")]
+        outputs = [csvs(work / f"figure-{c}-{r}") for r in range(args.rounds) for c in runs]
         same = outputs[0] != {} and all(o == outputs[0] for o in outputs)
         table.add("  CSVs byte-identical (jobs 1, pool, Ray; every round)", yes(same), "yes", yes(same))
         parts(table, args.trials)
@@ -304,16 +310,12 @@ def main(argv: list[str] | None = None) -> int:
         n = args.primitives
         base = ["rollout", "--sim", "bullet", "--task", "obstacle", "--steps", str(n), "--seed", "0",
                 "--noise", "realistic"]
-        runs = rounds(args.rounds, {
-            "w1": lambda r: quiet([*base, "--workers", "1", "--out", str(work / f"w1-{r}.json")]),
-            "w2": lambda r: quiet([*base, "--workers", "2", "--out", str(work / f"w2-{r}.json")]),
-            "ray": lambda r: quiet([*base, "--workers", "2", "--backend", "ray", "--out", str(work / f"ray-{r}.json")], address),
-        })
-        r1, r2, rr = fastest(runs["w1"]), fastest(runs["w2"]), fastest(runs["ray"])
+        runs = backends(args.rounds, base, "--workers", work / "rollout", ".json", address)
+        r1, r2, rr = fastest(runs["one"]), fastest(runs["pool"]), fastest(runs["ray"])
         one, two, on_ray = r1.wall, r2.wall, rr.wall
         table.add(f"bullet rollout, {n} primitives realistic, 1 worker",
-                  f"{one:.1f} s ({r1.cpu:.1f} CPU s{walls(runs['w1'])}), {n / one:.1f} primitives/s", run=r1)
-        table.add("  2 workers, local pool", f"{two:.1f} s ({r2.cpu:.1f} CPU s{walls(runs['w2'])}), {n / two:.1f} primitives/s"
+                  f"{one:.1f} s ({r1.cpu:.1f} CPU s{walls(runs['one'])}), {n / one:.1f} primitives/s", run=r1)
+        table.add("  2 workers, local pool", f"{two:.1f} s ({r2.cpu:.1f} CPU s{walls(runs['pool'])}), {n / two:.1f} primitives/s"
                   f" = {one / two:.2f}x", ">= 1.8x", yes(one / two >= 1.8), run=r2)
         table.add("  2 workers, Ray", f"{on_ray:.1f} s ({rr.cpu:.1f} CPU s{walls(runs['ray'])}), {n / on_ray:.1f} primitives/s"
                   f" = {one / on_ray:.2f}x", ">= 1.8x", yes(one / on_ray >= 1.8), run=rr)
@@ -325,7 +327,7 @@ def main(argv: list[str] | None = None) -> int:
         table.add("  speed-up its serial parts allow on 2 idle cores",
                   f"{bound:.2f}x (start-up {start:.1f} s, a worker's {worker:.1f} s, blocks {one - start:.1f} s)",
                   ">= 1.8x", yes(bound >= 1.8))
-        files = [(work / f"{c}-{r}.json").read_bytes() for r in range(args.rounds) for c in ("w1", "w2", "ray")]
+        files = [(work / f"rollout-{c}-{r}.json").read_bytes() for r in range(args.rounds) for c in runs]
         same = all(f == files[0] for f in files)
         table.add("  files byte-identical (1, 2 workers, Ray; every round)", yes(same), "yes", yes(same))
 

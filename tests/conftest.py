@@ -1,6 +1,6 @@
 import os
 
-from wheelchair_ppr.parallel import BLAS_THREADS  # loads no numpy
+from wheelchair_ppr.parallel import BLAS_THREADS, RAY_WORKER_NICENESS  # loads no numpy
 
 # One BLAS thread per test process, set before numpy loads (the variables the process pool and
 # Ray workers get): make test runs two xdist workers on two cores, and OpenBLAS's own threads
@@ -44,6 +44,7 @@ def ray_cluster():
     from wheelchair_ppr.parallel import import_ray
 
     ray = import_ray(local=True)
+    os.environ.setdefault(*RAY_WORKER_NICENESS)  # as a run's own Ray: not starved by the other test worker
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, object_store_memory=200 * 2**20,
              runtime_env={"env_vars": dict(BLAS_THREADS)})
     try:

@@ -120,6 +120,21 @@ def reproduce(out: Path, *args: str) -> dict[str, bytes]:
     return {p.name: p.read_bytes() for p in sorted(out.glob("*.csv"))}
 
 
+@pytest.mark.ray
+def test_a_local_ray_runs_its_workers_at_the_commands_priority():
+    """Ray's workers default to nice 15; the Ray a run starts gives them the command's own
+    priority, or on a shared machine the run's tasks wait for every other process (a quick sim
+    figure beside two busy processes: 268-303 s against 35-37 s)."""
+    code = ("import os; from wheelchair_ppr.parallel import import_ray, start_ray; start_ray(1); "
+            "ray = import_ray(local=True); task = ray.remote(lambda: os.nice(0)); "
+            "print(os.nice(0), ray.get(task.remote())); ray.shutdown()")
+    env = {k: v for k, v in os.environ.items() if k not in ("RAY_worker_niceness", "RAY_ADDRESS")}
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    driver, worker = (int(v) for v in done.stdout.split()[-2:])
+    assert worker == driver
+
+
 def test_reproduce_csvs_are_byte_identical_on_every_backend(tmp_path, ray_cluster):
     serial = reproduce(tmp_path / "j1", "--jobs", "1")
     assert set(serial) == {"figure3.csv", "figure4.csv"} and serial["figure3.csv"].count(b"\n") == 19

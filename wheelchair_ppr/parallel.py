@@ -39,6 +39,12 @@ BLAS_THREADS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_TH
 #: Read by Ray at its import: a Ray started here listens on loopback only (Ray's own switch for a
 #: one-machine Ray; a cluster is joined with --address or RAY_ADDRESS instead).
 RAY_LOOPBACK = ("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
+#: Read by the raylet a local Ray starts: its workers run at the command's own priority. Ray's
+#: default is nice 15 (so that they yield to its daemons), and then on a shared machine a run's
+#: tasks yield to every other process: `reproduce --figure sim --quick` beside two busy processes
+#: took 268-303 s on Ray against 35-37 s at nice 0 and 20-22 s on the local pool (docs/ray.md).
+#: A cluster keeps its own setting; RAY_worker_niceness set by the user wins.
+RAY_WORKER_NICENESS = ("RAY_worker_niceness", "0")
 INSTALL_RAY = "--backend ray needs Ray, which is not installed: pip install 'wheelchair-ppr[ray]' (or pip install 'ray>=2.9')"
 
 
@@ -83,7 +89,8 @@ def check_backend(backend: str, address: str | None) -> None:
 
 def start_ray(jobs: int, address: str | None = None) -> bool:
     """Start (or join) Ray for a run unless it is running already; True when this call started it
-    (the caller then shuts it down). A local Ray gets ``jobs`` CPUs on loopback, no dashboard."""
+    (the caller then shuts it down). A local Ray gets ``jobs`` CPUs on loopback, no dashboard,
+    and workers at this process's priority (``RAY_WORKER_NICENESS``)."""
     address = address or os.environ.get("RAY_ADDRESS") or None
     ray = import_ray(local=address is None)
     if ray.is_initialized():
@@ -93,6 +100,7 @@ def start_ray(jobs: int, address: str | None = None) -> bool:
                                "runtime_env": {"env_vars": dict(BLAS_THREADS)}}
     try:
         if address is None:
+            os.environ.setdefault(*RAY_WORKER_NICENESS)
             ray.init(num_cpus=jobs, **options)
         else:
             ray.init(address=address, **options)
