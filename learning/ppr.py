@@ -56,6 +56,10 @@ def eq5_predict(m_oa_rows: np.ndarray, states: np.ndarray, parts: bool = False):
     return (probs, r, total) if parts else probs
 
 
+#: numpy's floating-point warnings that eq. 4 guards against itself (an overflow, 0 / 0).
+QUIET = {"over": "ignore", "invalid": "ignore", "divide": "ignore"}
+
+
 def eq4_update(m_oaq_rows: np.ndarray, states: np.ndarray, initial: np.ndarray, parts: bool = False):
     """Eq. 4: the next state p(h o a) = M p(h) / (m_oa . p(h)), ``(..., N)``, for one state or a
     batch.
@@ -69,10 +73,6 @@ def eq4_update(m_oaq_rows: np.ndarray, states: np.ndarray, initial: np.ndarray, 
     """
     with np.errstate(**QUIET):  # guarded in the update
         return eq4_update_quiet(m_oaq_rows, states, initial, parts)
-
-
-#: numpy's floating-point warnings that eq. 4 guards against itself (an overflow, 0 / 0).
-QUIET = {"over": "ignore", "invalid": "ignore", "divide": "ignore"}
 
 
 def eq4_update_quiet(m_oaq_rows: np.ndarray, states: np.ndarray, initial: np.ndarray, parts: bool = False):

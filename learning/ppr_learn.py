@@ -42,7 +42,6 @@ from learning.ppr_select import (
     MAX_CONTEXT_PARAMETERS,
     ContextCandidate,
     beats_counts_over_folds,
-    beats_machine_over_folds,
     choose,
     context_core_tests,
     context_parameters,
@@ -235,9 +234,8 @@ class PPRLearner:
             # merged histories against the refined PPR, on the same held-out fifth
             merged = merge_candidates(split, self.max_core_tests)
             self.merge_scores_ = merged.scores
-        candidate = (ContextCandidate(data, split[1], self.max_context_parameters)
+        candidate = (ContextCandidate(data, split[1], self.max_context_parameters, depth)
                      if split is not None and context_on else None)
-        machine_by_folds: dict[float, bool] = {}
 
         def context_against(rank: int):
             """The choice among the refined PPR of ``rank`` core tests and the machines (the merge
@@ -248,13 +246,7 @@ class PPRLearner:
             best = merged.log_probs[alpha] if alpha is not None else ppr_log_probs
             if candidate is None:
                 return alpha, best, (None, False)
-            undecided = None
-            if alpha is not None:  # where the machine is the choice and the fifth cannot tell, five folds decide
-                def undecided(gain, alpha=alpha):
-                    if alpha not in machine_by_folds:
-                        machine_by_folds[alpha] = beats_machine_over_folds(data, depth, alpha, gain)
-                    return machine_by_folds[alpha]
-            return alpha, best, candidate.decide(best, None, undecided)
+            return alpha, best, candidate.decide(best, machine=alpha)
 
         if ranks is not None and ranks.undecided:
             # The folds choose among the numbers the fifth scored. Where the controller beats the

@@ -463,13 +463,16 @@ class ContextCandidate:
     four fifths of ``data``, scored on the fifth ``val_tree``, and its PPR cut at
     :func:`context_core_tests` of ``budget``: each built on first use and kept, so that the
     learner can ask :meth:`decide` against more than one choice (the choice of each number of
-    core tests the five folds could keep) for the price of one."""
+    core tests the five folds could keep) for the price of one. The five-fold verdicts against a
+    machine (:func:`beats_machine_over_folds`) are kept too, one per merge level."""
 
-    def __init__(self, data: EpisodeSet, val_tree: PrefixTree, budget: int | None = None) -> None:
+    def __init__(self, data: EpisodeSet, val_tree: PrefixTree, budget: int | None = None, depth=None) -> None:
         self.data = data
         self.val_tree = val_tree
         self.budget = budget
+        self.depth = depth
         self._fit = self._controller = self._ppr_log_probs = None
+        self._over_machine: dict[float, bool] = {}
 
     def controller(self):
         """(the learner, its held-out log-probabilities per node)."""
@@ -487,7 +490,13 @@ class ContextCandidate:
             self._ppr_log_probs = held_out_log_probs(self.val_tree, model.initial, model.m_oa, model.m_oaq)
         return self._ppr_log_probs
 
-    def decide(self, best_log_probs: np.ndarray | None, over_folds=None, undecided=None):
+    def _beats_machine_over_folds(self, alpha: float, gain: tuple[float, float]) -> bool:
+        # the fifth's gain over a machine depends on its level alone, so one verdict per level
+        if alpha not in self._over_machine:
+            self._over_machine[alpha] = beats_machine_over_folds(self.data, self.depth, alpha, gain)
+        return self._over_machine[alpha]
+
+    def decide(self, best_log_probs: np.ndarray | None, over_folds=None, machine: float | None = None):
         """The held-out log-probabilities per node of the controller's PPR learned on the four
         fifths, and whether it is to be kept: its held-out log-likelihood beats
         ``best_log_probs`` (the choice among the refined PPR and the machines) by more than one
@@ -501,11 +510,10 @@ class ContextCandidate:
         of the one-core-test case; there the fifth only screens (a higher score, no margin),
         because the fifth of 20 episodes (5 of them) can refuse by chance what five folds
         confirm (E -> F at 20 repetitions: +6.4 nats, 0.6 standard errors on the fifth).
-        ``undecided`` (given the fifth's (gain, variance), whether five folds prefer the
-        controller, :func:`beats_machine_over_folds`) decides where the fifth cannot tell the
-        controller from the choice, within one standard error either way; the cut PPR is then
-        kept unless the fifth finds it worse than the choice by more than one. (None, False)
-        when there is no choice to beat."""
+        ``machine``, the merge level when the choice is that machine: where the fifth cannot tell
+        the controller from it, within one standard error either way, five folds decide
+        (:func:`beats_machine_over_folds`), and the cut PPR is then kept unless the fifth finds it
+        worse than the machine by more than one. (None, False) when there is no choice to beat."""
         if best_log_probs is None:
             return None, False
         val_tree = self.val_tree
@@ -513,9 +521,9 @@ class ContextCandidate:
         fifth = _beats if over_folds is None else _higher
         _, lp = self.controller()
         gain = _gain(val_tree.count, lp, best_log_probs)  # the fifth's, for the folds to add to
-        by_folds = undecided is not None and _undecided(gain)
+        by_folds = machine is not None and _undecided(gain)
         if by_folds:
-            if not undecided(gain):
+            if not self._beats_machine_over_folds(machine, gain):
                 return lp, False
         elif not fifth(val_tree.count, lp, best_log_probs):
             return lp, False
