@@ -9,7 +9,8 @@ estimator that runs the steps, each in its own module.
    the discovered core tests to keep, whether the merged-histories machine
    (:mod:`learning.ppr_merge`) predicts better, and whether the context controller
    (:mod:`learning.ppr_variants`) predicts better still by more than one standard error (where
-   discovery proposes one core test, only the controller is scored, and five folds must agree).
+   discovery proposes one core test, the machines, the controller and the stochastic controller
+   learned by EM are scored against the counts, and five folds must agree).
 4. Parameters (:mod:`learning.ppr_parameters`, lines 9-10): least squares against the core set,
    then a refit on the model's own filtered states.
 5. The likelihood refinement (:mod:`learning.ppr_refine`) of eq. 4 and eq. 5, whose batched
@@ -45,6 +46,8 @@ from learning.ppr_select import (
     choose,
     context_core_tests,
     context_parameters,
+    em_controller,
+    em_over_counts,
     final_machine,
     held_out_split,
     machine_over_counts,
@@ -96,8 +99,8 @@ class PPRLearner:
     ``n_states_`` (the level and number of states of the machine kept, None when the refined
     PPR is kept); ``context_score_`` (the context candidate's held-out log-likelihood: its PPR's
     where the controller won as itself and was converted, the controller's where it did not;
-    None when not scored) and ``kept_`` (``"ppr"``, ``"machine"`` or ``"context"``: which candidate
-    ``model_`` is; ``"groups"`` when the episodes were learned in groups: then ``groups_`` holds
+    None when not scored) and ``kept_`` (``"ppr"``, ``"machine"``, ``"em"`` or ``"context"``: which
+    candidate ``model_`` is; ``n_states_`` is then the EM controller's number of states too; ``"groups"`` when the episodes were learned in groups: then ``groups_`` holds
     the learner of each group, in the order of their first episodes, with their own attributes,
     and only ``model_``, ``core_tests_``, ``rank_`` and ``n_steps_`` are set here; ``groups_`` is
     None otherwise).
@@ -109,7 +112,7 @@ class PPRLearner:
         alpha: float = 0.01, refit_iterations: int = 20, select_rank: bool | None = None,
         refine: bool | None = None, refine_iterations: int = 300, candidate_alpha: float | None = 0.2,
         merge: bool | None = None, context: bool | None = None, groups: bool | None = None,
-        max_context_parameters: int | None = None,
+        max_context_parameters: int | None = None, em: bool | None = None,
     ) -> None:
         self.method = method
         self.epsilon = epsilon
@@ -126,6 +129,7 @@ class PPRLearner:
         self.context = context
         self.groups = groups
         self.max_context_parameters = max_context_parameters
+        self.em = em
 
     def _check(self) -> None:
         if self.method not in ("gauss-jordan", "svd"):
@@ -263,6 +267,7 @@ class PPRLearner:
             tests, columns = tests[:keep], columns[:keep]
             iterations = ranks.iterations[keep - 1]
         alpha_merge, best_log_probs, (lp, keep_context) = context_against(len(tests))
+        keep_em = False
         self.context_score_ = None
         over_folds = None
         if split is not None and one_test:
@@ -275,13 +280,18 @@ class PPRLearner:
                 merged = merge_candidates(split, self.max_core_tests)
                 self.merge_scores_ = merged.scores
                 alpha_merge, machine_gain = machine_over_counts(split[1], best_log_probs, merged, folds)
+            if self.epsilon is None if self.em is None else self.em:
+                em_gain = em_over_counts(data, split[1], best_log_probs, folds)
+                if em_gain > machine_gain:  # the EM controller is the choice to beat now
+                    alpha_merge, machine_gain, keep_em = None, em_gain, True
             over_folds = partial(beats_counts_over_folds, folds, machine_gain)
             lp, keep_context = (candidate.decide(best_log_probs, over_folds) if candidate is not None
                                 else (None, False))
         self.merge_alpha_ = alpha_merge
         if lp is not None:
             self.context_score_ = float((split[1].count * lp).sum())
-        self.kept_ = "context" if keep_context else "ppr" if alpha_merge is None else "machine"
+        self.kept_ = ("context" if keep_context else "em" if keep_em else
+                      "ppr" if alpha_merge is None else "machine")
         if keep_context:
             self.merge_alpha_ = None
             context = ContextPPRLearner(max_core_tests=context_core_tests(data, self.max_context_parameters)).fit(data)
@@ -289,6 +299,11 @@ class PPRLearner:
             tests = [tuple(tuple(s) for s in t) for t in model.core_tests]
             initial, m_oa, m_oaq = model.initial, model.m_oa, model.m_oaq
             self.n_states_ = None
+            self.pivots_ = []
+        elif keep_em:
+            model, self.n_states_ = em_controller(data)
+            tests = [tuple(tuple(s) for s in t) for t in model.core_tests]
+            initial, m_oa, m_oaq = model.initial, model.m_oa, model.m_oaq
             self.pivots_ = []
         elif alpha_merge is not None:
             machine = final_machine(tree, alpha_merge, merged.sizes[alpha_merge])

@@ -21,9 +21,12 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from learning.baum_welch import BaumWelch
+from learning.compact import fit_fsc_compact
 from learning.counting import PrefixTree
 from learning.episodes import EpisodeSet
 from learning.policy_matrix import columns_for
+from learning.ppr import PPRModel
 from learning.ppr_merge import (
     HELD_OUT_FLOOR,
     StateMachine,
@@ -33,7 +36,7 @@ from learning.ppr_merge import (
 )
 from learning.ppr_parameters import counting_parameters
 from learning.ppr_refine import refine_from_two_starts
-from learning.ppr_variants import ContextPPRLearner
+from learning.ppr_variants import ContextPPRLearner, fsc_to_ppr
 from learning.tree_filter import filter_states, node_log_probs
 
 #: Seed of the fixed split of episodes used to choose the number of core tests.
@@ -55,6 +58,23 @@ MAX_CONTEXT_PARAMETERS = 500_000
 #: one-sided level of about 0.1%; :class:`ContextCandidate`). On 256 reactive training sets the
 #: largest seen was 2.75; on teachers with memory it was 2.2 to 10 (docs/ppr.md).
 ONE_TEST_MARGIN = 3.0
+#: Where discovery proposes one core test, the stochastic controller learned by EM (Baum-Welch,
+#: :mod:`learning.baum_welch`) with this many states per observation the episodes show is a
+#: candidate too (:func:`em_over_counts`): the smallest controller that can carry a hidden mode
+#: beside the current observation, what a mode that switches at random needs and a merged machine
+#: (deterministic in the history) cannot give. Its random starts, iteration cap and seed:
+EM_STATES_PER_OBSERVATION = 2
+#: ... and it is tried only up to this many states (six observations seen): EM's work grows with
+#: the square of the states, and on a route segment (about ten observations seen, 20 to 22
+#: states) the candidate took 4 s of a 5 s fit, where it was refused (docs/ppr.md).
+EM_MAX_STATES = 12
+EM_RESTARTS = 3
+EM_MAX_ITER = 300
+#: EM stops when an iteration gains less than this per step (the baseline's default is 1e-7): the
+#: candidate must gain several nats to be kept, and on reactive data, where it is refused, EM
+#: creeps on for hundreds of iterations (obstacle 3000 steps: 0.31 -> 0.20 s, 10^5: 0.76 -> 0.35 s)
+EM_TOL = 1e-5
+EM_SEED = 0
 
 
 def context_core_tests(data: EpisodeSet, budget: int | None = None) -> int:
@@ -395,6 +415,56 @@ def machine_over_counts(val_tree: PrefixTree, counts_log_probs: np.ndarray, merg
         if _confirmed(gain) and gain[0] > best_gain:
             best, best_gain = alpha, gain[0]
     return best, best_gain
+
+
+def em_controller(fit: EpisodeSet):
+    """The EM candidate learned on ``fit``: Baum-Welch with ``EM_STATES_PER_OBSERVATION`` states
+    per observation seen (seeded: the same episodes give the same controller), written as a PPR
+    (:func:`learning.ppr_variants.fsc_to_ppr`, exact; the core tests searched over the observations
+    seen; an observation never seen gets zero parameters, as in the counting model: a uniform
+    prediction and eq. 4's restart, not the controller's guess from its states). Returns (PPR
+    model, number of states)."""
+    seen = np.unique(np.concatenate([e[:, 0] for e in fit.episodes]))
+    k = EM_STATES_PER_OBSERVATION * len(seen)
+    # fitted on the ids that occur (a route segment shows about ten of 272), as the baseline is
+    em = fit_fsc_compact(BaumWelch(n_states=k, n_restarts=EM_RESTARTS, max_iter=EM_MAX_ITER, tol=EM_TOL,
+                                    seed=EM_SEED), fit)
+    ppr = fsc_to_ppr(em, observations=[int(o) for o in seen])
+    unseen = np.ones(fit.n_observations, bool)
+    unseen[seen] = False
+    m_oa, m_oaq = ppr.m_oa.copy(), ppr.m_oaq.copy()
+    m_oa[unseen] = 0.0
+    m_oaq[unseen] = 0.0
+    return PPRModel(ppr.observations, ppr.actions, ppr.core_tests, ppr.initial, m_oa, m_oaq), k
+
+
+def _em_log_probs(fit: EpisodeSet, split: tuple[PrefixTree, PrefixTree]) -> np.ndarray:
+    model, _ = em_controller(fit)
+    return held_out_log_probs(split[1], model.initial, model.m_oa, model.m_oaq)
+
+
+def em_over_counts(data: EpisodeSet, val_tree: PrefixTree, counts_log_probs: np.ndarray,
+                   folds: OtherFolds) -> float:
+    """Where discovery proposes one core test: the five-fold gain of the EM candidate
+    (:func:`em_controller`) over the counts where it is beyond ``ONE_TEST_MARGIN`` standard
+    errors, -inf otherwise (the rule the machines and the context controller meet; the fixed fifth
+    screens first, a higher score than the counts'); -inf without trying where it would have more
+    than ``EM_MAX_STATES`` states.
+
+    Why: a teacher whose mode switches at random (random-switch at 1000 steps) leaves discovery at
+    one core test, and neither the merged machines (deterministic in the history) nor the context
+    controller beat the counts by the margin, while EM's controller with two states per
+    observation does on some training sets (3.4 and 3.6 standard errors over five folds where the
+    counts predict at 0.14 and it at 0.08). On the family's reactive null it loses to the counts
+    (its largest gain on 36 sets 0.86 standard errors; ``scripts/memory_evidence.py --null``)."""
+    if EM_STATES_PER_OBSERVATION * len(np.unique(data.steps()[:, 0])) > EM_MAX_STATES:
+        return -np.inf
+    fit = four_fifths(data)
+    first = _gain(val_tree.count, _em_log_probs(fit, (None, val_tree)), counts_log_probs)
+    if first[0] <= 0:
+        return -np.inf
+    gain = folds.gain(first, _em_log_probs)
+    return gain[0] if _confirmed(gain) else -np.inf
 
 
 def beats_counts_over_folds(folds: OtherFolds, to_beat: float, first: tuple[float, float]) -> bool:

@@ -99,8 +99,9 @@ def test_learned_model_file_predicts_like_the_learner(tmp_path, capsys, episodes
 
 
 def test_learn_says_which_candidate_the_held_out_episodes_chose(tmp_path, capsys):
-    """On a teacher with memory from 1000 steps the default keeps the context controller; `learn`
-    says so, and says nothing of the kind where the refined PPR is kept."""
+    """On a teacher with memory from 1000 steps the default keeps the context controller (two-back)
+    or the EM controller (random-switch); `learn` says so, and says nothing of the kind where the
+    refined PPR is kept."""
     from sim.memory_teachers import FAMILY, sample
 
     path = tmp_path / "two-back.json"
@@ -109,6 +110,10 @@ def test_learn_says_which_candidate_the_held_out_episodes_chose(tmp_path, capsys
     assert code == 0 and "(the context controller, chosen on held-out episodes)" in stdout
     code, stdout, _ = run(capsys, "learn", path, "--out", tmp_path / "a1.json", "--epsilon", "0.9")
     assert code == 0 and "chosen on held-out episodes" not in stdout
+    path = tmp_path / "random-switch.json"  # one core test proposed, the EM controller confirmed
+    write_episodes(path, sample(FAMILY["random-switch"](), 1000, seed=2000).data)
+    code, stdout, _ = run(capsys, "learn", path, "--out", tmp_path / "em.json")
+    assert code == 0 and "(a stochastic controller of 6 states learned by EM, chosen on held-out episodes)" in stdout
 
 
 def test_learn_says_when_groups_of_episodes_were_learned_apart(tmp_path, capsys):

@@ -291,17 +291,41 @@ def test_one_core_test_never_keeps_the_context_on_reactive_teachers(monkeypatch)
     assert len(verdicts) >= 15 and not any(verdicts)
 
 
-def test_one_core_test_keeps_the_context_where_the_teacher_has_memory():
-    """three-mode at 1000 steps: discovery proposes one core test, yet the controller's gain
-    is beyond the margin over five folds; the default keeps it and predicts better than the
-    counts (measured: 0.200 -> 0.177, Baum-Welch with 3 states 0.178)."""
+def test_one_core_test_keeps_memory_where_the_teacher_has_it():
+    """three-mode at 1000 steps: discovery proposes one core test, yet candidates with memory
+    beat the counts beyond the margin over five folds. Without the EM candidate the context
+    controller is kept and predicts better than the counts (measured: 0.200 -> 0.177,
+    Baum-Welch with the teacher's states 0.178); by default the EM controller's five-fold gain
+    is the larger, it is kept and predicts better still (0.162)."""
     from learning.ppr_learn import PPRLearner
 
     teacher = FAMILY["three-mode"]()
     w = teacher.world()
     data = sample(teacher, 1000, seed=1000, world=w).data
     test = sample(teacher, 3000, seed=999, world=w)
-    default, without = PPRLearner().fit(data), PPRLearner(context=False).fit(data)
-    assert without.rank_ == 1 and default.kept_ == "context" and default.rank_ > 1
-    rmsd = [evaluate(m.model_, test.data.episodes, test.distributions)["rmsd"] for m in (default, without)]
-    assert rmsd[0] < 0.95 * rmsd[1]
+    default, no_em, counts = PPRLearner().fit(data), PPRLearner(em=False).fit(data), PPRLearner(context=False, em=False).fit(data)
+    assert counts.rank_ == 1 and no_em.kept_ == "context" and no_em.rank_ > 1
+    assert default.kept_ == "em" and default.n_states_ == 2 * 3
+    rmsd = [evaluate(m.model_, test.data.episodes, test.distributions)["rmsd"] for m in (default, no_em, counts)]
+    assert rmsd[1] < 0.95 * rmsd[2] and rmsd[0] < 0.95 * rmsd[1]
+
+
+def test_one_core_test_keeps_the_em_controller_where_the_mode_switches_at_random():
+    """random-switch at 1000 steps (the bench's second training set): discovery proposes one core
+    test, no merged machine (deterministic in the history) nor the context controller beats the
+    counts by the margin, and EM's controller of two states per observation does (3.6 standard
+    errors over five folds, scripts/memory_evidence.py): kept, it predicts at 0.083 where the
+    counts do at 0.145 (Baum-Welch told the teacher's states: 0.074). It is seeded: a second fit
+    gives the same model."""
+    from learning.ppr_learn import PPRLearner
+
+    teacher = FAMILY["random-switch"]()
+    w = teacher.world()
+    data = sample(teacher, 1000, seed=2000, world=w).data
+    test = sample(teacher, 3000, seed=999, world=w)
+    default, no_em = PPRLearner().fit(data), PPRLearner(em=False).fit(data)
+    assert no_em.kept_ == "ppr" and no_em.rank_ == 1
+    assert default.kept_ == "em"
+    rmsd = [evaluate(m.model_, test.data.episodes, test.distributions)["rmsd"] for m in (default, no_em)]
+    assert rmsd[0] < 0.6 * rmsd[1]
+    np.testing.assert_array_equal(PPRLearner().fit(data).model_.m_oaq, default.model_.m_oaq)

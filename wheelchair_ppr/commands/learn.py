@@ -63,6 +63,8 @@ def _kept(learner: PPRLearner) -> str:
         return f"merged histories, a machine of {learner.n_states_} states"
     if learner.kept_ == "context":
         return "the context controller"
+    if learner.kept_ == "em":
+        return f"a stochastic controller of {learner.n_states_} states learned by EM"
     return f"{learner.rank_} core tests"
 
 
