@@ -68,6 +68,13 @@ EM_STATES_PER_OBSERVATION = 2
 #: the square of the states, and on a route segment (about ten observations seen, 20 to 22
 #: states) the candidate took 4 s of a 5 s fit, where it was refused (docs/ppr.md).
 EM_MAX_STATES = 12
+#: ... and only where EM's work, the steps of the distinct episodes (EM counts a repeated episode
+#: once) times the states squared, is at most this: about 1 s of EM on this project's 2-core
+#: machine. A reactive stream of 100-step episodes over 6 observations (12 states) at 20,000 steps
+#: is 2.9 million, where the candidate cost 23 s of a 30 s fit to be refused; the obstacle
+#: protocol's 3-step episodes repeat: 10^5 steps of them are 37,000, the memory teachers at 1000 steps
+#: 16,000 to 36,000.
+EM_MAX_WORK = 250_000
 EM_RESTARTS = 3
 EM_MAX_ITER = 300
 #: EM stops when an iteration gains less than this per step (the baseline's default is 1e-7): the
@@ -438,6 +445,13 @@ def em_controller(fit: EpisodeSet):
     return PPRModel(ppr.observations, ppr.actions, ppr.core_tests, ppr.initial, m_oa, m_oaq), k
 
 
+def em_work(data: EpisodeSet, n_states: int) -> int:
+    """EM's work per iteration on ``data``, up to a constant: the steps of its distinct episodes
+    (Baum-Welch merges repeated ones) times ``n_states`` squared."""
+    distinct = {e.tobytes(): len(e) for e in data.episodes}
+    return sum(distinct.values()) * n_states * n_states
+
+
 def _em_log_probs(fit: EpisodeSet, split: tuple[PrefixTree, PrefixTree]) -> np.ndarray:
     model, _ = em_controller(fit)
     return held_out_log_probs(split[1], model.initial, model.m_oa, model.m_oaq)
@@ -449,7 +463,7 @@ def em_over_counts(data: EpisodeSet, val_tree: PrefixTree, counts_log_probs: np.
     (:func:`em_controller`) over the counts where it is beyond ``ONE_TEST_MARGIN`` standard
     errors, -inf otherwise (the rule the machines and the context controller meet; the fixed fifth
     screens first, a higher score than the counts'); -inf without trying where it would have more
-    than ``EM_MAX_STATES`` states.
+    than ``EM_MAX_STATES`` states or more work than ``EM_MAX_WORK`` (:func:`em_work`).
 
     Why: a teacher whose mode switches at random (random-switch at 1000 steps) leaves discovery at
     one core test, and neither the merged machines (deterministic in the history) nor the context
@@ -457,7 +471,8 @@ def em_over_counts(data: EpisodeSet, val_tree: PrefixTree, counts_log_probs: np.
     observation does on some training sets (3.4 and 3.6 standard errors over five folds where the
     counts predict at 0.14 and it at 0.08). On the family's reactive null it loses to the counts
     (its largest gain on 36 sets 0.86 standard errors; ``scripts/memory_evidence.py --null``)."""
-    if EM_STATES_PER_OBSERVATION * len(np.unique(data.steps()[:, 0])) > EM_MAX_STATES:
+    k = EM_STATES_PER_OBSERVATION * len(np.unique(data.steps()[:, 0]))
+    if k > EM_MAX_STATES or em_work(data, k) > EM_MAX_WORK:
         return -np.inf
     fit = four_fifths(data)
     first = _gain(val_tree.count, _em_log_probs(fit, (None, val_tree)), counts_log_probs)
