@@ -653,3 +653,43 @@ def test_where_one_core_test_is_proposed_the_fifth_only_screens():
     default = PPRLearner().fit(data)
     assert default.kept_ == "context"
     assert default.model_.log_likelihood(test.episodes) > without.model_.log_likelihood(test.episodes) + 10
+
+
+def _reactive_stream(n_obs: int, steps: int, length: int, seed: int) -> EpisodeSet:
+    """A reactive teacher (Pr(a | o) from a flat Dirichlet) over episodes of ``length`` steps."""
+    rng = np.random.default_rng(seed)
+    pi = rng.dirichlet(np.ones(3), size=n_obs)
+    episodes = []
+    for _ in range(steps // length):
+        o = rng.integers(n_obs, size=length)
+        a = (pi[o].cumsum(axis=1) > rng.random((length, 1))).argmax(axis=1)
+        episodes.append(np.column_stack([o, a]))
+    return EpisodeSet([f"o{i}" for i in range(n_obs)], ["a", "b", "c"], episodes)
+
+
+def test_em_work_counts_a_repeated_episode_once():
+    from learning.ppr_select import em_work
+
+    e, f = np.array([[0, 1], [1, 2]]), np.array([[1, 0], [0, 0], [1, 1]])
+    data = EpisodeSet(["x", "y"], ["a", "b", "c"], [e, f, e.copy(), e.copy()])
+    assert em_work(data, 4) == (2 + 3) * 16
+
+
+@pytest.mark.parametrize("n_obs, length, steps, reason", [(7, 2, 1000, "states"), (6, 100, 3000, "work")])
+def test_the_em_candidate_is_not_tried_beyond_its_states_or_its_work(monkeypatch, n_obs, length, steps, reason):
+    """Where one core test is proposed, EM is skipped with more than EM_MAX_STATES states (7
+    observations seen: 14) or more than EM_MAX_WORK (100-step episodes over 6 observations at
+    3000 steps: 3000 x 12^2 = 432,000), where it would cost seconds to be refused."""
+    import learning.ppr_select as ps
+
+    data = _reactive_stream(n_obs, steps, length, seed=3)
+    k = ps.EM_STATES_PER_OBSERVATION * n_obs
+    assert (k > ps.EM_MAX_STATES) == (reason == "states")
+    assert (ps.em_work(data, k) > ps.EM_MAX_WORK) == (reason == "work")
+
+    def never(fit):
+        raise AssertionError("the EM candidate was learned")
+
+    monkeypatch.setattr(ps, "em_controller", never)
+    learner = PPRLearner().fit(data)
+    assert len(learner.discovered_tests_) == 1 and learner.kept_ == "ppr"
