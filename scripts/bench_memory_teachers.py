@@ -125,13 +125,16 @@ def main(argv: list[str] | None = None) -> int:
         figure(rows, Path(args.figure))
         print(f"figure: {args.figure}")
         return 0
-    names = args.teachers.split(",") if args.teachers else list(FAMILY)
-    unknown = [n for n in names if n not in FAMILY]
-    if unknown:
-        parser.error(f"unknown teacher {unknown[0]!r}; choose from {', '.join(FAMILY)}")
+    from learning.errors import UserInputError
+    from sim.memory_teachers import family_names, step_counts
+
     sizes, trials = (SIZES[::2], 1) if args.quick else (SIZES, args.trials)
-    if args.sizes:
-        sizes = [int(x) for x in args.sizes.split(",")]
+    try:
+        names = family_names(args.teachers) if args.teachers else list(FAMILY)
+        if args.sizes:
+            sizes = step_counts(args.sizes)
+    except UserInputError as e:
+        parser.error(str(e))
     if args.quick and not args.teachers:
         names = names[:2]
     print(HEAD)

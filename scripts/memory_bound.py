@@ -72,16 +72,13 @@ def bounds(teacher, train, test, ridge: float) -> dict[str, float]:
 
 
 def measure(names, sizes, trials: int, ridge: float) -> list[dict]:
-    from sim.memory_teachers import FAMILY, sample
+    from sim.memory_teachers import bench_sets
 
     rows = []
     for name in names:
-        teacher = FAMILY[name]()
-        world = teacher.world()
-        test = sample(teacher, 3000, seed=999, world=world)  # the bench's test stream
         for steps in sizes:
-            got = [bounds(teacher, sample(teacher, steps, seed=1000 * trial + steps, world=world), test, ridge)
-                   for trial in range(trials)]  # the bench's training seeds
+            got = [bounds(teacher, train, test, ridge)
+                   for teacher, _, _, train, test in bench_sets(name, [steps], trials)]
             row = {"teacher": name, "steps": steps}
             row.update({k: float(np.mean([g[k] for g in got])) for k in got[0]})
             rows.append(row)
@@ -92,26 +89,17 @@ def measure(names, sizes, trials: int, ridge: float) -> list[dict]:
 
 
 def main(argv=None) -> int:
+    from sim.memory_teachers import add_family_arguments, family_arguments
+
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--teachers", default="random-switch,flip")
-    p.add_argument("--sizes", default="1000,3000,6000,30000")
-    p.add_argument("--trials", type=int, default=2)
+    add_family_arguments(p, "random-switch,flip", "1000,3000,6000,30000", 2)
     p.add_argument("--ridge", type=float, default=1e-3,
                    help="ridge of the PPR-class refinement towards its start, the truth (small)")
     a = p.parse_args(argv)
-    from sim.memory_teachers import FAMILY
-
-    names = a.teachers.split(",")
-    unknown = [n for n in names if n not in FAMILY]
-    if unknown:
-        p.error(f"unknown teacher {unknown[0]!r}; the family: {', '.join(FAMILY)}")
-    try:
-        sizes = [int(s) for s in a.sizes.split(",")]
-    except ValueError:
-        p.error(f"--sizes must be comma-separated integers, got {a.sizes!r}")
-    if min(sizes) < 1 or a.trials < 1 or a.ridge < 0:
-        p.error("sizes and --trials must be at least 1, --ridge at least 0")
-    measure(names, sizes, a.trials, a.ridge)
+    names, sizes, trials = family_arguments(p, a)
+    if a.ridge < 0:
+        p.error("--ridge must be at least 0")
+    measure(names, sizes, trials, a.ridge)
     return 0
 
 

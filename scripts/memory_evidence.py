@@ -67,39 +67,34 @@ def measure(names, sizes, trials: int) -> list[dict]:
     from learning.ppr_learn import PPRLearner
     from learning.ppr_select import ONE_TEST_MARGIN
     from learning.ppr_variants import fsc_to_ppr
-    from sim.memory_teachers import FAMILY, em_controller_class, oracle, sample
+    from sim.memory_teachers import bench_sets, em_controller_class, oracle
 
     rows = []
     for name in names:
-        teacher = FAMILY[name]()
-        world = teacher.world()
-        test = sample(teacher, 3000, seed=999, world=world)  # the bench's test stream
-        for steps in sizes:
-            for trial in range(trials):
-                train = sample(teacher, steps, seed=1000 * trial + steps, world=world)  # the bench's seeds
-                n_states = teacher.n_states * train.data.n_observations
+        for teacher, steps, trial, train, test in bench_sets(name, sizes, trials):
+            n_states = teacher.n_states * train.data.n_observations
 
-                def score(model):
-                    return evaluate(model, test.data.episodes, test.distributions)["rmsd"]
+            def score(model):
+                return evaluate(model, test.data.episodes, test.distributions)["rmsd"]
 
-                learner = PPRLearner().fit(train.data)
-                candidates = {
-                    "controller class": lambda fit: fsc_to_ppr(em_controller_class(teacher, fit)),
-                    "Baum-Welch": lambda fit, t=trial: fsc_to_ppr(
-                        BaumWelch(n_states=n_states, n_restarts=3, max_iter=300, seed=t).fit(fit).model_),
-                }
-                row = {"teacher": name, "steps": steps, "trial": trial,
-                       "proposed": len(learner.discovered_tests_), "kept": learner.kept_,
-                       "default": score(learner.model_), "oracle": score(oracle(teacher, train))}
-                for label, cand in candidates.items():
-                    gain, se = five_fold_gain(train.data, cand)
-                    row[label] = (gain, se)
-                rows.append(row)
-                parts = "  ".join(f"{k} {row[k][0]:+6.1f} nats = {row[k][0] / row[k][1]:4.2f} se"
-                                  for k in candidates)
-                print(f"{name:14s} {steps:6d} trial {trial}: proposed {row['proposed']:2d}, default "
-                      f"{row['default']:.4f} ({row['kept']}), oracle {row['oracle']:.4f};  {parts}"
-                      f"  (margin {ONE_TEST_MARGIN:.1f} se)", flush=True)
+            learner = PPRLearner().fit(train.data)
+            candidates = {
+                "controller class": lambda fit: fsc_to_ppr(em_controller_class(teacher, fit)),
+                "Baum-Welch": lambda fit, t=trial: fsc_to_ppr(
+                    BaumWelch(n_states=n_states, n_restarts=3, max_iter=300, seed=t).fit(fit).model_),
+            }
+            row = {"teacher": name, "steps": steps, "trial": trial,
+                   "proposed": len(learner.discovered_tests_), "kept": learner.kept_,
+                   "default": score(learner.model_), "oracle": score(oracle(teacher, train))}
+            for label, cand in candidates.items():
+                gain, se = five_fold_gain(train.data, cand)
+                row[label] = (gain, se)
+            rows.append(row)
+            parts = "  ".join(f"{k} {row[k][0]:+6.1f} nats = {row[k][0] / row[k][1]:4.2f} se"
+                              for k in candidates)
+            print(f"{name:14s} {steps:6d} trial {trial}: proposed {row['proposed']:2d}, default "
+                  f"{row['default']:.4f} ({row['kept']}), oracle {row['oracle']:.4f};  {parts}"
+                  f"  (margin {ONE_TEST_MARGIN:.1f} se)", flush=True)
     return rows
 
 
@@ -128,29 +123,18 @@ def null_gains(sizes) -> list[float]:
 
 
 def main(argv=None) -> int:
+    from sim.memory_teachers import add_family_arguments, family_arguments
+
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--teachers", default="random-switch")
-    p.add_argument("--sizes", default="1000")
-    p.add_argument("--trials", type=int, default=4)
+    add_family_arguments(p, "random-switch", "1000", 4)
     p.add_argument("--null", action="store_true",
                    help="Baum-Welch's chance gains on the reactive null instead of the teachers")
     a = p.parse_args(argv)
-    from sim.memory_teachers import FAMILY
-
-    names = a.teachers.split(",")
-    unknown = [n for n in names if n not in FAMILY]
-    if unknown:
-        p.error(f"unknown teacher {unknown[0]!r}; the family: {', '.join(FAMILY)}")
-    try:
-        sizes = [int(s) for s in a.sizes.split(",")]
-    except ValueError:
-        p.error(f"--sizes must be comma-separated integers, got {a.sizes!r}")
-    if min(sizes) < 1 or a.trials < 1:
-        p.error("sizes and --trials must be at least 1")
+    names, sizes, trials = family_arguments(p, a)
     if a.null:
         null_gains(sizes)
     else:
-        measure(names, sizes, a.trials)
+        measure(names, sizes, trials)
     return 0
 
 

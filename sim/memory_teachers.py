@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from learning.episodes import EpisodeSet
+from learning.errors import UserInputError
 from learning.policy import PolicyModel
 
 ACTIONS = ["forward", "left", "right"]
@@ -216,6 +217,58 @@ FAMILY: dict[str, Callable[[], MemoryTeacher]] = {
     "three-mode": three_mode_teacher,
     "grid-flip": grid_flip_teacher,
 }
+
+
+def bench_sets(name: str, sizes, trials: int):
+    """The memory benchmark's sets (scripts/bench_memory_teachers.py, and the scripts that measure
+    on the same ones): per size and trial, ``(teacher, steps, trial, train, test)``, the training
+    sample seeded by ``1000 * trial + steps`` and one test stream of 3000 steps (seed 999)."""
+    teacher = FAMILY[name]()
+    world = teacher.world()
+    test = sample(teacher, 3000, seed=999, world=world)
+    for steps in sizes:
+        for trial in range(trials):
+            yield teacher, steps, trial, sample(teacher, steps, seed=1000 * trial + steps, world=world), test
+
+
+def family_names(text: str) -> list[str]:
+    """The teachers of :data:`FAMILY` named in ``text``, comma-separated (the scripts' --teachers);
+    a :class:`UserInputError` names the first unknown one."""
+    names = text.split(",")
+    unknown = [n for n in names if n not in FAMILY]
+    if unknown:
+        raise UserInputError(f"unknown teacher {unknown[0]!r}; the family: {', '.join(FAMILY)}")
+    return names
+
+
+def add_family_arguments(parser, teachers: str, sizes: str, trials: int) -> None:
+    """--teachers, --sizes and --trials, as the scripts over the family take them."""
+    parser.add_argument("--teachers", default=teachers, help=f"comma-separated names (default {teachers})")
+    parser.add_argument("--sizes", default=sizes, help=f"comma-separated training steps (default {sizes})")
+    parser.add_argument("--trials", type=int, default=trials, help=f"training sets per size (default {trials})")
+
+
+def family_arguments(parser, args) -> tuple[list[str], list[int], int]:
+    """The teachers, sizes and trials of :func:`add_family_arguments`, or the parser's one-line
+    error (exit 2)."""
+    try:
+        names, sizes = family_names(args.teachers), step_counts(args.sizes)
+    except UserInputError as e:
+        parser.error(str(e))
+    if args.trials < 1:
+        parser.error("--trials must be at least 1")
+    return names, sizes, args.trials
+
+
+def step_counts(text: str) -> list[int]:
+    """Training sizes in steps, comma-separated (the scripts' --sizes), each at least 1."""
+    try:
+        sizes = [int(s) for s in text.split(",")]
+    except ValueError:
+        raise UserInputError(f"sizes must be comma-separated integers, got {text!r}") from None
+    if min(sizes) < 1:
+        raise UserInputError(f"sizes must be at least 1, got {text!r}")
+    return sizes
 
 
 # ------------------------------------------------------------------------------- sampling

@@ -329,3 +329,14 @@ def test_one_core_test_keeps_the_em_controller_where_the_mode_switches_at_random
     rmsd = [evaluate(m.model_, test.data.episodes, test.distributions)["rmsd"] for m in (default, no_em)]
     assert rmsd[0] < 0.6 * rmsd[1]
     np.testing.assert_array_equal(PPRLearner().fit(data).model_.m_oaq, default.model_.m_oaq)
+
+
+def test_the_scripts_name_teachers_and_sizes_or_say_what_is_wrong():
+    from learning.errors import UserInputError
+    from sim.memory_teachers import family_names, step_counts
+
+    assert family_names("flip,random-switch") == ["flip", "random-switch"]
+    assert step_counts("1000,3000") == [1000, 3000]
+    for bad, call in (("flip,nope", family_names), ("1000,x", step_counts), ("0", step_counts)):
+        with pytest.raises(UserInputError, match="nope|integers|at least 1"):
+            call(bad)
