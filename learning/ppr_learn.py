@@ -81,8 +81,13 @@ class PPRLearner:
     ``learning.ppr_select.MAX_CONTEXT_PARAMETERS``),
     and keeps it where it predicts the held-out fifth better than the choice among the others by
     more than one standard error. Where discovery proposes one core test (a reactive teacher's
-    case) only the controller is scored, against the per-observation counts, and the five folds
-    must confirm its gain by ``learning.ppr_select.ONE_TEST_MARGIN`` standard errors.
+    case; with ``context`` on) the machines, the controller and, with ``em`` (None: on with the
+    noise cutoff), the stochastic controller learned by EM
+    (:func:`learning.ppr_select.em_controller`: Baum-Welch with two states per observation seen,
+    written as a PPR) are scored against the per-observation counts, and the five folds must
+    confirm a gain by ``learning.ppr_select.ONE_TEST_MARGIN`` standard errors; of the machines
+    and the EM controller confirmed, the one with the largest five-fold gain is the choice, which
+    the context controller must exceed.
     ``groups`` (None: on with the noise cutoff) first splits the episodes into groups whose
     observations never meet (:mod:`learning.ppr_components`), learns each group apart with these
     same parameters (``max_core_tests`` and the candidates' budgets then hold per group) and
@@ -99,8 +104,9 @@ class PPRLearner:
     ``n_states_`` (the level and number of states of the machine kept, None when the refined
     PPR is kept); ``context_score_`` (the context candidate's held-out log-likelihood: its PPR's
     where the controller won as itself and was converted, the controller's where it did not;
-    None when not scored) and ``kept_`` (``"ppr"``, ``"machine"``, ``"em"`` or ``"context"``: which
-    candidate ``model_`` is; ``n_states_`` is then the EM controller's number of states too; ``"groups"`` when the episodes were learned in groups: then ``groups_`` holds
+    None when not scored) and ``kept_`` (``"ppr"``, ``"machine"``, ``"em"`` (``n_states_`` is then
+    the EM controller's number of states) or ``"context"``: which candidate ``model_`` is;
+    ``"groups"`` when the episodes were learned in groups: then ``groups_`` holds
     the learner of each group, in the order of their first episodes, with their own attributes,
     and only ``model_``, ``core_tests_``, ``rank_`` and ``n_steps_`` are set here; ``groups_`` is
     None otherwise).

@@ -31,17 +31,13 @@ def measure(names, sizes, trials: int, with_bw: bool) -> list[dict]:
     from learning.baum_welch import BaumWelch
     from learning.metrics import evaluate
     from learning.ppr_learn import PPRLearner
-    from sim.memory_teachers import FAMILY, oracle, sample
+    from sim.memory_teachers import bench_sets, oracle
 
     rows = []
     for name in names:
-        teacher = FAMILY[name]()
-        world = teacher.world()
-        test = sample(teacher, 3000, seed=999, world=world)
         for steps in sizes:
             acc: dict[str, list] = {}
-            for trial in range(trials):
-                train = sample(teacher, steps, seed=1000 * trial + steps, world=world)
+            for teacher, _, trial, train, test in bench_sets(name, [steps], trials):
 
                 def score(model, test=test):
                     return evaluate(model, test.data.episodes, test.distributions)["rmsd"]
