@@ -277,8 +277,8 @@ class PPRLearner:
         self.context_score_ = None
         over_folds = None
         if split is not None and one_test:
-            # the counts are the choice to beat: a machine, then the controller, each confirmed
-            # over five folds, the controller only beyond the machine's five-fold gain
+            # the counts are the choice to beat: a machine or the EM controller, then the context
+            # controller, each confirmed over five folds, the last only beyond the others' gain
             best_log_probs = one_test_log_probs(split, tests, self.max_history, self.refit_iterations)
             folds = one_test_folds(data, depth, tests, self.max_history, self.refit_iterations)
             machine_gain = -np.inf
