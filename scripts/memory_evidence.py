@@ -74,14 +74,14 @@ def measure(names, sizes, trials: int) -> list[dict]:
         for teacher, steps, trial, train, test in bench_sets(name, sizes, trials):
             n_states = teacher.n_states * train.data.n_observations
 
-            def score(model):
+            def score(model, test=test):
                 return evaluate(model, test.data.episodes, test.distributions)["rmsd"]
 
             learner = PPRLearner().fit(train.data)
             candidates = {
-                "controller class": lambda fit: fsc_to_ppr(em_controller_class(teacher, fit)),
-                "Baum-Welch": lambda fit, t=trial: fsc_to_ppr(
-                    BaumWelch(n_states=n_states, n_restarts=3, max_iter=300, seed=t).fit(fit).model_),
+                "controller class": lambda fit, teacher=teacher: fsc_to_ppr(em_controller_class(teacher, fit)),
+                "Baum-Welch": lambda fit, t=trial, k=n_states: fsc_to_ppr(
+                    BaumWelch(n_states=k, n_restarts=3, max_iter=300, seed=t).fit(fit).model_),
             }
             row = {"teacher": name, "steps": steps, "trial": trial,
                    "proposed": len(learner.discovered_tests_), "kept": learner.kept_,
