@@ -69,18 +69,20 @@ EM_STATES_PER_OBSERVATION = 2
 #: states) the candidate took 4 s of a 5 s fit, where it was refused (docs/ppr.md).
 EM_MAX_STATES = 12
 #: ... and only where EM's work, the steps of the distinct episodes (EM counts a repeated episode
-#: once) times the states squared, is at most this: about 1 s of EM on this project's 2-core
-#: machine. A reactive stream of 100-step episodes over 6 observations (12 states) at 20,000 steps
-#: is 2.9 million, where the candidate cost 23 s of a 30 s fit to be refused; the obstacle
-#: protocol's 3-step episodes repeat: 10^5 steps of them are 37,000, the memory teachers at 1000 steps
-#: 16,000 to 36,000.
-EM_MAX_WORK = 250_000
+#: once) times the states squared, is at most this: about 0.3 s an EM fit on this project's 2-core
+#: machine, six fits where the fifth lets it to the folds. Two teachers' 1200 steps over 6
+#: observations (12 states) are 173,000: the candidate took 3.7 s of a 4.4 s fit there, to be
+#: refused over the folds; a reactive stream of 100-step episodes over 6 observations at 20,000
+#: steps is 2.9 million (23 s of a 30 s fit). The obstacle protocol's 3-step episodes repeat:
+#: 10^5 steps of them are 37,000, the memory teachers at 1000 steps 16,000 to 36,000.
+EM_MAX_WORK = 100_000
 EM_RESTARTS = 3
-EM_MAX_ITER = 300
+EM_MAX_ITER = 100
 #: EM stops when an iteration gains less than this per step (the baseline's default is 1e-7): the
-#: candidate must gain several nats to be kept, and on reactive data, where it is refused, EM
-#: creeps on for hundreds of iterations (obstacle 3000 steps: 0.31 -> 0.20 s, 10^5: 0.76 -> 0.35 s)
-EM_TOL = 1e-5
+#: candidate must gain several nats over the folds to be kept (0.1 nats per iteration on 1000
+#: steps is far below that), and on reactive data, where it is refused, EM creeps on for hundreds
+#: of iterations (obstacle 3000 steps: a fit 0.35 s at 1e-7 and 300 iterations, 0.15 s now)
+EM_TOL = 1e-4
 EM_SEED = 0
 
 

@@ -314,7 +314,7 @@ def test_one_core_test_keeps_the_em_controller_where_the_mode_switches_at_random
     """random-switch at 1000 steps (the bench's second training set): discovery proposes one core
     test, no merged machine (deterministic in the history) nor the context controller beats the
     counts by the margin, and EM's controller of two states per observation does (3.6 standard
-    errors over five folds, scripts/memory_evidence.py): kept, it predicts at 0.083 where the
+    errors over five folds, scripts/memory_evidence.py): kept, it predicts at 0.084 where the
     counts do at 0.145 (Baum-Welch told the teacher's states: 0.074). It is seeded: a second fit
     gives the same model."""
     from learning.ppr_learn import PPRLearner

@@ -675,7 +675,7 @@ def test_em_work_counts_a_repeated_episode_once():
     assert em_work(data, 4) == (2 + 3) * 16
 
 
-@pytest.mark.parametrize("n_obs, length, steps, reason", [(7, 2, 1000, "states"), (6, 100, 3000, "work")])
+@pytest.mark.parametrize("n_obs, length, steps, reason", [(7, 2, 400, "states"), (6, 100, 3000, "work")])
 def test_the_em_candidate_is_not_tried_beyond_its_states_or_its_work(monkeypatch, n_obs, length, steps, reason):
     """Where one core test is proposed, EM is skipped with more than EM_MAX_STATES states (7
     observations seen: 14) or more than EM_MAX_WORK (100-step episodes over 6 observations at
