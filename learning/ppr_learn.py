@@ -224,6 +224,7 @@ class PPRLearner:
         self.refine_iterations_ = 0
         merge_on = self.epsilon is None if self.merge is None else self.merge
         context_on = self.epsilon is None if self.context is None else self.context
+        em_on = self.epsilon is None if self.em is None else self.em
         # one core test proposed: the machines and the context controller are scored against the
         # counts with evidence over five folds
         one_test = (context_on and data is not None and not tree.exact and len(tests) == 1
@@ -286,7 +287,7 @@ class PPRLearner:
                 merged = merge_candidates(split, self.max_core_tests)
                 self.merge_scores_ = merged.scores
                 alpha_merge, machine_gain = machine_over_counts(split[1], best_log_probs, merged, folds)
-            if self.epsilon is None if self.em is None else self.em:
+            if em_on:
                 em_gain = em_over_counts(data, split[1], best_log_probs, folds)
                 if em_gain > machine_gain:  # the EM controller is the choice to beat now
                     alpha_merge, machine_gain, keep_em = None, em_gain, True

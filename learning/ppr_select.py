@@ -433,7 +433,7 @@ def em_controller(fit: EpisodeSet):
     seen; an observation never seen gets zero parameters, as in the counting model: a uniform
     prediction and eq. 4's restart, not the controller's guess from its states). Returns (PPR
     model, number of states)."""
-    seen = np.unique(np.concatenate([e[:, 0] for e in fit.episodes]))
+    seen = np.unique(fit.steps()[:, 0])
     k = EM_STATES_PER_OBSERVATION * len(seen)
     # fitted on the ids that occur (a route segment shows about ten of 272), as the baseline is
     em = fit_fsc_compact(BaumWelch(n_states=k, n_restarts=EM_RESTARTS, max_iter=EM_MAX_ITER, tol=EM_TOL,
@@ -454,9 +454,9 @@ def em_work(data: EpisodeSet, n_states: int) -> int:
     return sum(distinct.values()) * n_states * n_states
 
 
-def _em_log_probs(fit: EpisodeSet, split: tuple[PrefixTree, PrefixTree]) -> np.ndarray:
+def _em_log_probs(fit: EpisodeSet, val_tree: PrefixTree) -> np.ndarray:
     model, _ = em_controller(fit)
-    return held_out_log_probs(split[1], model.initial, model.m_oa, model.m_oaq)
+    return held_out_log_probs(val_tree, model.initial, model.m_oa, model.m_oaq)
 
 
 def em_over_counts(data: EpisodeSet, val_tree: PrefixTree, counts_log_probs: np.ndarray,
@@ -477,10 +477,10 @@ def em_over_counts(data: EpisodeSet, val_tree: PrefixTree, counts_log_probs: np.
     if k > EM_MAX_STATES or em_work(data, k) > EM_MAX_WORK:
         return -np.inf
     fit = four_fifths(data)
-    first = _gain(val_tree.count, _em_log_probs(fit, (None, val_tree)), counts_log_probs)
+    first = _gain(val_tree.count, _em_log_probs(fit, val_tree), counts_log_probs)
     if first[0] <= 0:
         return -np.inf
-    gain = folds.gain(first, _em_log_probs)
+    gain = folds.gain(first, lambda fit, split: _em_log_probs(fit, split[1]))
     return gain[0] if _confirmed(gain) else -np.inf
 
 

@@ -28,16 +28,18 @@ SIZES = [1000, 3000, 6000, 30000]
 
 
 def measure(names, sizes, trials: int, with_bw: bool) -> list[dict]:
+    from itertools import groupby
+
     from learning.baum_welch import BaumWelch
     from learning.metrics import evaluate
     from learning.ppr_learn import PPRLearner
     from sim.memory_teachers import bench_sets, oracle
 
     rows = []
-    for name in names:
-        for steps in sizes:
+    for name in names:  # the sets of one size follow each other
+        for steps, sets in groupby(bench_sets(name, sizes, trials), key=lambda s: s[1]):
             acc: dict[str, list] = {}
-            for teacher, _, trial, train, test in bench_sets(name, [steps], trials):
+            for teacher, _, trial, train, test in sets:
 
                 def score(model, test=test):
                     return evaluate(model, test.data.episodes, test.distributions)["rmsd"]

@@ -72,13 +72,14 @@ def bounds(teacher, train, test, ridge: float) -> dict[str, float]:
 
 
 def measure(names, sizes, trials: int, ridge: float) -> list[dict]:
+    from itertools import groupby
+
     from sim.memory_teachers import bench_sets
 
     rows = []
-    for name in names:
-        for steps in sizes:
-            got = [bounds(teacher, train, test, ridge)
-                   for teacher, _, _, train, test in bench_sets(name, [steps], trials)]
+    for name in names:  # the sets of one size follow each other
+        for steps, sets in groupby(bench_sets(name, sizes, trials), key=lambda s: s[1]):
+            got = [bounds(teacher, train, test, ridge) for teacher, _, _, train, test in sets]
             row = {"teacher": name, "steps": steps}
             row.update({k: float(np.mean([g[k] for g in got])) for k in got[0]})
             rows.append(row)

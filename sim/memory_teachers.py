@@ -241,6 +241,17 @@ def family_names(text: str) -> list[str]:
     return names
 
 
+def step_counts(text: str) -> list[int]:
+    """Training sizes in steps, comma-separated (the scripts' --sizes), each at least 1."""
+    try:
+        sizes = [int(s) for s in text.split(",")]
+    except ValueError:
+        raise UserInputError(f"sizes must be comma-separated integers, got {text!r}") from None
+    if min(sizes) < 1:
+        raise UserInputError(f"sizes must be at least 1, got {text!r}")
+    return sizes
+
+
 def add_family_arguments(parser, teachers: str, sizes: str, trials: int) -> None:
     """--teachers, --sizes and --trials, as the scripts over the family take them."""
     parser.add_argument("--teachers", default=teachers, help=f"comma-separated names (default {teachers})")
@@ -258,17 +269,6 @@ def family_arguments(parser, args) -> tuple[list[str], list[int], int]:
     if args.trials < 1:
         parser.error("--trials must be at least 1")
     return names, sizes, args.trials
-
-
-def step_counts(text: str) -> list[int]:
-    """Training sizes in steps, comma-separated (the scripts' --sizes), each at least 1."""
-    try:
-        sizes = [int(s) for s in text.split(",")]
-    except ValueError:
-        raise UserInputError(f"sizes must be comma-separated integers, got {text!r}") from None
-    if min(sizes) < 1:
-        raise UserInputError(f"sizes must be at least 1, got {text!r}")
-    return sizes
 
 
 # ------------------------------------------------------------------------------- sampling
