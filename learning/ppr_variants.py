@@ -257,55 +257,165 @@ def _parent(c):
     return (False, steps) if flag else (False, steps[1:])
 
 
-def _contexts(codes: list[int], i: int, order: int):
-    """The contexts of the history ``codes[:i]`` from the empty one up (parents first)."""
-    out = [(False, tuple(codes[i - j: i])) for j in range(min(i, order) + 1)]
-    if i <= order:
-        out.append((True, tuple(codes[:i])))
-    return out
+class ContextTable:
+    """Every context of every step of some distinct episodes, each numbered once.
+
+    The contexts of step i of an episode with codes c (o * |A| + a) are the plain ones
+    ``(False, c[i-j:i])`` for j = 0 .. min(i, order) (the empty one, ROOT, is number 0) and, for
+    i <= order, the one that reaches the reset point, ``(True, c[:i])``. ``plain`` (steps,
+    order + 1) and ``start`` (steps,) hold their numbers, -1 where a step has none.
+
+    Numbers are assigned level by level without a loop over steps: the context of j steps is the
+    one of j - 1 steps with the code j steps back in front, so ``np.unique`` over (number at
+    j - 1, that code) numbers level j. ``keys`` are the contexts as tuples (one per context, for
+    :class:`ContextController`). Counts of a set of the episodes are then one ``np.bincount``.
+    """
+
+    def __init__(self, episodes: list[np.ndarray], n_obs: int, n_act: int, order: int) -> None:
+        self.n_obs, self.n_act, self.order = n_obs, n_act, order
+        lengths = np.array([len(e) for e in episodes], dtype=np.int64)
+        self.begin = np.concatenate([[0], np.cumsum(lengths)])
+        steps = np.concatenate(episodes) if episodes else np.zeros((0, 2), dtype=np.int64)
+        n = len(steps)
+        self.episode = np.repeat(np.arange(len(episodes)), lengths)
+        self.position = np.arange(n) - self.begin[:-1][self.episode]
+        self.obs, self.act = steps[:, 0].astype(np.int64), steps[:, 1].astype(np.int64)
+        codes = self.obs * n_act + self.act
+        self.codes = codes
+        code_list = codes.tolist()
+        n_sym = n_obs * n_act
+        self.plain = np.full((n, order + 1), -1, dtype=np.int64)
+        self.plain[:, 0] = 0
+        self.keys: list = [ROOT]
+        level_id = np.zeros(n, dtype=np.int64)
+        for j in range(1, order + 1):
+            idx = np.flatnonzero(self.position >= j)
+            if not len(idx):
+                break
+            _, first, inverse = np.unique(level_id[idx] * n_sym + codes[idx - j], return_index=True,
+                                          return_inverse=True)
+            level_id[idx] = inverse.ravel()
+            self.plain[idx, j] = len(self.keys) + level_id[idx]
+            self.keys.extend((False, tuple(code_list[s - j: s])) for s in idx[first].tolist())
+        self.start = np.full(n, -1, dtype=np.int64)
+        idx = np.flatnonzero(self.position <= order)
+        if len(idx):
+            whole = self.plain[idx, self.position[idx]]  # the plain context of the whole history
+            uniq, inverse = np.unique(whole, return_inverse=True)
+            self.start[idx] = len(self.keys) + inverse.ravel()
+            self.keys.extend((True, self.keys[g][1]) for g in uniq.tolist())
+        # every (step, context) pair once: the context's number and the step
+        has = self.plain >= 0
+        self._pair_step = np.concatenate([np.nonzero(has)[0], idx])
+        self._pair_context = np.concatenate([self.plain[has], self.start[idx]])
+
+    @property
+    def n_contexts(self) -> int:
+        return len(self.keys)
+
+    def counts(self, weights: np.ndarray) -> np.ndarray:
+        """(contexts, |O|, |A|): how often each context was followed by each step, each distinct
+        episode counted ``weights[episode]`` times (sums of whole numbers: exact in any order)."""
+        w = np.asarray(weights, dtype=np.float64)[self.episode[self._pair_step]]
+        keep = w > 0
+        n_sym = self.n_obs * self.n_act
+        flat = self._pair_context[keep] * n_sym + self.codes[self._pair_step[keep]]
+        return np.bincount(flat, weights=w[keep], minlength=self.n_contexts * n_sym).reshape(
+            self.n_contexts, self.n_obs, self.n_act)
+
+    def as_dict(self, counts: np.ndarray) -> dict:
+        """The contexts that occur (and ROOT) with their counts, as :class:`ContextController`
+        takes them."""
+        seen = counts.sum(axis=(1, 2)) > 0
+        seen[0] = True
+        return {self.keys[g]: counts[g] for g in np.flatnonzero(seen).tolist()}
+
+    def held_out_log_likelihood(self, others: np.ndarray, held: list[int], weights: np.ndarray, orders,
+                                smoothings, min_counts, starts=(True, False), floor: float = 0.0) -> np.ndarray:
+        """Log-likelihood of the distinct episodes ``held`` (each ``weights[episode]`` times)
+        under the back-off predictor of every order, smoothing, minimum count and use of start
+        contexts, an array of that shape, from the counts ``others`` of other episodes.
+
+        Each held-out step's chain is its contexts that ``others`` saw (the empty one up, then
+        the one reaching the reset point; counts only fall along it, so the known ones come
+        first); the back-off along it is then done for all steps at once.
+        """
+        n_act, kmax = self.n_act, self.order
+        out = np.zeros((len(orders), len(smoothings), len(min_counts), len(starts)))
+        if not held:
+            return out
+        held = np.asarray(held, dtype=np.int64)
+        steps = np.concatenate([np.arange(self.begin[u], self.begin[u + 1]) for u in held.tolist()])
+        if not len(steps):
+            return out
+        total = others.sum(axis=(1, 2))
+        seen = total > 0
+        seen[0] = True  # the empty context is always known (it backs off to uniform)
+        plain = self.plain[steps]
+        known = (plain >= 0) & seen[np.maximum(plain, 0)]
+        n_plain = np.cumprod(known, axis=1).sum(axis=1)
+        start = self.start[steps]
+        marked = (start >= 0) & seen[np.maximum(start, 0)]
+        length = n_plain + marked
+        levels = kmax + 2
+        chain = np.concatenate([plain, np.zeros((len(steps), 1), dtype=np.int64)], axis=1)
+        chain[np.arange(len(steps)), n_plain] = np.where(marked, start, 0)
+        inside = np.arange(levels)[None, :] < length[:, None]
+        ctx = np.where(inside, chain, 0)
+        obs = self.obs[steps]
+        N = np.where(inside[:, :, None], others[ctx, obs[:, None]], 0.0)
+        T = np.where(inside, total[ctx], 0.0)
+        position, action = self.position[steps], self.act[steps]
+        weight = np.asarray(weights, dtype=np.float64)[self.episode[steps]]
+        n_steps = len(steps)
+        idx = np.arange(n_steps)
+        unmarked = length - marked
+        last_seen = T[idx, length - 1]
+        level = np.arange(1, levels)
+        for si, beta in enumerate(smoothings):
+            p = np.full((n_steps, n_act), 1.0 / n_act)
+            vals = np.empty((n_steps, levels))
+            for lv in range(levels):
+                z = N[:, lv].sum(axis=1, keepdims=True) + beta
+                p = np.where((lv < length)[:, None], (N[:, lv] + beta * p) / z, p)
+                vals[:, lv] = (1.0 - floor) * p[idx, action] + floor / n_act
+            logs = np.log(np.maximum(vals, 1e-12))
+            deepest = logs[idx, length - 1]
+            for mi, m in enumerate(min_counts):
+                # the chain is a path from the empty context, counts decrease along it
+                ok = (T[:, 1:] >= m) & (level[None, :] < unmarked[:, None])
+                depth = np.cumprod(ok, axis=1).sum(axis=1)
+                for ki, k in enumerate(orders):
+                    plain_logs = weight * logs[idx, np.minimum(depth, k)]
+                    out[ki, si, mi, 1] += plain_logs.sum()
+                    use = marked & (position <= k) & (last_seen >= m) & (depth >= position)
+                    out[ki, si, mi, 0] += np.where(use, weight * deepest, plain_logs).sum()
+        return out
 
 
-def _unique_episodes(episodes: list[np.ndarray]) -> list[tuple[np.ndarray, float]]:
-    """Each distinct episode with its number of copies (short episodes repeat a lot)."""
-    unique: dict = {}
-    for e in episodes:
-        key = e.tobytes()
-        unique[key] = (e, unique[key][1] + 1.0 if key in unique else 1.0)
-    return list(unique.values())
-
-
-def _count(episodes: list[np.ndarray], n_act: int, n_obs: int, order: int) -> dict:
-    counts: dict = {}
-    for e, weight in _unique_episodes(episodes):
-        codes = (e[:, 0] * n_act + e[:, 1]).tolist()
-        for i, (o, a) in enumerate(e.tolist()):
-            for c in _contexts(codes, i, order):
-                row = counts.get(c)
-                if row is None:
-                    row = counts[c] = np.zeros((n_obs, n_act))
-                row[o, a] += weight
-    counts.setdefault(ROOT, np.zeros((n_obs, n_act)))
-    return counts
-
-
-def _sum_counts(parts: list[dict]) -> dict:
-    out: dict = {}
-    for part in parts:
-        for c, n in part.items():
-            out[c] = out[c] + n if c in out else n.copy()
-    return out
-
-
-def _minus(total: dict, part: dict) -> dict:
-    """The counts of ``total`` without those of ``part`` (contexts left unseen dropped)."""
-    out = {}
-    for c, n in total.items():
-        if c in part:
-            n = n - part[c]
-            if c != ROOT and not n.any():
-                continue
-        out[c] = n
-    return out
+def _distinct(groups: list[list[np.ndarray]]) -> tuple[list[np.ndarray], list[list[int]], np.ndarray]:
+    """The distinct episodes of all groups (short episodes repeat a lot), each group's distinct
+    episodes in the order they first occur in it, and (distinct, groups) copies per group."""
+    index: dict = {}
+    distinct: list[np.ndarray] = []
+    order: list[list[int]] = []
+    copies: list[dict] = []
+    for group in groups:
+        seen: dict = {}
+        for e in group:
+            key = e.tobytes()
+            u = index.get(key)
+            if u is None:
+                u = index[key] = len(distinct)
+                distinct.append(e)
+            seen[u] = seen.get(u, 0) + 1
+        order.append(list(seen))
+        copies.append(seen)
+    weights = np.zeros((len(distinct), len(groups)))
+    for g, seen in enumerate(copies):
+        for u, k in seen.items():
+            weights[u, g] = k
+    return distinct, order, weights
 
 
 def _smoothed(counts: dict, smoothing: float, n_act: int) -> dict:
@@ -422,69 +532,6 @@ class ContextController:
         return small
 
 
-def held_out_log_likelihood(counts: dict, episodes, n_act: int, orders, smoothings, min_counts,
-                            starts=(True, False), floor: float = 0.0) -> np.ndarray:
-    """Log-likelihood of ``episodes`` under the back-off predictor of every order, smoothing,
-    minimum count and use of start contexts, an array of that shape, from the counts of other
-    episodes (``_count`` at the largest order).
-
-    Each held-out step's chain of known contexts (the empty one up, then the one reaching the
-    reset point) is looked up once; the back-off along it is then done for all steps at once.
-    """
-    kmax = max(orders)
-    out = np.zeros((len(orders), len(smoothings), len(min_counts), len(starts)))
-    keys = list(counts)
-    cid = {c: i for i, c in enumerate(keys)}
-    C = np.stack([counts[c] for c in keys])  # (contexts, |O|, |A|)
-    levels = kmax + 2
-    ids, length, marked, position, action, obs, weight = [], [], [], [], [], [], []
-    for e, w in _unique_episodes(episodes):  # identical episodes score alike
-        codes = (e[:, 0] * n_act + e[:, 1]).tolist()
-        for i, (o, a) in enumerate(e.tolist()):
-            chain = [cid[c] for c in _contexts(codes, i, kmax) if c in cid]
-            ids.extend(chain)
-            length.append(len(chain))
-            marked.append(keys[chain[-1]][0])  # the context that reaches the reset point is known
-            position.append(i)
-            action.append(a)
-            obs.append(o)
-            weight.append(w)
-    if not length:
-        return out
-    length, marked = np.array(length), np.array(marked, dtype=bool)
-    position, action, weight = np.array(position), np.array(action), np.array(weight, dtype=np.float64)
-    step_of = np.repeat(np.arange(len(length)), length)
-    level_of = np.arange(len(ids)) - np.repeat(np.cumsum(length) - length, length)
-    ids = np.array(ids)
-    N = np.zeros((len(length), levels, n_act))
-    N[step_of, level_of] = C[ids, np.array(obs)[step_of]]
-    T = np.zeros((len(length), levels))
-    T[step_of, level_of] = C.sum(axis=(1, 2))[ids]
-    steps = np.arange(len(length))
-    unmarked = length - marked
-    last_seen = T[steps, length - 1]
-    level = np.arange(1, levels)
-    for si, beta in enumerate(smoothings):
-        p = np.full((len(length), n_act), 1.0 / n_act)
-        vals = np.empty((len(length), levels))
-        for lv in range(levels):
-            z = N[:, lv].sum(axis=1, keepdims=True) + beta
-            p = np.where((lv < length)[:, None], (N[:, lv] + beta * p) / z, p)
-            vals[:, lv] = (1.0 - floor) * p[steps, action] + floor / n_act
-        logs = np.log(np.maximum(vals, 1e-12))
-        deepest = logs[steps, length - 1]
-        for mi, m in enumerate(min_counts):
-            # the chain is a path from the empty context, counts decrease along it
-            ok = (T[:, 1:] >= m) & (level[None, :] < unmarked[:, None])
-            depth = np.cumprod(ok, axis=1).sum(axis=1)
-            for ki, k in enumerate(orders):
-                plain = weight * logs[steps, np.minimum(depth, k)]
-                out[ki, si, mi, 1] += plain.sum()
-                use = marked & (position <= k) & (last_seen >= m) & (depth >= position)
-                out[ki, si, mi, 0] += np.where(use, weight * deepest, plain).sum()
-    return out
-
-
 class ContextPPRLearner:
     """A PPR learned through a finite-memory controller (see the module docstring).
 
@@ -559,14 +606,16 @@ class ContextPPRLearner:
         if len(episodes) >= 2:
             folds = min(self.folds, len(episodes))
             fold = np.random.default_rng(FOLD_SEED).permutation(len(episodes)) % folds
-            # each fold counted once; the counts of the others are the total minus its own
-            # (counts are sums of ones: exact)
-            held = [[e for e, g in zip(episodes, fold) if g == f] for f in range(folds)]
-            own = [_count(h, n_act, n_obs, max(orders)) for h in held]
-            total = _sum_counts(own)
+            # every context numbered once over all folds; the counts of the others are the
+            # total minus the fold's own (counts are sums of ones: exact)
+            distinct, held, copies = _distinct([[e for e, g in zip(episodes, fold) if g == f]
+                                                for f in range(folds)])
+            table = ContextTable(distinct, n_obs, n_act, max(orders))
+            total = table.counts(copies.sum(axis=1))
             for f in range(folds):
-                scores += held_out_log_likelihood(_minus(total, own[f]), held[f], n_act, orders, smoothings,
-                                                  mins, flags, self.floor)
+                others = total - table.counts(copies[:, f])
+                scores += table.held_out_log_likelihood(others, held[f], copies[:, f], orders, smoothings,
+                                                        mins, flags, self.floor)
             # The simplest model within ``margin`` nats of the best held-out score (the deeper
             # contexts often win by a fraction of a nat on small data): fewest steps of memory,
             # then no start contexts, then the largest minimum count; the best score among those.
@@ -577,10 +626,13 @@ class ContextPPRLearner:
             ki, si, mi, fi = max(pick)[1]
         else:
             ki, si, mi, fi = int(np.argmax(orders)), 0, 0, 0
+            distinct, _, copies = _distinct([episodes])
+            table = ContextTable(distinct, n_obs, n_act, max(orders))
+            total = table.counts(copies[:, 0])
         self.cv_scores_ = scores
         self.order_, self.smoothing_ = int(orders[ki]), float(smoothings[si])
         self.min_count_, self.start_contexts_ = int(mins[mi]), bool(flags[fi])
-        counts = total if len(episodes) >= 2 else _count(episodes, n_act, n_obs, self.order_)
+        counts = table.as_dict(total)
         ctl = ContextController(counts, self.smoothing_, self.order_, n_obs, n_act, self.min_count_,
                                 self.start_contexts_, self.floor).minimised()
         self.controller_ = ctl

@@ -99,16 +99,28 @@ def test_controller_scores_a_prefix_tree_as_its_ppr_does():
 
 
 def test_each_fold_counted_once_gives_the_counts_of_the_others():
-    from learning.ppr_variants import _count, _minus, _sum_counts
+    """One table over every fold: the total minus a fold's own counts is what counting the other
+    folds alone gives, context for context (repeated episodes counted by their copies)."""
+    from learning.ppr_variants import ContextTable, _distinct
 
     rng = np.random.default_rng(9)
     fsc = random_fsc(rng)
     folds = [sample_episodes(fsc, rng, n=6) for _ in range(4)]
-    own = [_count(f, 3, 5, 3) for f in folds]
-    rest = _minus(_sum_counts(own), own[1])
-    want = _count(folds[0] + folds[2] + folds[3], 3, 5, 3)
+    folds[2] += folds[0][:2]  # the same episodes in two folds
+    distinct, _, copies = _distinct(folds)
+    table = ContextTable(distinct, 5, 3, 3)
+    rest = table.as_dict(table.counts(copies.sum(axis=1)) - table.counts(copies[:, 1]))
+    alone_distinct, _, alone_copies = _distinct([folds[0] + folds[2] + folds[3]])
+    alone = ContextTable(alone_distinct, 5, 3, 3)
+    want = alone.as_dict(alone.counts(alone_copies[:, 0]))
     assert rest.keys() == want.keys()
     assert all(np.array_equal(rest[c], want[c]) for c in want)
+    # a context of j steps after step i is the j steps before it; the reset point's own below
+    e = distinct[0]
+    codes = (e[:, 0] * 3 + e[:, 1]).tolist()
+    i = min(3, len(e) - 1)
+    assert [table.keys[g] for g in table.plain[i, : i + 1]] == [(False, tuple(codes[i - j: i])) for j in range(i + 1)]
+    assert table.keys[table.start[i]] == (True, tuple(codes[:i]))
 
 
 def test_context_learner_recovers_a_reactive_policy():
