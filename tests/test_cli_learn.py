@@ -223,3 +223,23 @@ def test_inspect_reads_an_fsc_model_when_there_is_one(tmp_path, capsys, episodes
     assert fsc.FSCModel.load(out).n_states == 2
     code, stdout, _ = run(capsys, "inspect", out)
     assert code == 0 and "2 controller states" in stdout and "initial predictions" in stdout
+
+
+def test_learned_model_file_does_not_depend_on_the_blas_threads(tmp_path, capsys):
+    """`learn` in a process whose BLAS may use two threads writes the bytes this one-thread process
+    writes: the command line runs one BLAS thread whatever the machine. (Pathfinding at 3
+    repetitions, seed 2: with two BLAS threads the unpinned command wrote another file.)"""
+    import os
+    import subprocess
+    import sys
+
+    data = tmp_path / "route.json"
+    assert run(capsys, "rollout", "--task", "pathfinding", "--repetitions", "3", "--seed", "2",
+               "--out", data)[0] == 0
+    here, there = tmp_path / "here.json", tmp_path / "there.json"
+    assert run(capsys, "learn", data, "--out", here)[0] == 0
+    threads = {var: "2" for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+    done = subprocess.run([sys.executable, "-m", "wheelchair_ppr", "learn", str(data), "--out", str(there)],
+                          env=os.environ | threads, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert here.read_bytes() == there.read_bytes()
