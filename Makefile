@@ -24,7 +24,7 @@ test: $(STAMP)
 # the loop for developers: everything but the statistical acceptance tests (marked slow) and
 # the tests on a local Ray (marked ray: Ray's start and workers are seconds of CPU per test)
 test-fast: $(STAMP)
-	$(PY) -m pytest -q -n 2 -m "not slow and not ray"
+	$(PY) -m pytest -q -n 2 --dist loadgroup -m "not slow and not ray"
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

@@ -27,6 +27,9 @@ from sim.teachers import obstacle_teacher
 from sim.world import OBSERVATION_MODELS, GridWorld
 from wheelchair_ppr.cli import main
 
+# one worker for the module: its calibration fixture (3 s) is then computed once, not on each
+pytestmark = pytest.mark.xdist_group("sensor_model")
+
 ROOM = "########\n#......#\n#.##...#\n#...#..#\n#......#\n########\n"
 
 
