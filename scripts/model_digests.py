@@ -7,6 +7,10 @@ Run it in two checkouts (each with its own code first on ``PYTHONPATH``), then c
     python scripts/model_digests.py --out after.json
     python scripts/model_digests.py --compare before.json after.json
 
+The fits run on one BLAS thread, as the command line's do: with this machine's two threads, 35
+of the 64 models (the pathfinding ones and two others) had other bits than with one, for the
+same code. (A checkout older than this rule needs ``OPENBLAS_NUM_THREADS=1`` in its run.)
+
 The data sets (64): the whole pathfinding route at 40 repetitions on training seeds 101 to 110
 and at 20 on 101 to 108; the segments B-C, D-E and E-F alone at 20 and 40 repetitions on seeds
 201 to 204; every memory teacher of ``sim.memory_teachers.FAMILY`` at 1000 and 3000 steps, two
@@ -87,7 +91,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.compare:
         return compare(*args.compare)
-    digests(args.out)
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        digests(args.out)
     return 0
 
 
