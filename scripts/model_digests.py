@@ -91,9 +91,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.compare:
         return compare(*args.compare)
-    from threadpoolctl import threadpool_limits
+    from wheelchair_ppr.parallel import one_blas_thread
 
-    with threadpool_limits(limits=1, user_api="blas"):
+    with one_blas_thread():
         digests(args.out)
     return 0
 

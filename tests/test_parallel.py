@@ -1,6 +1,7 @@
 """One backend layer for every parallel job (issue 16): the same results in task order on the
 local pool, in process and on Ray; a failed task retried once, then named; Ctrl-C ends the workers."""
 
+import json
 import os
 import signal
 import subprocess
@@ -236,3 +237,22 @@ def test_ctrl_c_leaves_no_output(tmp_path):
     assert process.returncode == 130, err
     assert "interrupted" in err and "Traceback" not in err
     assert not out.exists()
+
+
+def test_one_blas_thread_holds_for_the_blas_loaded_after_it():
+    """In a fresh process told to use two BLAS threads: numpy's BLAS (loaded before) and scipy's
+    own (loaded with scipy.linalg, inside the block) both run one thread in the block, the way
+    every command runs (wheelchair_ppr.cli.main)."""
+    code = ("import json, numpy\n"
+            "from threadpoolctl import threadpool_info\n"
+            "from wheelchair_ppr.parallel import one_blas_thread\n"
+            "with one_blas_thread():\n"
+            "    import scipy.linalg\n"
+            "    scipy.linalg.svd(numpy.ones((3, 3)))\n"
+            "    print(json.dumps([(p['filepath'], p['num_threads']) for p in threadpool_info() if p['user_api'] == 'blas']))\n")
+    threads = {var: "2" for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+    done = subprocess.run([sys.executable, "-c", code], env=os.environ | threads, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    libraries = json.loads(done.stdout)
+    assert libraries, "no BLAS visible to threadpoolctl"
+    assert all(n == 1 for _, n in libraries), libraries

@@ -22,11 +22,10 @@ import threading
 from contextlib import contextmanager
 from pathlib import Path
 
-from threadpoolctl import threadpool_limits
-
 from learning.errors import UserInputError
 from learning.fileio import deferred_writes
 from wheelchair_ppr import __version__
+from wheelchair_ppr.parallel import one_blas_thread
 
 DESCRIPTION = "Predictive Policy Representations on a grid world and a PyBullet wheelchair"
 
@@ -143,10 +142,8 @@ def main(argv: list[str] | None = None) -> int:
     if hasattr(args, "_parser"):
         args._given = given_options(args._parser, [str(w) for w in words])
     try:
-        # One BLAS thread, as in every worker (wheelchair_ppr.parallel.BLAS_THREADS): a threaded
-        # BLAS sums in another order, and the learners' choices then follow the last bits, so
-        # that a model or a CSV would depend on the machine's cores and on --jobs.
-        with _terminate_as_exception(), deferred_writes(), threadpool_limits(limits=1, user_api="blas"):
+        # one BLAS thread, as in every worker: the same bytes on any machine and with any --jobs
+        with _terminate_as_exception(), deferred_writes(), one_blas_thread():
             finish = getattr(args._module, "finish_arguments", None)
             if finish is not None:
                 finish(args)

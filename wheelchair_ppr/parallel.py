@@ -28,6 +28,7 @@ import sys
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager
 from typing import Any
 
 from learning.errors import UserInputError
@@ -36,6 +37,30 @@ BACKENDS = ("local", "ray")
 #: One BLAS thread per worker: the workers already fill the cores, and threaded BLAS on small
 #: matrices stalls a loaded machine. Spawned workers read these at numpy's import.
 BLAS_THREADS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+@contextmanager
+def one_blas_thread():
+    """The block runs numpy's and scipy's BLAS on one thread, as every worker does: a threaded
+    BLAS sums in another order, and the learners' discrete choices (core tests, held-out picks)
+    follow the last bits, so a model or a CSV would depend on the machine's cores and on
+    ``--jobs``. The libraries loaded already are limited by threadpoolctl; one loaded during the
+    block (scipy's own OpenBLAS comes with scipy.linalg) reads the variables at its load."""
+    from threadpoolctl import threadpool_limits
+
+    saved = {var: os.environ.get(var) for var in BLAS_THREADS}
+    os.environ.update(BLAS_THREADS)
+    try:
+        with threadpool_limits(limits=1, user_api="blas"):
+            yield
+    finally:
+        for var, value in saved.items():
+            if value is None:
+                os.environ.pop(var, None)
+            else:
+                os.environ[var] = value
+
+
 #: Read by Ray at its import: a Ray started here listens on loopback only (Ray's own switch for a
 #: one-machine Ray; a cluster is joined with --address or RAY_ADDRESS instead).
 RAY_LOOPBACK = ("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
