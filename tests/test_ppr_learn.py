@@ -334,12 +334,14 @@ def test_learned_model_survives_unseen_pairs_and_long_runs(method):
     model = PPRLearner(method=method).fit(data).model_
     rng = np.random.default_rng(0)
     model.reset()
-    for _ in range(10_000):  # no reset
-        o = int(rng.integers(3))
-        p = model.predict(o)
-        assert _valid(p, 3)
-        model.update(o, int(rng.integers(3)))  # any action, possible or not
-        assert np.all(np.isfinite(model.state)) and model.state[0] == 1.0
+    steps = rng.integers(3, size=(10_000, 2))  # any action, possible or not
+    probs, states = np.empty((len(steps), 3)), np.empty((len(steps), model.n_core_tests))
+    for t, (o, a) in enumerate(steps.tolist()):  # no reset; checked at every step, below
+        probs[t] = model.predict(o)
+        model.update(o, a)
+        states[t] = model.state
+    assert all(_valid(p, 3) for p in probs)
+    assert np.all(np.isfinite(states)) and np.all(states[:, 0] == 1.0)
     model.reset()
     np.testing.assert_allclose(model.predict(2), np.full(3, 1 / 3))
 

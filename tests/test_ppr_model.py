@@ -70,13 +70,14 @@ def test_any_parameters_keep_predictions_valid_over_long_runs():
         m_oa[0, 0] = 0.0  # a pair with a zero denominator
         m_oaq[0, 0, 0] = 0.0
         model = PPRModel(OBS, ACTS, [[], [(0, 1)], [(1, 2)]], [1.0, 0.3, 0.6], m_oa, m_oaq)
-        for _ in range(10_000):  # no reset
-            o = int(rng.integers(3))
-            p = model.predict(o)
-            assert np.all(p >= 0) and abs(p.sum() - 1) < 1e-12
-            model.update(o, int(rng.integers(3)))
-            s = model.state
-            assert np.all(np.isfinite(s)) and np.all((s >= 0) & (s <= 1)) and s[0] == 1
+        steps = rng.integers(3, size=(10_000, 2))
+        probs, states = np.empty((len(steps), 3)), np.empty((len(steps), n))
+        for t, (o, a) in enumerate(steps.tolist()):  # no reset; checked at every step, below
+            probs[t] = model.predict(o)
+            model.update(o, a)
+            states[t] = model.state
+        assert np.all(probs >= 0) and np.all(np.abs(probs.sum(axis=1) - 1) < 1e-12)
+        assert np.all(np.isfinite(states)) and np.all((states >= 0) & (states <= 1)) and np.all(states[:, 0] == 1)
 
 
 def test_log_likelihood_and_sampling():
