@@ -45,8 +45,7 @@ def ray_cluster():
 
     ray = import_ray(local=True)
     os.environ.setdefault(*RAY_WORKER_NICENESS)  # as a run's own Ray: not starved by the other test worker
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, object_store_memory=200 * 2**20,
-             runtime_env={"env_vars": dict(BLAS_THREADS)})
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, object_store_memory=200 * 2**20)
     try:
         yield ray
     finally:

@@ -239,20 +239,25 @@ def test_ctrl_c_leaves_no_output(tmp_path):
     assert not out.exists()
 
 
-def test_one_blas_thread_holds_for_the_blas_loaded_after_it():
+REPORT_BLAS = ("def report(_):\n"
+               "    import scipy.linalg\n"
+               "    scipy.linalg.svd(numpy.ones((3, 3)))\n"
+               "    return [(p['filepath'], p['num_threads']) for p in threadpool_info() if p['user_api'] == 'blas']\n")
+
+
+@pytest.mark.parametrize("how", ["with one_blas_thread():\n    out = report(None)\n",  # the command line
+                                 "out = _call_pinned(report, None)\n"])  # a Ray task on a cluster's worker
+def test_one_blas_thread_holds_for_the_blas_loaded_after_it(how):
     """In a fresh process told to use two BLAS threads: numpy's BLAS (loaded before) and scipy's
-    own (loaded with scipy.linalg, inside the block) both run one thread in the block, the way
-    every command runs (wheelchair_ppr.cli.main)."""
+    own (loaded with scipy.linalg, in the task) both run one thread, in a command
+    (wheelchair_ppr.cli.main) and in a Ray worker's task alike."""
     code = ("import json, numpy\n"
             "from threadpoolctl import threadpool_info\n"
-            "from wheelchair_ppr.parallel import one_blas_thread\n"
-            "with one_blas_thread():\n"
-            "    import scipy.linalg\n"
-            "    scipy.linalg.svd(numpy.ones((3, 3)))\n"
-            "    print(json.dumps([(p['filepath'], p['num_threads']) for p in threadpool_info() if p['user_api'] == 'blas']))\n")
+            "from wheelchair_ppr.parallel import _call_pinned, one_blas_thread\n"
+            + REPORT_BLAS + how + "print(json.dumps(out))\n")
     threads = {var: "2" for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
     done = subprocess.run([sys.executable, "-c", code], env=os.environ | threads, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     libraries = json.loads(done.stdout)
-    assert libraries, "no BLAS visible to threadpoolctl"
+    assert len(libraries) >= 2, libraries  # numpy's and scipy's
     assert all(n == 1 for _, n in libraries), libraries

@@ -120,12 +120,16 @@ def start_ray(jobs: int, address: str | None = None) -> bool:
     ray = import_ray(local=address is None)
     if ray.is_initialized():
         return False
+    # No runtime_env: a job-wide one makes Ray start new workers for it instead of using the ones
+    # it starts with (a first pair of tasks 0.9 s against 0.13 s, and ray.init 3.5 s against
+    # 2.7 s, measured on this machine); each task pins its own BLAS instead (_call_pinned)
     options: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False,
-                               "logging_level": logging.WARNING,
-                               "runtime_env": {"env_vars": dict(BLAS_THREADS)}}
+                               "logging_level": logging.WARNING}
     try:
         if address is None:
             os.environ.setdefault(*RAY_WORKER_NICENESS)
+            for var, value in BLAS_THREADS.items():  # the local Ray's workers start with them
+                os.environ.setdefault(var, value)
             ray.init(num_cpus=jobs, **options)
         else:
             ray.init(address=address, **options)
@@ -272,14 +276,30 @@ def _pool(fn, tasks, jobs, name, retries) -> Iterator[tuple[int, Any]]:
                 manager.join(10)
 
 
+_BLAS_PINNED = False
+
+
+def _call_pinned(fn, task):
+    """``fn(task)`` on a Ray worker, whose BLAS is put on one thread at its first task: a cluster's
+    workers start with the cluster's environment, not the command's."""
+    global _BLAS_PINNED
+    if not _BLAS_PINNED:
+        from threadpoolctl import threadpool_limits
+
+        os.environ.update(BLAS_THREADS)  # for a BLAS loaded later (scipy's own, with scipy.linalg)
+        threadpool_limits(limits=1, user_api="blas")  # for those loaded already; kept for the worker's life
+        _BLAS_PINNED = True
+    return fn(task)
+
+
 def _ray(fn, tasks, jobs, address, name, retries) -> Iterator[tuple[int, Any]]:
     ray = import_ray()
     started = start_ray(jobs, address)
-    remote = ray.remote(num_cpus=1, max_retries=0)(fn)  # retries are ours, the same on every backend
+    remote = ray.remote(num_cpus=1, max_retries=0)(_call_pinned)  # retries are ours, the same on every backend
     failures = [0] * len(tasks)
     pending = {}
     try:
-        pending = {remote.remote(task): index for index, task in enumerate(tasks)}
+        pending = {remote.remote(fn, task): index for index, task in enumerate(tasks)}
         while pending:
             done, _ = ray.wait(list(pending), num_returns=1)
             for ref in done:
@@ -290,7 +310,7 @@ def _ray(fn, tasks, jobs, address, name, retries) -> Iterator[tuple[int, Any]]:
                     failures[index] += 1
                     if failures[index] > retries:
                         raise TaskFailed(name(tasks[index]), _describe(getattr(exc, "cause", None) or exc)) from None
-                    pending[remote.remote(tasks[index])] = index
+                    pending[remote.remote(fn, tasks[index])] = index
                     continue
                 yield index, result
     finally:
