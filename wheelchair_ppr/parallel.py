@@ -39,19 +39,32 @@ BACKENDS = ("local", "ray")
 BLAS_THREADS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 
+def _limit_blas():
+    """One BLAS thread from here on: threadpoolctl's limit on the libraries loaded already, and
+    the variables that one loaded later reads at its load (scipy's own OpenBLAS comes with
+    scipy.linalg). Returns the limit (``restore_original_limits()`` undoes it)."""
+    from threadpoolctl import threadpool_limits
+
+    os.environ.update(BLAS_THREADS)
+    return threadpool_limits(limits=1, user_api="blas")
+
+
+def _default_blas_variables() -> None:
+    """The BLAS variables for processes started from here (pool workers, a local Ray's), unless
+    the caller set them."""
+    for var, value in BLAS_THREADS.items():
+        os.environ.setdefault(var, value)
+
+
 @contextmanager
 def one_blas_thread():
     """The block runs numpy's and scipy's BLAS on one thread, as every worker does: a threaded
     BLAS sums in another order, and the learners' discrete choices (core tests, held-out picks)
     follow the last bits, so a model or a CSV would depend on the machine's cores and on
-    ``--jobs``. The libraries loaded already are limited by threadpoolctl; one loaded during the
-    block (scipy's own OpenBLAS comes with scipy.linalg) reads the variables at its load."""
-    from threadpoolctl import threadpool_limits
-
+    ``--jobs``. The variables are restored after the block."""
     saved = {var: os.environ.get(var) for var in BLAS_THREADS}
-    os.environ.update(BLAS_THREADS)
     try:
-        with threadpool_limits(limits=1, user_api="blas"):
+        with _limit_blas():  # threadpoolctl's limit restores the libraries' threads on exit
             yield
     finally:
         for var, value in saved.items():
@@ -128,8 +141,7 @@ def start_ray(jobs: int, address: str | None = None) -> bool:
     try:
         if address is None:
             os.environ.setdefault(*RAY_WORKER_NICENESS)
-            for var, value in BLAS_THREADS.items():  # the local Ray's workers start with them
-                os.environ.setdefault(var, value)
+            _default_blas_variables()  # the local Ray's workers start with them
             ray.init(num_cpus=jobs, **options)
         else:
             ray.init(address=address, **options)
@@ -210,8 +222,7 @@ def _ignore_sigint() -> None:
 
 
 def _pool(fn, tasks, jobs, name, retries) -> Iterator[tuple[int, Any]]:
-    for var, value in BLAS_THREADS.items():
-        os.environ.setdefault(var, value)
+    _default_blas_variables()
     context = multiprocessing.get_context("spawn")
 
     def new_pool() -> ProcessPoolExecutor:
@@ -284,10 +295,7 @@ def _call_pinned(fn, task):
     workers start with the cluster's environment, not the command's."""
     global _BLAS_PINNED
     if not _BLAS_PINNED:
-        from threadpoolctl import threadpool_limits
-
-        os.environ.update(BLAS_THREADS)  # for a BLAS loaded later (scipy's own, with scipy.linalg)
-        threadpool_limits(limits=1, user_api="blas")  # for those loaded already; kept for the worker's life
+        _limit_blas()  # kept for the worker's life
         _BLAS_PINNED = True
     return fn(task)
 
