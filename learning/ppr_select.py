@@ -69,13 +69,14 @@ EM_STATES_PER_OBSERVATION = 2
 #: states) the candidate took 4 s of a 5 s fit, where it was refused (docs/ppr.md).
 EM_MAX_STATES = 12
 #: ... and only where EM's work, the steps of the distinct episodes (EM counts a repeated episode
-#: once) times the states squared, is at most this: about 0.3 s an EM fit on this project's 2-core
-#: machine, six fits where the fifth lets it to the folds. Two teachers' 1200 steps over 6
-#: observations (12 states) are 173,000: the candidate took 3.7 s of a 4.4 s fit there, to be
-#: refused over the folds; a reactive stream of 100-step episodes over 6 observations at 20,000
-#: steps is 2.9 million (23 s of a 30 s fit). The obstacle protocol's 3-step episodes repeat:
-#: 10^5 steps of them are 37,000, the memory teachers at 1000 steps 16,000 to 36,000.
-EM_MAX_WORK = 100_000
+#: once) times the states squared, is at most this: about 0.6 to 0.9 s an EM fit on this
+#: project's 2-core machine (1.2 to 1.7 us a unit, 6 and 12 states), six fits where the fifth
+#: lets it to the folds. Slow random switches at 3000 steps (6 states, 108,000) need it: under a
+#: cap of 100,000 the candidate was never tried there and the default lost to Baum-Welch
+#: (docs/ppr.md). A reactive stream of 100-step episodes over 6 observations at 20,000 steps is
+#: 2.9 million (23 s of a 30 s fit). The obstacle protocol's 3-step episodes repeat: 10^5 and
+#: 10^6 steps of them are 37,000 and 40,000, the memory teachers at 1000 steps 16,000 to 36,000.
+EM_MAX_WORK = 500_000
 EM_RESTARTS = 3
 EM_MAX_ITER = 100
 #: EM stops when an iteration gains less than this per step (the baseline's default is 1e-7): the

@@ -331,6 +331,40 @@ def test_one_core_test_keeps_the_em_controller_where_the_mode_switches_at_random
     np.testing.assert_array_equal(PPRLearner().fit(data).model_.m_oaq, default.model_.m_oaq)
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("p_switch, length", [(0.02, 10), (0.05, 8)])
+def test_slow_random_switches_at_3000_steps_are_learned_as_baum_welch_learns_them(monkeypatch, p_switch, length):
+    """Modes that switch at random, slower than random-switch's, at 3000 steps (three training
+    sets each): discovery mostly proposes one core test, and only EM's controller carries such a
+    mode. Under the EM candidate's old work cap (100,000; these data are 108,000) it was never
+    tried and the default kept the context controller, worse than Baum-Welch told the teacher's
+    states (measured means: 0.0955 and 0.0891 against 0.0701 and 0.0604); with the cap at
+    500,000 the candidate is kept and the default is Baum-Welch's equal (0.0700, 0.0603)."""
+    import learning.ppr_select as ps
+    from learning.baum_welch import BaumWelch
+    from learning.ppr_learn import PPRLearner
+    from sim.memory_teachers import MemoryTeacher, random_switch_teacher
+
+    t = random_switch_teacher(p_switch)
+    teacher = MemoryTeacher("switch", t.pi, t.T, t.b0, t.world, length)
+    world = teacher.world()
+    test = sample(teacher, 3000, seed=999, world=world)
+    got = []
+    for trial in range(3):
+        data = sample(teacher, 3000, seed=7000 + 1000 * trial + 3000, world=world).data
+        assert ps.em_work(data, 6) > 100_000
+        bw = BaumWelch(n_states=6, n_restarts=3, max_iter=300, seed=trial).fit(data)
+        default = PPRLearner().fit(data)
+        with monkeypatch.context() as m:
+            m.setattr(ps, "EM_MAX_WORK", 100_000)
+            capped = PPRLearner().fit(data)
+        got.append([evaluate(x, test.data.episodes, test.distributions)["rmsd"]
+                    for x in (default.model_, bw.model_, capped.model_)])
+    default, baum_welch, capped = np.mean(got, axis=0)
+    assert default <= 1.05 * baum_welch
+    assert default <= 0.8 * capped
+
+
 def test_the_scripts_name_teachers_and_sizes_or_say_what_is_wrong():
     from learning.errors import UserInputError
     from sim.memory_teachers import family_names, step_counts

@@ -677,11 +677,11 @@ def test_em_work_counts_a_repeated_episode_once():
     assert em_work(data, 4) == (2 + 3) * 16
 
 
-@pytest.mark.parametrize("n_obs, length, steps, reason", [(7, 2, 400, "states"), (6, 100, 3000, "work")])
+@pytest.mark.parametrize("n_obs, length, steps, reason", [(7, 2, 400, "states"), (6, 100, 6000, "work")])
 def test_the_em_candidate_is_not_tried_beyond_its_states_or_its_work(monkeypatch, n_obs, length, steps, reason):
     """Where one core test is proposed, EM is skipped with more than EM_MAX_STATES states (7
     observations seen: 14) or more than EM_MAX_WORK (100-step episodes over 6 observations at
-    3000 steps: 3000 x 12^2 = 432,000), where it would cost seconds to be refused."""
+    6000 steps: 6000 x 12^2 = 864,000), where it would cost seconds to be refused."""
     import learning.ppr_select as ps
 
     data = _reactive_stream(n_obs, steps, length, seed=3)
