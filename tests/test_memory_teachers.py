@@ -332,6 +332,30 @@ def test_one_core_test_keeps_the_em_controller_where_the_mode_switches_at_random
 
 
 @pytest.mark.slow
+def test_the_em_candidate_is_refused_on_the_reactive_null_where_its_work_cap_now_lets_it_be_tried():
+    """The family's null (three worlds, six policies) at 3000 and 6000 steps: 20 of these 36 sets
+    have EM work between the old cap (100,000) and the new (500,000), so the candidate is tried
+    on them now; the default must still be the per-observation counts, the model of
+    ``context=False``, on every one (measured: all 36, each 0.1 to 0.55 s longer a fit)."""
+    import learning.ppr_select as ps
+    from learning.ppr_learn import PPRLearner
+    from sim.memory_teachers import GridHiddenWorld, reactive_teacher
+
+    newly_tried = 0
+    for n_obs, world in ((3, None), (2, None), (3, GridHiddenWorld)):
+        for seed in range(6):
+            teacher = reactive_teacher(n_obs, seed, world)
+            w = teacher.world()
+            for steps in (3000, 6000):
+                data = sample(teacher, steps, seed=100 * seed + steps, world=w).data
+                newly_tried += 100_000 < ps.em_work(data, 2 * data.n_observations) <= ps.EM_MAX_WORK
+                default = PPRLearner().fit(data)
+                assert default.kept_ == "ppr" and default.rank_ == 1, (n_obs, seed, steps, default.kept_)
+                np.testing.assert_array_equal(default.model_.m_oaq, PPRLearner(context=False).fit(data).model_.m_oaq)
+    assert newly_tried >= 15
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("p_switch, length", [(0.02, 10), (0.05, 8)])
 def test_slow_random_switches_at_3000_steps_are_learned_as_baum_welch_learns_them(monkeypatch, p_switch, length):
     """Modes that switch at random, slower than random-switch's, at 3000 steps (three training
