@@ -9,14 +9,18 @@ is perceived depends on the policy, as in the wheelchair.
 The *truth* scored by RMSD (learning.metrics) is the teacher's distribution as the learner can know
 it, Pr(a | h, o) = sum_s b(s | h) pi[s, o] with b the exact Bayes filter over the modes (the world's
 probabilities cancel: the observations are inputs). For a teacher whose mode is a function of the
-history (every teacher here but ``random_switch``) that is pi at the true mode.
+history (every teacher here but the random switches) that is pi at the true mode.
 
 The *oracle* is counting that knows the teacher's state function: Pr(a | s, o) counted at the true
 modes of the training data, run through the exact filter of the teacher's T (``oracle``). It is
 the best any learner of these data can hope for; the default PPR learner is measured against it
 (tests/test_memory_teachers.py, scripts/bench_memory_teachers.py).
 
-    from sim.memory_teachers import FAMILY, sample, oracle
+``FAMILY`` holds the five teachers the learner was built on; ``VARIANTS`` six of the same kinds
+with other structure, written afterwards to check that it generalises (docs/ppr.md, "Teachers it
+was not built on"); ``TEACHERS`` is both, by name.
+
+    from sim.memory_teachers import FAMILY, TEACHERS, sample, oracle
 """
 
 from __future__ import annotations
@@ -219,11 +223,99 @@ FAMILY: dict[str, Callable[[], MemoryTeacher]] = {
 }
 
 
+def _flip_on_observation_T(k: int, n_obs: int, trigger: int) -> np.ndarray:
+    """2 modes that flip whenever observation ``trigger`` is perceived, whatever the action."""
+    T = np.zeros((k, n_obs, 3, k))
+    for s in range(k):
+        for o in range(n_obs):
+            T[s, o, :, (1 - s) if o == trigger else s] = 1.0
+    return T
+
+
+def observation_flip_teacher() -> MemoryTeacher:
+    """(a') 2 modes flipped by what the teacher perceives (observation 2), not by what it does."""
+    pi = np.array([
+        [[0.7, 0.25, 0.05], [0.3, 0.6, 0.1], [0.2, 0.7, 0.1]],
+        [[0.7, 0.05, 0.25], [0.3, 0.1, 0.6], [0.2, 0.1, 0.7]],
+    ])
+    return MemoryTeacher("observation-flip", pi, _flip_on_observation_T(2, 3, 2), np.array([1.0, 0.0]),
+                         synthetic_world, 6)
+
+
+def left_flip_teacher() -> MemoryTeacher:
+    """(a'') 2 modes flipped by left turns only; mode 1 goes forward far more often."""
+    pi = np.array([
+        [[0.5, 0.4, 0.1], [0.2, 0.6, 0.2], [0.1, 0.6, 0.3]],
+        [[0.85, 0.05, 0.1], [0.6, 0.2, 0.2], [0.3, 0.3, 0.4]],
+    ])
+    return MemoryTeacher("left-flip", pi, _flip_T(2, 3, lambda s, a: 1 - s if a == 1 else s),
+                         np.array([1.0, 0.0]), synthetic_world, 7)
+
+
+def three_back_teacher() -> MemoryTeacher:
+    """(b') mode = the observation perceived three steps back (2 observations): state (x, y, z),
+    8 states; Pr(a | s, o) depends on x and o."""
+    base = np.array([
+        [[0.75, 0.2, 0.05], [0.2, 0.7, 0.1]],
+        [[0.3, 0.05, 0.65], [0.1, 0.2, 0.7]],
+    ])
+    pi = np.zeros((8, 2, 3))
+    T = np.zeros((8, 2, 3, 8))
+    for s in range(8):
+        pi[s] = base[s >> 2]
+        for o in range(2):
+            T[s, o, :, ((s << 1) & 7) | o] = 1.0
+    return MemoryTeacher("three-back", pi, T, np.eye(8)[0], lambda: synthetic_world(2), 8)
+
+
+def slow_switch_teacher() -> MemoryTeacher:
+    """(c') random-switch's modes switching at half its rate (0.05 a step), 8-step episodes."""
+    t = random_switch_teacher(0.05)
+    return MemoryTeacher("slow-switch", t.pi, t.T, t.b0, t.world, 8)
+
+
+def four_mode_teacher() -> MemoryTeacher:
+    """(d') 4 modes, advanced by each turn (0 -> 1 -> 2 -> 3 -> 0)."""
+    pi = np.array([
+        [[0.7, 0.25, 0.05], [0.4, 0.5, 0.1], [0.1, 0.8, 0.1]],
+        [[0.7, 0.05, 0.25], [0.4, 0.1, 0.5], [0.1, 0.1, 0.8]],
+        [[0.3, 0.35, 0.35], [0.8, 0.1, 0.1], [0.2, 0.4, 0.4]],
+        [[0.9, 0.05, 0.05], [0.1, 0.45, 0.45], [0.5, 0.25, 0.25]],
+    ])
+    return MemoryTeacher("four-mode", pi, _flip_T(4, 3, lambda s, a: s if a == 0 else (s + 1) % 4),
+                         np.eye(4)[0], synthetic_world, 8)
+
+
+def grid_observation_flip_teacher() -> MemoryTeacher:
+    """(a') on the grid world: 2 modes flipped each time an obstacle is ``ahead`` (observation 2)."""
+    pi = np.array([
+        [[0.75, 0.2, 0.05], [0.2, 0.65, 0.15], [0.0, 0.8, 0.2]],
+        [[0.75, 0.05, 0.2], [0.2, 0.15, 0.65], [0.0, 0.2, 0.8]],
+    ])
+    return MemoryTeacher("grid-observation-flip", pi, _flip_on_observation_T(2, 3, 2), np.array([1.0, 0.0]),
+                         GridHiddenWorld, 6)
+
+
+#: Teachers of the same four kinds with other structure, written after the learner was built:
+#: a check that it generalises, not a target it was tuned on (docs/ppr.md, "Teachers it was not
+#: built on"). The scripts take their names as they take the family's.
+VARIANTS: dict[str, Callable[[], MemoryTeacher]] = {
+    "observation-flip": observation_flip_teacher,
+    "left-flip": left_flip_teacher,
+    "three-back": three_back_teacher,
+    "slow-switch": slow_switch_teacher,
+    "four-mode": four_mode_teacher,
+    "grid-observation-flip": grid_observation_flip_teacher,
+}
+#: Every teacher by name: the family and its variants.
+TEACHERS = FAMILY | VARIANTS
+
+
 def bench_sets(name: str, sizes, trials: int):
     """The memory benchmark's sets (scripts/bench_memory_teachers.py, and the scripts that measure
     on the same ones): per size and trial, ``(teacher, steps, trial, train, test)``, the training
     sample seeded by ``1000 * trial + steps`` and one test stream of 3000 steps (seed 999)."""
-    teacher = FAMILY[name]()
+    teacher = TEACHERS[name]()
     world = teacher.world()
     test = sample(teacher, 3000, seed=999, world=world)
     for steps in sizes:
@@ -232,12 +324,14 @@ def bench_sets(name: str, sizes, trials: int):
 
 
 def family_names(text: str) -> list[str]:
-    """The teachers of :data:`FAMILY` named in ``text``, comma-separated (the scripts' --teachers);
-    a :class:`UserInputError` names the first unknown one."""
+    """The teachers of :data:`TEACHERS` (the family and its variants) named in ``text``,
+    comma-separated (the scripts' --teachers); a :class:`UserInputError` names the first unknown
+    one."""
     names = text.split(",")
-    unknown = [n for n in names if n not in FAMILY]
+    unknown = [n for n in names if n not in TEACHERS]
     if unknown:
-        raise UserInputError(f"unknown teacher {unknown[0]!r}; the family: {', '.join(FAMILY)}")
+        raise UserInputError(f"unknown teacher {unknown[0]!r}; the family: {', '.join(FAMILY)}; "
+                             f"its variants: {', '.join(VARIANTS)}")
     return names
 
 

@@ -10,6 +10,7 @@ import pytest
 from learning.metrics import evaluate
 from sim.memory_teachers import (
     FAMILY,
+    TEACHERS,
     BeliefPolicy,
     em_controller_class,
     oracle,
@@ -18,13 +19,14 @@ from sim.memory_teachers import (
 )
 
 
-@pytest.mark.parametrize("name", sorted(FAMILY))
+@pytest.mark.parametrize("name", sorted(TEACHERS))
 def test_truth_is_the_teachers_filter_and_the_oracle_converges(name):
-    teacher = FAMILY[name]()
+    teacher = TEACHERS[name]()
     test = sample(teacher, 600, seed=1)
     truth = BeliefPolicy(test.data.observations, test.data.actions, teacher.pi, teacher.T, teacher.b0)
     assert evaluate(truth, test.data.episodes, test.distributions)["rmsd"] < 1e-12
-    if name != "random-switch":  # a mode that is a function of the history: truth = pi at the mode
+    assert np.allclose(teacher.pi.sum(axis=-1), 1.0) and np.allclose(teacher.T.sum(axis=-1), 1.0)
+    if not name.endswith("-switch"):  # a mode that is a function of the history: truth = pi at the mode
         for e, d, m in zip(test.data.episodes, test.distributions, test.modes):
             np.testing.assert_allclose(d, teacher.pi[m, e[:, 0]])
     errors = [evaluate(oracle(teacher, sample(teacher, n, seed=n)), test.data.episodes,
@@ -53,11 +55,11 @@ def test_sampling_is_reproducible():
     assert a.data.n_steps == 1200
 
 
-@pytest.mark.parametrize("name", sorted(FAMILY))
+@pytest.mark.parametrize("name", sorted(TEACHERS))
 def test_teacher_as_fsc_predicts_the_truth(name):
     """The teacher written as an fsc-model of modes x observations states is the truth (the start
     of the controller-class bound below)."""
-    teacher = FAMILY[name]()
+    teacher = TEACHERS[name]()
     test = sample(teacher, 600, seed=3)
     fsc = teacher_as_fsc(teacher, test.data.observations, test.data.actions)
     assert evaluate(fsc, test.data.episodes, test.distributions)["rmsd"] < 1e-12
