@@ -20,3 +20,12 @@ def test_script_runs_by_path(script, tmp_path):
                             text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     assert result.stdout.startswith("usage:")
+
+
+@pytest.mark.parametrize("value, says", [("0.05", "P:L pairs"), ("1.5:8", "P must be in [0, 1]"),
+                                         ("0.05:0", "L at least 1"), ("a:b", "P:L pairs")])
+def test_em_work_cap_says_what_is_wrong_with_its_switches(value, says, tmp_path):
+    script = SCRIPTS[0].parent / "em_work_cap.py"
+    result = subprocess.run([sys.executable, str(script), "--switches", value], cwd=tmp_path,
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2 and says in result.stderr and "Traceback" not in result.stderr
