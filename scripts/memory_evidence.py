@@ -102,21 +102,16 @@ def null_gains(sizes) -> list[float]:
     """Baum-Welch's five-fold gains over the counts, in standard errors, on the reactive null."""
     from learning.baum_welch import BaumWelch
     from learning.ppr_variants import fsc_to_ppr
-    from sim.memory_teachers import GridHiddenWorld, reactive_teacher, sample
+    from sim.memory_teachers import reactive_null
 
     out = []
-    for n_obs, world in ((3, None), (2, None), (3, GridHiddenWorld)):
-        for seed in range(6):
-            teacher = reactive_teacher(n_obs, seed, world)
-            w = teacher.world()
-            for steps in sizes:
-                data = sample(teacher, steps, seed=100 * seed + steps, world=w).data
-                k = 2 * data.n_observations
-                gain, se = five_fold_gain(data, lambda fit, s=seed, k=k: fsc_to_ppr(
-                    BaumWelch(n_states=k, n_restarts=3, max_iter=300, seed=s).fit(fit).model_))
-                out.append(gain / se)
-                print(f"reactive {getattr(w, 'name', type(w).__name__):>8s} policy {seed} {steps:6d} steps: "
-                      f"Baum-Welch ({k} states) {gain:+6.1f} nats = {gain / se:5.2f} se", flush=True)
+    for world, seed, steps, data in reactive_null(sizes):
+        k = 2 * data.n_observations
+        gain, se = five_fold_gain(data, lambda fit, s=seed, k=k: fsc_to_ppr(
+            BaumWelch(n_states=k, n_restarts=3, max_iter=300, seed=s).fit(fit).model_))
+        out.append(gain / se)
+        print(f"reactive {world:>8s} policy {seed} {steps:6d} steps: "
+              f"Baum-Welch ({k} states) {gain:+6.1f} nats = {gain / se:5.2f} se", flush=True)
     print(f"largest of {len(out)}: {max(out):.2f} se; above 2: {sum(g > 2 for g in out)}; "
           f"above 3: {sum(g > 3 for g in out)}")
     return out

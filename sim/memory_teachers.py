@@ -213,6 +213,20 @@ def reactive_teacher(n_obs: int, seed: int, world: Callable[[], object] | None =
                          world if world is not None else (lambda: synthetic_world(n_obs)), 6)
 
 
+def reactive_null(sizes):
+    """The family's null as the tests and scripts measure on it: reactive teachers in three worlds
+    (3 and 2 observations of the synthetic world, the grid's 3), six policies each (seeds 0 to 5);
+    per world, policy and size, ``(world name, seed, steps, data)``, the episodes sampled with
+    seed ``100 * seed + steps``."""
+    for n_obs, world in ((3, None), (2, None), (3, GridHiddenWorld)):
+        for seed in range(6):
+            teacher = reactive_teacher(n_obs, seed, world)
+            w = teacher.world()
+            for steps in sizes:
+                yield (getattr(w, "name", type(w).__name__), seed, steps,
+                       sample(teacher, steps, seed=100 * seed + steps, world=w).data)
+
+
 #: The family, by name (factories: a grid world is built only when asked for).
 FAMILY: dict[str, Callable[[], MemoryTeacher]] = {
     "flip": flip_teacher,

@@ -270,7 +270,7 @@ def test_one_core_test_never_keeps_the_context_on_reactive_teachers(monkeypatch)
     error, as on about one in six of Figure 3's obstacle fits), so the folds are asked; they
     refuse it every time. (With 3000 steps too, 26 of 54.)"""
     import learning.ppr_learn as ppr_learn
-    from sim.memory_teachers import GridHiddenWorld, reactive_teacher
+    from sim.memory_teachers import reactive_null
 
     verdicts = []
     check = ppr_learn.beats_counts_over_folds
@@ -280,16 +280,10 @@ def test_one_core_test_never_keeps_the_context_on_reactive_teachers(monkeypatch)
         return verdicts[-1]
 
     monkeypatch.setattr(ppr_learn, "beats_counts_over_folds", recorded)
-    for n_obs, world in ((3, None), (2, None), (3, GridHiddenWorld)):
-        for seed in range(6):
-            teacher = reactive_teacher(n_obs, seed, world)
-            w = teacher.world()
-            for steps in (300, 1000):
-                data = sample(teacher, steps, seed=100 * seed + steps, world=w).data
-                default = ppr_learn.PPRLearner().fit(data)
-                assert default.kept_ == "ppr" and default.rank_ == 1, (n_obs, seed, steps, default.kept_)
-                np.testing.assert_array_equal(default.model_.m_oaq,
-                                              ppr_learn.PPRLearner(context=False).fit(data).model_.m_oaq)
+    for world, seed, steps, data in reactive_null((300, 1000)):
+        default = ppr_learn.PPRLearner().fit(data)
+        assert default.kept_ == "ppr" and default.rank_ == 1, (world, seed, steps, default.kept_)
+        np.testing.assert_array_equal(default.model_.m_oaq, ppr_learn.PPRLearner(context=False).fit(data).model_.m_oaq)
     assert len(verdicts) >= 15 and not any(verdicts)
 
 
@@ -341,19 +335,14 @@ def test_the_em_candidate_is_refused_on_the_reactive_null_where_its_work_cap_now
     ``context=False``, on every one (measured: all 36, each 0.1 to 0.55 s longer a fit)."""
     import learning.ppr_select as ps
     from learning.ppr_learn import PPRLearner
-    from sim.memory_teachers import GridHiddenWorld, reactive_teacher
+    from sim.memory_teachers import reactive_null
 
     newly_tried = 0
-    for n_obs, world in ((3, None), (2, None), (3, GridHiddenWorld)):
-        for seed in range(6):
-            teacher = reactive_teacher(n_obs, seed, world)
-            w = teacher.world()
-            for steps in (3000, 6000):
-                data = sample(teacher, steps, seed=100 * seed + steps, world=w).data
-                newly_tried += 100_000 < ps.em_work(data, 2 * data.n_observations) <= ps.EM_MAX_WORK
-                default = PPRLearner().fit(data)
-                assert default.kept_ == "ppr" and default.rank_ == 1, (n_obs, seed, steps, default.kept_)
-                np.testing.assert_array_equal(default.model_.m_oaq, PPRLearner(context=False).fit(data).model_.m_oaq)
+    for world, seed, steps, data in reactive_null((3000, 6000)):
+        newly_tried += 100_000 < ps.em_work(data, 2 * data.n_observations) <= ps.EM_MAX_WORK
+        default = PPRLearner().fit(data)
+        assert default.kept_ == "ppr" and default.rank_ == 1, (world, seed, steps, default.kept_)
+        np.testing.assert_array_equal(default.model_.m_oaq, PPRLearner(context=False).fit(data).model_.m_oaq)
     assert newly_tried >= 15
 
 
