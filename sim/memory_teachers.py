@@ -237,23 +237,22 @@ FAMILY: dict[str, Callable[[], MemoryTeacher]] = {
 }
 
 
-def _flip_on_observation_T(k: int, n_obs: int, trigger: int) -> np.ndarray:
-    """2 modes that flip whenever observation ``trigger`` is perceived, whatever the action."""
-    T = np.zeros((k, n_obs, 3, k))
-    for s in range(k):
-        for o in range(n_obs):
-            T[s, o, :, (1 - s) if o == trigger else s] = 1.0
-    return T
+def _observation_flip(name: str, pi: np.ndarray, world) -> MemoryTeacher:
+    """2 modes that flip whenever observation 2 is perceived, whatever the action (6-step
+    episodes): the observation-flip teachers on either world."""
+    T = np.zeros((2, 3, 3, 2))
+    for s in range(2):
+        for o in range(3):
+            T[s, o, :, (1 - s) if o == 2 else s] = 1.0
+    return MemoryTeacher(name, pi, T, np.array([1.0, 0.0]), world, 6)
 
 
 def observation_flip_teacher() -> MemoryTeacher:
     """(a') 2 modes flipped by what the teacher perceives (observation 2), not by what it does."""
-    pi = np.array([
+    return _observation_flip("observation-flip", np.array([
         [[0.7, 0.25, 0.05], [0.3, 0.6, 0.1], [0.2, 0.7, 0.1]],
         [[0.7, 0.05, 0.25], [0.3, 0.1, 0.6], [0.2, 0.1, 0.7]],
-    ])
-    return MemoryTeacher("observation-flip", pi, _flip_on_observation_T(2, 3, 2), np.array([1.0, 0.0]),
-                         synthetic_world, 6)
+    ]), synthetic_world)
 
 
 def left_flip_teacher() -> MemoryTeacher:
@@ -302,12 +301,10 @@ def four_mode_teacher() -> MemoryTeacher:
 
 def grid_observation_flip_teacher() -> MemoryTeacher:
     """(a') on the grid world: 2 modes flipped each time an obstacle is ``ahead`` (observation 2)."""
-    pi = np.array([
+    return _observation_flip("grid-observation-flip", np.array([
         [[0.75, 0.2, 0.05], [0.2, 0.65, 0.15], [0.0, 0.8, 0.2]],
         [[0.75, 0.05, 0.2], [0.2, 0.15, 0.65], [0.0, 0.2, 0.8]],
-    ])
-    return MemoryTeacher("grid-observation-flip", pi, _flip_on_observation_T(2, 3, 2), np.array([1.0, 0.0]),
-                         GridHiddenWorld, 6)
+    ]), GridHiddenWorld)
 
 
 #: Teachers of the same four kinds with other structure, written after the learner was built:
