@@ -56,6 +56,7 @@ from learning.ppr_select import (
     one_test_log_probs,
     ranks_over_folds,
     select_rank,
+    strict_over_prefixes,
 )
 from learning.ppr_variants import ContextPPRLearner
 
@@ -70,7 +71,10 @@ class PPRLearner:
     false-discovery level of the noise cutoff over all candidates of one round.
     ``refit_iterations`` bounds the refit on the model's own states; ``select_rank`` (None: on
     when ``epsilon`` is None) cuts the core tests found to the number that best predicts a fixed
-    held-out fifth of the episodes. ``refine`` (None: on with the noise cutoff) ends with the
+    held-out fifth of the episodes; discovery then proposes them at the looser level
+    ``candidate_alpha``, and where the ``alpha`` level's tests are not a prefix of that order they
+    are one more candidate on the fifth, kept where it scores them above every prefix.
+    ``refine`` (None: on with the noise cutoff) ends with the
     likelihood refinement (learning/ppr_refine.py). ``merge`` (None: on with the noise cutoff)
     also learns the merged-histories machine (learning/ppr_merge.py) at each level of
     ``learning.ppr_select.MERGE_ALPHAS`` when discovery proposes more than one core test, and
@@ -98,7 +102,9 @@ class PPRLearner:
     Learned attributes: ``model_`` (a :class:`~learning.ppr.PPRModel`), ``core_tests_``, ``rank_``,
     ``pivots_``, ``discovered_tests_`` (before the cut), ``validation_scores_`` (held-out
     log-likelihood per number of core tests), ``cross_validation_scores_`` (the same summed over
-    five folds, when the fifth alone could not tell: empty otherwise), ``tree_`` (the counts),
+    five folds, when the fifth alone could not tell: empty otherwise), ``strict_score_`` (the
+    ``alpha`` level's tests' held-out log-likelihood where they were kept over the prefixes, None
+    otherwise), ``tree_`` (the counts),
     ``n_steps_``;
     ``merge_scores_`` (held-out log-likelihood per merge level tried), ``merge_alpha_`` and
     ``n_states_`` (the level and number of states of the machine kept, None when the refined
@@ -238,6 +244,22 @@ class PPRLearner:
             ranks = select_rank(split, tests, self.max_history, self.refit_iterations,
                                 self.refine_iterations, select, refine_on, data, depth,
                                 cross_validate=not context_on)
+        self.strict_score_ = None
+        if ranks is not None and alpha > self.alpha and self.epsilon is None:
+            # the number kept is a prefix of the looser level's order: the strict level's tests,
+            # where they are not such a prefix, are one more candidate on the same fifth. Only
+            # where they are no more than the prefix the fifth chose (another choice of as many
+            # tests as the data support, not a larger model): on whole routes the strict level's
+            # 8 to 10 tests took 3.5 to 6.6 s to refine and lost every time (docs/ppr.md)
+            strict = discover(tree, self.method, self.epsilon, self.max_history, self.max_test,
+                              self.max_core_tests, self.alpha)
+            strict_tests = list(strict.core_tests)
+            if 1 < len(strict_tests) <= ranks.keep and strict_tests != tests[:len(strict_tests)]:
+                chosen = strict_over_prefixes(split, ranks, strict_tests, self.max_history,
+                                              self.refit_iterations, self.refine_iterations, refine_on)
+                if chosen is not None:
+                    found, tests, columns, ranks = strict, strict_tests, list(strict.columns), chosen
+                    self.strict_score_ = float((split[1].count * ranks.log_probs[len(tests)]).sum())
         self.merge_scores_: dict[float, float] = {}
         self.n_states_ = None
         merged = None

@@ -272,6 +272,25 @@ def select_rank(split: tuple[PrefixTree, PrefixTree] | None, tests, max_history:
     return selection
 
 
+def strict_over_prefixes(split: tuple[PrefixTree, PrefixTree], ranks: RankSelection, strict_tests,
+                         max_history: int | None, refit_iterations: int, refine_iterations: int,
+                         refine_on: bool) -> RankSelection | None:
+    """The strict level's core tests, all of them, as one more candidate beside the prefixes of
+    the looser order that ``ranks`` scored, on the same fifth: their selection where the fifth
+    scores them above every prefix, else None. A core test the teacher needs can come late in the
+    looser order, or not at all, while the number kept is a prefix of it (three-back at 10,000
+    steps: 0.0942 with 4 of the looser 6, 0.0173 with the strict level's 4; docs/ppr.md)."""
+    fit_tree, val_tree = split
+    r = len(strict_tests)
+    initial, m_oa, m_oaq, its = _rank_candidate(fit_tree, columns_for(fit_tree, strict_tests), r, max_history,
+                                                refit_iterations, refine_iterations, refine_on)
+    lp = held_out_log_probs(val_tree, initial, m_oa, m_oaq)
+    score = float((val_tree.count * lp).sum())
+    if score <= max(ranks.scores):
+        return None
+    return RankSelection(r, list(ranks.scores), [0] * (r - 1) + [its], {r: lp}, [], False)
+
+
 def ranks_over_folds(selection: RankSelection, data: EpisodeSet, depth, tests, max_history: int | None,
                      refit_iterations: int, refine_iterations: int, refine_on: bool) -> RankSelection:
     """Where the fifth could not tell (``selection.undecided``): the numbers of core tests it

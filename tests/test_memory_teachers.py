@@ -380,6 +380,30 @@ def test_slow_random_switches_at_3000_steps_are_learned_as_baum_welch_learns_the
     assert default <= 0.8 * capped
 
 
+@pytest.mark.slow
+def test_the_strict_levels_core_tests_are_kept_where_the_looser_order_hides_a_long_one(monkeypatch):
+    """three-back (a variant, never used to choose a default) needs a core test three steps long;
+    at 10,000 steps the looser level puts it behind two-step tests or leaves it out, and the best
+    prefix of that order was 0.0303 and 0.0942 on the bench's two sets. The strict level's four
+    tests, one more candidate on the fifth, are kept on both: measured 0.0389 and 0.0173, a mean
+    1.81 times the oracle's (0.0179, 0.0132), against 4.0 without the candidate."""
+    import learning.ppr_learn as ppr_learn
+    from sim.memory_teachers import bench_sets
+
+    got = []
+    for teacher, _, _, train, test in bench_sets("three-back", [10000], 2):
+        default = ppr_learn.PPRLearner().fit(train.data)
+        assert default.strict_score_ is not None
+        with monkeypatch.context() as m:
+            m.setattr(ppr_learn, "strict_over_prefixes", lambda *args: None)
+            prefixes = ppr_learn.PPRLearner().fit(train.data)
+        got.append([evaluate(x, test.data.episodes, test.distributions)["rmsd"]
+                    for x in (default.model_, prefixes.model_, oracle(teacher, train))])
+    default, prefixes, best = np.mean(got, axis=0)
+    assert default <= 2.0 * best
+    assert default <= 0.6 * prefixes
+
+
 def test_the_scripts_name_teachers_and_sizes_or_say_what_is_wrong():
     from learning.errors import UserInputError
     from sim.memory_teachers import family_names, step_counts
