@@ -38,6 +38,14 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
     writes all of its outputs or none. A failure names ``path``, never the temporary file.
     """
     path = Path(path)
+    if path.is_symlink():
+        # write where the link points, as the shell's ">" does, and keep the link
+        given, path = path, Path(os.path.realpath(path))
+        if path.is_dir():
+            raise UserInputError(f"{given}: links to the folder {path}, not a file")
+    if path.exists() and not path.is_file() and not path.is_dir():
+        _write_device(path, data)  # /dev/null, a FIFO: written through, never replaced by a file
+        return
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
         raise UserInputError(f"{path}: folder {folder} does not exist")
@@ -59,6 +67,16 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
         if isinstance(exc, OSError):
             raise UserInputError(f"{path}: cannot write the file ({exc.strerror or exc})") from None
         raise
+
+
+def _write_device(path: Path, data: bytes) -> None:
+    """Write to a device or a FIFO in place: it is no file that a rename could replace (and
+    replacing /dev/null with a file would break the system)."""
+    try:
+        with open(path, "wb") as handle:
+            handle.write(data)
+    except OSError as exc:
+        raise UserInputError(f"{path}: cannot write ({exc.strerror or exc})") from None
 
 
 def _replace(tmp: str, path: Path) -> None:

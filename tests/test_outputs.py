@@ -87,6 +87,34 @@ def test_write_errors_name_the_users_path(tmp_path):
     assert os.listdir(tmp_path) == ["folder"]
 
 
+def test_an_output_through_a_link_writes_its_target_and_keeps_the_link(tmp_path):
+    target, link, dangling = tmp_path / "t.json", tmp_path / "l.json", tmp_path / "d.json"
+    target.write_text("old")
+    link.symlink_to(target)
+    dangling.symlink_to(tmp_path / "new.json")
+    atomic_write_text(link, "x")
+    atomic_write_text(dangling, "y")
+    assert link.is_symlink() and target.read_text() == "x"
+    assert dangling.is_symlink() and (tmp_path / "new.json").read_text() == "y"
+
+
+def test_an_output_to_a_fifo_is_written_through_not_replaced(tmp_path):
+    """As for /dev/null: a rename would put a file where the device was (as root, /dev/null
+    itself). A FIFO stands for the device here, read by a thread."""
+    import stat
+    import threading
+
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    got = []
+    reader = threading.Thread(target=lambda: got.append(fifo.read_bytes()))
+    reader.start()
+    atomic_write_text(fifo, "model")
+    reader.join(timeout=10)
+    assert got == [b"model"] and stat.S_ISFIFO(os.stat(fifo).st_mode)
+    assert sorted(os.listdir(tmp_path)) == ["pipe"]
+
+
 def test_sigterm_during_a_run_leaves_no_temporary_file(tmp_path):
     out = tmp_path / "o.json"
     script = textwrap.dedent(f"""
