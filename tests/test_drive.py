@@ -288,6 +288,22 @@ def test_cli_drive_and_compare(tmp_path, model_files, capsys):
     assert 0 <= c["action_tv"] <= 1 and 0 <= c["occupancy_tv"] <= 1 and c["a"]["driver"]["kind"] == "teacher"
 
 
+@pytest.mark.parametrize("edit, says", [(lambda o: o["meta"].update(driver="ppr"), 'meta.driver must be an object (as drive writes it), got "ppr"'),
+                                        (lambda o: o["meta"].update(driver=None), "got null"),
+                                        (lambda o: o.update(episodes=[]), "holds no episode")])
+def test_compare_drives_says_what_is_wrong_with_a_drive_file(tmp_path, capsys, edit, says):
+    good, bad = tmp_path / "t.json", tmp_path / "bad.json"
+    assert main(["drive", "--driver", "teacher", "--task", "obstacle", "--steps", "30", "--seed", "3",
+                 "--out", str(good)]) == 0
+    obj = json.loads(good.read_text())
+    edit(obj)
+    bad.write_text(json.dumps(obj))
+    capsys.readouterr()
+    assert main(["compare-drives", str(good), str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert f"{bad}: " in err and says in err and "Traceback" not in err
+
+
 def test_cli_drive_pathfinding(tmp_path, model_files):
     out = tmp_path / "ef.json"
     assert main(["drive", str(model_files / "ef.json"), "--task", "pathfinding", "--segment", "E-F", "--runs", "4",

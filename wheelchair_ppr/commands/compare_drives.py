@@ -41,6 +41,11 @@ def compare_files(path_a, path_b) -> dict:
     for path, data in ((path_a, a), (path_b, b)):
         if "driver" not in data.meta or "states" not in data.meta:
             raise UserInputError(f"{path}: not a drive (no meta.driver and meta.states); write it with drive")
+        if not isinstance(data.meta["driver"], dict):
+            got = json.dumps(data.meta["driver"])
+            raise UserInputError(f"{path}: meta.driver must be an object (as drive writes it), got {got[:40]}")
+        if not data.episodes:
+            raise UserInputError(f"{path}: the drive holds no episode to compare")
     if a.meta.get("task") != b.meta.get("task"):
         raise UserInputError(f"{path_a} is a {a.meta.get('task')!r} drive, {path_b} a {b.meta.get('task')!r} drive")
     if a.meta.get("map") != b.meta.get("map"):
