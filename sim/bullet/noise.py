@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, fields, replace
 
 from sim.bullet.chair import NOMINAL_WHEEL_FRICTION
@@ -19,6 +20,9 @@ class NoiseModel:
     wheel_friction_max: float = NOMINAL_WHEEL_FRICTION  # uniformly in [min, max] (wheel slip)
 
     def __post_init__(self):
+        for f in fields(self):  # an infinite error or friction is no model (and no JSON number)
+            if not math.isfinite(getattr(self, f.name)):
+                raise ValueError(f"noise {f.name} must be a finite number, got {getattr(self, f.name)}")
         for name in ("range_sigma", "heading_sigma"):
             if not getattr(self, name) >= 0.0:
                 raise ValueError(f"noise {name} must be >= 0, got {getattr(self, name)}")

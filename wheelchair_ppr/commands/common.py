@@ -231,6 +231,8 @@ def parse_noise(text):
         key, _, value = term.partition("=")
         if not key:
             raise UserInputError(f"--noise: {term!r} names no parameter (KEY=VALUE, e.g. dropout=0.1)")
+        if key in spec:
+            raise UserInputError(f"--noise: {key} is given twice")
         try:
             spec[key] = float(value)
         except ValueError:
