@@ -87,3 +87,13 @@ def test_address_needs_the_ray_backend(tmp_path, capsys):
     assert main(["rollout", "--task", "obstacle", "--steps", "9", "--address", "127.0.0.1:1",
                  "--out", str(tmp_path / "x.json")]) == 2
     assert "--address is for --backend ray" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("address, says", [("127.0.0.1:1", "Connection refused"), ("ray://127.0.0.1:1", "Connection refused")])
+def test_an_unreachable_ray_address_is_refused_before_any_work(tmp_path, capsys, address, says):
+    """ray.init retries an address nobody answers at for minutes; the port is tried first."""
+    out = tmp_path / "x.json"
+    assert main(["rollout", "--task", "obstacle", "--steps", "9", "--workers", "2", "--backend", "ray",
+                 "--address", address, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"cannot reach the Ray head at {address}" in err and says in err and not out.exists()

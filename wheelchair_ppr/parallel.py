@@ -115,14 +115,38 @@ def import_ray(local: bool = False):
     return ray
 
 
+#: Seconds to wait for a Ray head's port to answer before saying it cannot be reached (ray.init
+#: itself retries an unreachable address for minutes, printing only its client's time-outs).
+RAY_CONNECT_SECONDS = 10.0
+
+
 def check_backend(backend: str, address: str | None) -> None:
-    """Fail before any work when the backend cannot run (Ray missing, --address without Ray)."""
+    """Fail before any work when the backend cannot run (Ray missing, --address without Ray, a
+    HOST:PORT address whose port does not answer)."""
     if backend not in BACKENDS:
         raise UserInputError(f"--backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
     if backend == "ray":
-        import_ray(local=not (address or os.environ.get("RAY_ADDRESS")))
+        address = address or os.environ.get("RAY_ADDRESS") or None
+        if address is not None:
+            check_ray_address(address)
+        import_ray(local=address is None)
     elif address is not None:
         raise UserInputError("--address is for --backend ray")
+
+
+def check_ray_address(address: str, seconds: float = RAY_CONNECT_SECONDS) -> None:
+    """A ``HOST:PORT`` (or ``ray://HOST:PORT``) address must answer on its port; ``auto`` and
+    other forms are left to Ray."""
+    import socket
+
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not host or not port.isdigit():
+        return
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=seconds).close()
+    except OSError as exc:
+        raise UserInputError(f"cannot reach the Ray head at {address} ({exc.strerror or exc}); "
+                             "is the cluster started (ray start --head)?") from None
 
 
 def start_ray(jobs: int, address: str | None = None) -> bool:
