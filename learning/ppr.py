@@ -232,7 +232,7 @@ class PPRModel(PolicyModel):
             m_oa = _array(path, obj, "m_oa", (n_rows, n_act, n), "R x |A| x N")[rows]
             m_oaq = _array(path, obj, "m_oaq", (n_rows, n_act, n, n), "R x |A| x N x N")[rows]
         if initial[0] != 1.0:
-            raise UserInputError(f"{path}: \"initial\"[0] is {initial[0]!r}; the empty test has probability 1")
+            raise UserInputError(f"{path}: \"initial\"[0] is {float(initial[0])!r}; the empty test has probability 1")
         if np.any(initial < 0.0) or np.any(initial > 1.0):
             raise UserInputError(f"{path}: \"initial\" holds a value outside [0, 1]")
         bad = np.argwhere(m_oaq[:, :, 0, :] != m_oa)

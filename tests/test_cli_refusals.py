@@ -28,6 +28,7 @@ def folder(tmp_path_factory):
     model = json.loads((d / "M.json").read_text())
     (d / "renamed.json").write_text(json.dumps({**model, "observations": ["x", "y", "z"]}))
     (d / "swapped.json").write_text(json.dumps({**model, "actions": ["forward", "right", "left"]}))
+    (d / "half.json").write_text(json.dumps({**model, "initial": [0.5] + model["initial"][1:]}))
     route = json.loads(route_path_for(default_map_path()).read_text())
     for name, edit in (("cut", None), ("from", ("from", "Q")), ("to", ("to", "A"))):
         shutil.copy(default_map_path(), d / f"{name}.txt")
@@ -99,6 +100,8 @@ CASES = [
     ("inspect {d}/empty.json", r"empty.json: not a model file \(no \"format\" key"),
     ("learn {d}/empty.json --out {d}/x.json", r"empty.json: no \"format\" key; expected \"format\": \"ppr-episodes\""),
     ("map --map {d}/E.json --out {d}/x.png", r"E.json:1:1: this is JSON, not a map"),
+    ("validate --out {d}/v.png", r"--out .*v.png: the report is JSON, and its picture would take the same name"),
+    ("evaluate {d}/half.json --task obstacle", r"half.json: \"initial\"\[0\] is 0.5; the empty test"),
 ]
 
 
@@ -123,7 +126,11 @@ def test_an_empty_file_name_is_named_as_such(folder):
     err = io.StringIO()
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
         assert main(["learn", "", "--out", str(folder / "x.json")]) == 2
+        with pytest.raises(SystemExit) as info:  # argparse's own refusal of an option's value
+            main(["learn", str(folder / "E.json"), "--out", ""])
+    assert info.value.code == 2
     assert "episodes: an empty file name" in err.getvalue()
+    assert "argument --out: an empty file name" in err.getvalue()
 
 
 def test_no_wrote_line_for_an_output_a_later_failure_kept_back(folder, monkeypatch):

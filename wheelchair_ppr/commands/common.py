@@ -119,6 +119,8 @@ def probability(text: str) -> float:
 
 def output_path(text: str) -> Path:
     """An output file whose folder exists and is writable (checked before any work is done)."""
+    if not text:
+        raise argparse.ArgumentTypeError("an empty file name")
     path = Path(text)
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from learning.errors import UserInputError
 from learning.fileio import announce, atomic_write_text
 from wheelchair_ppr.commands.common import (
     NOISE_PRESETS,
@@ -48,6 +49,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def finish_arguments(args: argparse.Namespace) -> None:
     if args.plot is None:
         args.plot = Path(args.out).with_suffix(".png")
+        if args.plot == Path(args.out):  # the default picture would be the report itself
+            raise UserInputError(f"--out {args.out}: the report is JSON, and its picture would take the "
+                                 "same name; give --out a .json name or the picture its own --plot")
 
 
 def run(args: argparse.Namespace) -> int:
