@@ -44,7 +44,10 @@ def folder(tmp_path_factory):
     for name, text in (("nan", header + row + "3,ppr,30,1,30003001,rmsd,nan\n"),
                        ("extra", header + row + "3,ppr,30,1,30003001,rmsd,0.2,7,8\n"),
                        ("short", header + row + "3,ppr,30,1\n"),
-                       ("empty", header)):
+                       ("empty", header),
+                       ("wrongfig", header + "4,ppr,30,0,30003000,kl,0.25\n"),
+                       ("negsize", header + "3,ppr,-60,0,30003000,rmsd,0.25\n"),
+                       ("unkmetric", header + "3,ppr,30,0,30003000,bogus,0.25\n")):
         (d / name).mkdir()
         (d / name / "figure3.csv").write_text(text)
     (d / "empty.json").write_text("{}")
@@ -88,6 +91,9 @@ CASES = [
     ("results {d}/extra", r"figure3.csv:3: expected 7 fields"),
     ("results {d}/short", r"figure3.csv:3: expected 7 fields"),
     ("results {d}/empty", r"figure3.csv: a header and no rows"),
+    ("results {d}/wrongfig", r"figure3.csv:2: a row of figure 4 in figure 3's file"),
+    ("results {d}/negsize", r"figure3.csv:2: size must be at least 1"),
+    ("results {d}/unkmetric", r"figure3.csv: no row is of a metric figure 3's table reports \(the file's: bogus\)"),
     # wording
     ("drive --driver floor --task pathfinding --runs 1 --max-steps 0 --out {d}/x.json", r"\(the limit of --max-steps\)"),
     ("demo --out {d}/demo --drive-steps -1", r"\(the limit of --drive-steps\)"),

@@ -47,8 +47,11 @@ def test_a_trial_plots_and_tabulates(key, rows_by_runner, tmp_path):
     assert any(not math.isnan(r["value"]) for r in rows)
     csv_path = tmp_path / f"figure{key}.csv"
     write_csv(csv_path, rows)
-    back = read_csv(csv_path)
+    back = read_csv(csv_path, key)
     assert len(back) == len(rows)
+    bom = tmp_path / "bom.csv"  # a spreadsheet's export starts with a byte-order mark
+    bom.write_bytes(b"\xef\xbb\xbf" + csv_path.read_bytes())
+    assert read_csv(bom, key) == back
     fig.plot(back, tmp_path / f"figure{key}.png")
     assert (tmp_path / f"figure{key}.png").read_bytes()[:4] == b"\x89PNG"
     assert len(fig.table(back)) > 2

@@ -68,14 +68,15 @@ def write_csv(path: Path, rows: list[dict]) -> None:
     atomic_write_text(path, buffer.getvalue())
 
 
-def read_csv(path: Path) -> list[dict]:
-    """A figure CSV written by :func:`write_csv`; a malformed one is a :class:`UserInputError`
-    naming the file, the line and the column."""
+def read_csv(path: Path, figure: str | None = None) -> list[dict]:
+    """A figure CSV written by :func:`write_csv` (of ``figure``, when given: a row of another
+    figure is refused); a malformed one is a :class:`UserInputError` naming the file, the line
+    and the column. A leading byte-order mark (a spreadsheet's export) is allowed."""
     if path.stat().st_size > MAX_FILE_BYTES:
         raise UserInputError(f"{path}: more than the limit of {MAX_FILE_BYTES:,} bytes")
     rows = []
     try:
-        with open(path, newline="", encoding="utf-8") as handle:
+        with open(path, newline="", encoding="utf-8-sig") as handle:
             reader = csv.DictReader(handle)
             if reader.fieldnames is None or set(COLUMNS) - set(reader.fieldnames):
                 raise UserInputError(f"{path}:1: expected the columns {', '.join(COLUMNS)}")
@@ -92,6 +93,10 @@ def read_csv(path: Path) -> list[dict]:
                                          "value a number") from None
                 if not math.isfinite(rows[-1]["value"]):
                     raise UserInputError(f"{where}: value must be a finite number, got {r['value']}")
+                if rows[-1]["size"] < 1 or rows[-1]["trial"] < 0 or rows[-1]["seed"] < 0:
+                    raise UserInputError(f"{where}: size must be at least 1, trial and seed at least 0")
+                if figure is not None and str(rows[-1]["figure"]) != figure:
+                    raise UserInputError(f"{where}: a row of figure {r['figure']} in figure {figure}'s file")
     except UnicodeDecodeError:
         raise UserInputError(f"{path}: not UTF-8 text") from None
     except csv.Error as exc:

@@ -28,15 +28,17 @@ def run(args: argparse.Namespace) -> int:
         path = args.folder / f"figure{key}.csv"
         if not path.exists():
             continue
-        rows = read_csv(path)
+        rows = read_csv(path, key)
         if not rows:
             raise UserInputError(f"{path}: a header and no rows")
         lines = fig.table(rows)
-        if len(lines) > 2:
-            print(f"#### {fig.title}\n")
-            print("\n".join(lines))
-            print()
-            printed += 1
+        if len(lines) <= 2:
+            metrics = ", ".join(sorted({r["metric"] for r in rows}))
+            raise UserInputError(f"{path}: no row is of a metric figure {key}'s table reports (the file's: {metrics})")
+        print(f"#### {fig.title}\n")
+        print("\n".join(lines))
+        print()
+        printed += 1
     if not printed:
         raise UserInputError(f"{args.folder}: no figure CSVs (run `wheelchair-ppr reproduce --out {args.folder}` first)")
     return 0
