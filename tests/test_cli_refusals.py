@@ -29,6 +29,8 @@ def folder(tmp_path_factory):
     (d / "renamed.json").write_text(json.dumps({**model, "observations": ["x", "y", "z"]}))
     (d / "swapped.json").write_text(json.dumps({**model, "actions": ["forward", "right", "left"]}))
     (d / "half.json").write_text(json.dumps({**model, "initial": [0.5] + model["initial"][1:]}))
+    stream = json.loads((d / "E.json").read_text())
+    (d / "no_steps.json").write_text(json.dumps({**stream, "episodes": [[], []]}))
     route = json.loads(route_path_for(default_map_path()).read_text())
     for name, edit in (("cut", None), ("from", ("from", "Q")), ("to", ("to", "A"))):
         shutil.copy(default_map_path(), d / f"{name}.txt")
@@ -106,6 +108,7 @@ CASES = [
     ("inspect {d}/empty.json", r"empty.json: not a model file \(no \"format\" key"),
     ("learn {d}/empty.json --out {d}/x.json", r"empty.json: no \"format\" key; expected \"format\": \"ppr-episodes\""),
     ("map --map {d}/E.json --out {d}/x.png", r"E.json:1:1: this is JSON, not a map"),
+    ("detect {d}/no_steps.json --normal {d}/M.json --abnormal {d}/M.json", r"no_steps.json: the episodes hold no step to detect on"),
     ("validate --out {d}/v.png", r"--out .*v.png: the report is JSON, and its picture would take the same name"),
     ("evaluate {d}/half.json --task obstacle", r"half.json: \"initial\"\[0\] is 0.5; the empty test"),
 ]

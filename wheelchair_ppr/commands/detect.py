@@ -33,6 +33,8 @@ def run(args: argparse.Namespace) -> int:
     normal = load_model(args.normal)
     abnormal = load_model(args.abnormal)
     data = read_episodes(args.episodes)
+    if data.n_steps == 0:
+        raise UserInputError(f"{args.episodes}: the episodes hold no step to detect on")
     for name, model in (("--normal", normal), ("--abnormal", abnormal)):
         path = getattr(args, name.strip("-"))
         if model.n_observations != data.n_observations or model.n_actions != data.n_actions:
