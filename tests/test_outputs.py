@@ -49,7 +49,7 @@ def test_an_output_naming_an_input_is_refused_before_any_work(tmp_path, episodes
         code, err = run(argv, capsys)
         assert code == 2, argv
         assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
-        assert "overwritten" in err or "its own file" in err, err
+        assert "overwritten" in err or "its own file" in err or "would take the same name" in err, err
     assert episodes.read_bytes() == before
     assert room.read_text() == "#####\n#...#\n#####\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["E.json", "M.txt", "link.json"]
