@@ -290,7 +290,10 @@ def test_cli_drive_and_compare(tmp_path, model_files, capsys):
 
 @pytest.mark.parametrize("edit, says", [(lambda o: o["meta"].update(driver="ppr"), 'meta.driver must be an object (as drive writes it), got "ppr"'),
                                         (lambda o: o["meta"].update(driver=None), "got null"),
-                                        (lambda o: o.update(episodes=[]), "holds no episode")])
+                                        (lambda o: o.update(episodes=[]), "holds no episode"),
+                                        (lambda o: o.update(episodes=[[] for _ in o["episodes"]],
+                                                            meta={**o["meta"], "states": [s[:1] for s in o["meta"]["states"]]}),
+                                         "holds no episode")])
 def test_compare_drives_says_what_is_wrong_with_a_drive_file(tmp_path, capsys, edit, says):
     good, bad = tmp_path / "t.json", tmp_path / "bad.json"
     assert main(["drive", "--driver", "teacher", "--task", "obstacle", "--steps", "30", "--seed", "3",

@@ -44,8 +44,8 @@ def compare_files(path_a, path_b) -> dict:
         if not isinstance(data.meta["driver"], dict):
             got = json.dumps(data.meta["driver"])
             raise UserInputError(f"{path}: meta.driver must be an object (as drive writes it), got {got[:40]}")
-        if not data.episodes:
-            raise UserInputError(f"{path}: the drive holds no episode to compare")
+        if data.n_steps == 0:  # no episode, or only empty ones
+            raise UserInputError(f"{path}: the drive holds no episode with a step to compare")
     if a.meta.get("task") != b.meta.get("task"):
         raise UserInputError(f"{path_a} is a {a.meta.get('task')!r} drive, {path_b} a {b.meta.get('task')!r} drive")
     if a.meta.get("map") != b.meta.get("map"):
