@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -46,14 +47,13 @@ def measure(pairs, sizes, trials: int, caps) -> list[dict]:
     from learning.baum_welch import BaumWelch
     from learning.metrics import evaluate
     from learning.ppr_learn import PPRLearner
-    from sim.memory_teachers import MemoryTeacher, oracle, random_switch_teacher, sample
+    from sim.memory_teachers import oracle, random_switch_teacher, sample
     from wheelchair_ppr.parallel import one_blas_thread
 
     rows = []
     default_cap = ps.EM_MAX_WORK
     for p_switch, length in pairs:
-        t = random_switch_teacher(p_switch)
-        teacher = MemoryTeacher(f"switch {p_switch:g}:{length}", t.pi, t.T, t.b0, t.world, length)
+        teacher = replace(random_switch_teacher(p_switch, length), name=f"switch {p_switch:g}:{length}")
         world = teacher.world()
         test = sample(teacher, 3000, seed=999, world=world)
 

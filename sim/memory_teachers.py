@@ -26,7 +26,7 @@ was not built on"); ``TEACHERS`` is both, by name.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -169,7 +169,7 @@ def two_back_teacher() -> MemoryTeacher:
     return MemoryTeacher("two-back", pi, T, np.eye(4)[0], lambda: synthetic_world(2), 6)
 
 
-def random_switch_teacher(p_switch: float = 0.1) -> MemoryTeacher:
+def random_switch_teacher(p_switch: float = 0.1, episode_length: int = 6) -> MemoryTeacher:
     """(c) 2 modes that switch at random (probability ``p_switch`` per step), start at random."""
     pi = np.array([
         [[0.8, 0.15, 0.05], [0.2, 0.7, 0.1], [0.05, 0.85, 0.1]],
@@ -179,7 +179,7 @@ def random_switch_teacher(p_switch: float = 0.1) -> MemoryTeacher:
     for s in range(2):
         T[s, :, :, s] = 1 - p_switch
         T[s, :, :, 1 - s] = p_switch
-    return MemoryTeacher("random-switch", pi, T, np.array([0.5, 0.5]), synthetic_world, 6)
+    return MemoryTeacher("random-switch", pi, T, np.array([0.5, 0.5]), synthetic_world, episode_length)
 
 
 def three_mode_teacher() -> MemoryTeacher:
@@ -283,8 +283,7 @@ def three_back_teacher() -> MemoryTeacher:
 
 def slow_switch_teacher() -> MemoryTeacher:
     """(c') random-switch's modes switching at half its rate (0.05 a step), 8-step episodes."""
-    t = random_switch_teacher(0.05)
-    return MemoryTeacher("slow-switch", t.pi, t.T, t.b0, t.world, 8)
+    return replace(random_switch_teacher(0.05, 8), name="slow-switch")
 
 
 def four_mode_teacher() -> MemoryTeacher:

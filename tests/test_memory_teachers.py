@@ -358,10 +358,9 @@ def test_slow_random_switches_at_3000_steps_are_learned_as_baum_welch_learns_the
     import learning.ppr_select as ps
     from learning.baum_welch import BaumWelch
     from learning.ppr_learn import PPRLearner
-    from sim.memory_teachers import MemoryTeacher, random_switch_teacher
+    from sim.memory_teachers import random_switch_teacher
 
-    t = random_switch_teacher(p_switch)
-    teacher = MemoryTeacher("switch", t.pi, t.T, t.b0, t.world, length)
+    teacher = random_switch_teacher(p_switch, length)
     world = teacher.world()
     test = sample(teacher, 3000, seed=999, world=world)
     got = []
