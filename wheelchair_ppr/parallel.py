@@ -120,13 +120,18 @@ def import_ray(local: bool = False):
 RAY_CONNECT_SECONDS = 10.0
 
 
+def ray_address(address: str | None) -> str | None:
+    """The Ray cluster a run joins: ``--address``, else ``$RAY_ADDRESS``; None for a local Ray."""
+    return address or os.environ.get("RAY_ADDRESS") or None
+
+
 def check_backend(backend: str, address: str | None) -> None:
     """Fail before any work when the backend cannot run (Ray missing, --address without Ray, a
     HOST:PORT address whose port does not answer)."""
     if backend not in BACKENDS:
         raise UserInputError(f"--backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
     if backend == "ray":
-        address = address or os.environ.get("RAY_ADDRESS") or None
+        address = ray_address(address)
         if address is not None:
             check_ray_address(address)
         import_ray(local=address is None)
@@ -153,7 +158,7 @@ def start_ray(jobs: int, address: str | None = None) -> bool:
     """Start (or join) Ray for a run unless it is running already; True when this call started it
     (the caller then shuts it down). A local Ray gets ``jobs`` CPUs on loopback, no dashboard,
     and workers at this process's priority (``RAY_WORKER_NICENESS``)."""
-    address = address or os.environ.get("RAY_ADDRESS") or None
+    address = ray_address(address)
     ray = import_ray(local=address is None)
     if ray.is_initialized():
         return False
