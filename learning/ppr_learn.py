@@ -245,12 +245,13 @@ class PPRLearner:
                                 self.refine_iterations, select, refine_on, data, depth,
                                 cross_validate=not context_on)
         self.strict_score_ = None
-        if ranks is not None and alpha > self.alpha and self.epsilon is None:
+        if ranks is not None and ranks.keep > 1 and alpha > self.alpha and self.epsilon is None:
             # the number kept is a prefix of the looser level's order: the strict level's tests,
             # where they are not such a prefix, are one more candidate on the same fifth. Only
             # where they are no more than the prefix the fifth chose (another choice of as many
             # tests as the data support, not a larger model): on whole routes the strict level's
-            # 8 to 10 tests took 3.5 to 6.6 s to refine and lost every time (docs/ppr.md)
+            # 8 to 10 tests took 3.5 to 6.6 s to refine and lost every time (docs/ppr.md). So where
+            # the fifth chose one test there is no candidate, and no second discovery is run
             strict = discover(tree, self.method, self.epsilon, self.max_history, self.max_test,
                               self.max_core_tests, self.alpha)
             strict_tests = list(strict.core_tests)
