@@ -38,14 +38,16 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
     writes all of its outputs or none. A failure names ``path``, never the temporary file.
     """
     path = Path(path)
+    if path.exists() and not path.is_file() and not path.is_dir():
+        # /dev/null, a FIFO, /dev/stdout (a link to a pipe that realpath cannot name): written
+        # through, never replaced by a file
+        _write_device(path, data)
+        return
     if path.is_symlink():
         # write where the link points, as the shell's ">" does, and keep the link
         given, path = path, Path(os.path.realpath(path))
         if path.is_dir():
             raise UserInputError(f"{given}: links to the folder {path}, not a file")
-    if path.exists() and not path.is_file() and not path.is_dir():
-        _write_device(path, data)  # /dev/null, a FIFO: written through, never replaced by a file
-        return
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
         raise UserInputError(f"{path}: folder {folder} does not exist")

@@ -98,6 +98,38 @@ def test_an_output_through_a_link_writes_its_target_and_keeps_the_link(tmp_path)
     assert dangling.is_symlink() and (tmp_path / "new.json").read_text() == "y"
 
 
+@pytest.mark.parametrize("where", ["dangling link", "proc", "link into proc"])
+def test_an_output_that_cannot_be_made_is_refused_before_the_run(tmp_path, capsys, where):
+    """The permission bits do not tell everything (as root they say yes to /proc): the folder the
+    file will be made in is tried at parse time, so a drive never ends on its second output."""
+    if "proc" in where and not os.path.isdir("/proc/self"):
+        pytest.skip("no /proc on this system")  # the dangling link case runs everywhere
+    summary = tmp_path / "s.json"
+    if where == "proc":
+        summary, folder = "/proc/wheelchair-ppr-summary.json", "cannot write in folder /proc"
+    elif where == "link into proc":
+        summary.symlink_to("/proc/wheelchair-ppr-summary.json")
+        folder = "cannot write in folder /proc"
+    else:
+        summary.symlink_to(tmp_path / "no" / "s.json")
+        folder = "whose folder does not exist"
+    code, err = run(["drive", "--driver", "teacher", "--sim", "grid", "--task", "obstacle", "--steps", "50",
+                     "--out", tmp_path / "d.json", "--summary", summary], capsys)
+    assert code == 2 and len(err.strip().splitlines()) == 1 and folder in err, err
+    assert "steps driven" not in capsys.readouterr().out  # refused before the drive, not after it
+    assert not (tmp_path / "d.json").exists() and not [n for n in os.listdir(tmp_path) if n.endswith(".probe")]
+
+
+def test_dev_stdout_is_written_through_when_it_is_a_pipe(tmp_path):
+    """/dev/stdout links to a pipe that realpath cannot name: it is written in place, as a device."""
+    if not os.path.exists("/dev/stdout"):
+        pytest.skip("no /dev/stdout on this system")
+    out = subprocess.run([sys.executable, "-m", "wheelchair_ppr", "rollout", "--task", "obstacle", "--steps", "5",
+                          "--out", "/dev/stdout"], capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "ppr-episodes" in out.stdout and "wrote /dev/stdout" in out.stderr + out.stdout
+
+
 def test_an_output_to_a_fifo_is_written_through_not_replaced(tmp_path):
     """As for /dev/null: a rename would put a file where the device was (as root, /dev/null
     itself). A FIFO stands for the device here, read by a thread."""

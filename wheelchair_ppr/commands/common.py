@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import tempfile
 from pathlib import Path
 
 from tqdm import tqdm
@@ -131,7 +132,29 @@ def output_path(text: str) -> Path:
         raise argparse.ArgumentTypeError(f"{text}: is a folder, not a file")
     if not os.access(folder, os.W_OK | os.X_OK):
         raise argparse.ArgumentTypeError(f"{text}: folder {folder} is not writable")
+    if path.exists() and not path.is_file():
+        return path  # a device or a FIFO, written in place (learning.fileio): nothing to try here
+    target = Path(os.path.realpath(path)) if path.is_symlink() else path
+    target_folder = target.parent if str(target.parent) else Path(".")
+    if not target_folder.is_dir():
+        raise argparse.ArgumentTypeError(f"{text}: links to {target}, whose folder does not exist")
+    problem = _cannot_create_in(target_folder)
+    if problem:
+        raise argparse.ArgumentTypeError(f"{text}: cannot write in folder {target_folder} ({problem})")
     return path
+
+
+def _cannot_create_in(folder: Path) -> str | None:
+    """Why a file cannot be made in ``folder`` (None if it can), found by making one and removing
+    it, as the atomic writer will: the permission bits do not tell a read-only file system, a
+    folder such as /proc, or a link's target folder, and a run should not end on that."""
+    try:
+        fd, name = tempfile.mkstemp(prefix=".wheelchair-ppr-", suffix=".probe", dir=folder)
+    except OSError as exc:
+        return exc.strerror or str(exc)
+    os.close(fd)
+    os.unlink(name)
+    return None
 
 
 def output_folder(text: str) -> Path:
