@@ -260,7 +260,7 @@ class PPRLearner:
                                               self.refit_iterations, self.refine_iterations, refine_on)
                 if chosen is not None:
                     found, tests, columns, ranks = strict, strict_tests, list(strict.columns), chosen
-                    self.strict_score_ = float((split[1].count * ranks.log_probs[len(tests)]).sum())
+                    self.strict_score_ = ranks.strict_score
         self.merge_scores_: dict[float, float] = {}
         self.n_states_ = None
         merged = None

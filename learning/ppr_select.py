@@ -212,6 +212,7 @@ class RankSelection:
     log_probs: dict[int, np.ndarray] = field(default_factory=dict)
     cross_validation_scores: list[float] = field(default_factory=list)
     undecided: bool = False  # the fifth could not tell and the five folds are still to run (ranks_over_folds)
+    strict_score: float | None = None  # the strict level's tests kept (strict_over_prefixes): their fifth's score
 
 
 def _rank_candidate(fit_tree: PrefixTree, columns, r: int, max_history, refit_iterations: int,
@@ -288,7 +289,7 @@ def strict_over_prefixes(split: tuple[PrefixTree, PrefixTree], ranks: RankSelect
     score = float((val_tree.count * lp).sum())
     if score <= max(ranks.scores):
         return None
-    return RankSelection(r, list(ranks.scores), [0] * (r - 1) + [its], {r: lp}, [], False)
+    return RankSelection(r, list(ranks.scores), [0] * (r - 1) + [its], {r: lp}, [], False, score)
 
 
 def ranks_over_folds(selection: RankSelection, data: EpisodeSet, depth, tests, max_history: int | None,
