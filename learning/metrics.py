@@ -36,6 +36,21 @@ def kl_of(predicted: np.ndarray, true: np.ndarray, floor: float = KL_FLOOR) -> f
     return float(terms.sum(axis=1).mean())
 
 
+def quadratic_score(predicted: np.ndarray, taken: np.ndarray) -> np.ndarray:
+    """The quadratic (Brier) score of each prediction for the action then taken, per row:
+    ``2 p[a] - sum_b p[b]^2 - 1 = -||p - e_a||^2``, from -2 (all mass on another action) to 0.
+
+    A proper scoring rule whose expectation over the teacher's actions is
+    ``-||p - pi||^2 - (1 - ||pi||^2)``: differences between two models' mean scores estimate the
+    differences of their squared errors against the teacher's distribution ``pi``, the RMSD's
+    terms, from the actions alone. Bounded, unlike the log score, so a step a model calls
+    impossible costs at most 2 (docs/ppr.md, "The held-out score").
+    """
+    p = np.asarray(predicted, dtype=np.float64)
+    rows = np.arange(len(p))
+    return 2.0 * p[rows, np.asarray(taken)] - (p * p).sum(axis=1) - 1.0
+
+
 def evaluate(model: PolicyModel, episodes: Sequence[np.ndarray], distributions: Sequence[np.ndarray]) -> dict:
     """RMSD and KL of ``model`` along the test episodes against the true distributions."""
     predicted = predictions(model, episodes)

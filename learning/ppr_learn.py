@@ -53,7 +53,7 @@ from learning.ppr_select import (
     machine_over_counts,
     merge_candidates,
     one_test_folds,
-    one_test_log_probs,
+    one_test_scores,
     ranks_over_folds,
     select_rank,
     strict_over_prefixes,
@@ -101,14 +101,15 @@ class PPRLearner:
 
     Learned attributes: ``model_`` (a :class:`~learning.ppr.PPRModel`), ``core_tests_``, ``rank_``,
     ``pivots_``, ``discovered_tests_`` (before the cut), ``validation_scores_`` (held-out
-    log-likelihood per number of core tests), ``cross_validation_scores_`` (the same summed over
+    score per number of core tests: the quadratic score of the fifth's steps,
+    :func:`~learning.ppr_select.held_out_scores`), ``cross_validation_scores_`` (the same summed over
     five folds, when the fifth alone could not tell: empty otherwise), ``strict_score_`` (the
-    ``alpha`` level's tests' held-out log-likelihood where they were kept over the prefixes, None
+    ``alpha`` level's tests' held-out score where they were kept over the prefixes, None
     otherwise), ``tree_`` (the counts),
     ``n_steps_``;
-    ``merge_scores_`` (held-out log-likelihood per merge level tried), ``merge_alpha_`` and
+    ``merge_scores_`` (held-out score per merge level tried), ``merge_alpha_`` and
     ``n_states_`` (the level and number of states of the machine kept, None when the refined
-    PPR is kept); ``context_score_`` (the context candidate's held-out log-likelihood: its PPR's
+    PPR is kept); ``context_score_`` (the context candidate's held-out score: its PPR's
     where the controller won as itself and was converted, the controller's where it did not;
     None when not scored) and ``kept_`` (``"ppr"``, ``"machine"``, ``"em"`` (``n_states_`` is then
     the EM controller's number of states) or ``"context"``: which candidate ``model_`` is;
@@ -273,11 +274,11 @@ class PPRLearner:
 
         def context_against(rank: int):
             """The choice among the refined PPR of ``rank`` core tests and the machines (the merge
-            level or None, its held-out log-probabilities), and the context controller's verdict
+            level or None, its held-out scores per node), and the context controller's verdict
             against it."""
-            ppr_log_probs = ranks.log_probs.get(rank) if ranks is not None else None
-            alpha = choose(split[1], ppr_log_probs, merged, rank) if merged is not None else None
-            best = merged.log_probs[alpha] if alpha is not None else ppr_log_probs
+            ppr_scores = ranks.node_scores.get(rank) if ranks is not None else None
+            alpha = choose(split[1], ppr_scores, merged, rank) if merged is not None else None
+            best = merged.node_scores[alpha] if alpha is not None else ppr_scores
             if candidate is None:
                 return alpha, best, (None, False)
             return alpha, best, candidate.decide(best, machine=alpha)
@@ -289,33 +290,38 @@ class PPRLearner:
             # repetitions); otherwise they decide as always.
             order = [ranks.keep] + [r for r in range(1, len(ranks.scores) + 1) if r != ranks.keep]
             if not all(context_against(r)[2][1] for r in order):
-                ranks = ranks_over_folds(ranks, data, depth, tests, self.max_history, self.refit_iterations,
-                                         self.refine_iterations, refine_on)
+                ranks = ranks_over_folds(ranks, split[1], data, depth, tests, self.max_history,
+                                         self.refit_iterations, self.refine_iterations, refine_on)
         if ranks is not None:
             keep, self.validation_scores_ = ranks.keep, ranks.scores
             self.cross_validation_scores_ = ranks.cross_validation_scores
             tests, columns = tests[:keep], columns[:keep]
             iterations = ranks.iterations[keep - 1]
-        alpha_merge, best_log_probs, (lp, keep_context) = context_against(len(tests))
+            # the counts kept although discovery proposed more: a machine, the EM or the context
+            # controller must then beat them as where one test is proposed, over five folds by
+            # ONE_TEST_MARGIN standard errors, not on the fifth alone (a reactive obstacle stream
+            # of 600 steps kept a machine of 3 states at 7 times the counts' RMSD; docs/ppr.md)
+            one_test = one_test or (keep == 1 and context_on and len(data.episodes) >= 10)
+        alpha_merge, best_scores, (lp, keep_context) = context_against(len(tests))
         keep_em = False
         self.context_score_ = None
         over_folds = None
         if split is not None and one_test:
             # the counts are the choice to beat: a machine or the EM controller, then the context
             # controller, each confirmed over five folds, the last only beyond the others' gain
-            best_log_probs = one_test_log_probs(split, tests, self.max_history, self.refit_iterations)
+            best_scores = one_test_scores(split, tests, self.max_history, self.refit_iterations)
             folds = one_test_folds(data, depth, tests, self.max_history, self.refit_iterations)
             machine_gain = -np.inf
             if merge_on:
                 merged = merge_candidates(split, self.max_core_tests)
                 self.merge_scores_ = merged.scores
-                alpha_merge, machine_gain = machine_over_counts(split[1], best_log_probs, merged, folds)
+                alpha_merge, machine_gain = machine_over_counts(split[1], best_scores, merged, folds)
             if em_on:
-                em_gain = em_over_counts(data, split[1], best_log_probs, folds)
+                em_gain = em_over_counts(data, split[1], best_scores, folds)
                 if em_gain > machine_gain:  # the EM controller is the choice to beat now
                     alpha_merge, machine_gain, keep_em = None, em_gain, True
             over_folds = partial(beats_counts_over_folds, folds, machine_gain)
-            lp, keep_context = (candidate.decide(best_log_probs, over_folds) if candidate is not None
+            lp, keep_context = (candidate.decide(best_scores, over_folds) if candidate is not None
                                 else (None, False))
         self.merge_alpha_ = alpha_merge
         if lp is not None:

@@ -30,9 +30,9 @@ from scipy.special import chdtrc
 from learning.counting import PrefixTree
 from learning.ppr_variants import LinearPolicy, linear_to_ppr
 
-#: Floor of a probability in a log-likelihood that compares alternatives (an action a candidate
-#: gives probability 0 costs -log of it, not -inf); also the held-out fifth's (learning.ppr_select).
-HELD_OUT_FLOOR = 1e-6
+#: Floor of a probability in the log-likelihood that compares a machine's transitions
+#: (:func:`refine_transitions`: an action a state gives probability 0 costs -log of it, not -inf).
+LOG_FLOOR = 1e-6
 
 
 @dataclass
@@ -255,7 +255,7 @@ def refine_transitions(tree: PrefixTree, machine: StateMachine, max_rounds: int 
     ll, pi = log_likelihood(counted(state))
     states = np.arange(K)
     for _ in range(max_rounds):
-        log_pi = np.log(np.maximum(pi, HELD_OUT_FLOOR))
+        log_pi = np.log(np.maximum(pi, LOG_FLOOR))
         below = np.zeros((tree.n_nodes, K))
         for lv in reversed(levels):
             o, a = obs[lv], act[lv]

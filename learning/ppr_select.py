@@ -3,8 +3,9 @@ choice of how many of Algorithm 1's core tests to keep, and whether the merged-h
 predicts better than the refined PPR).
 
 A fixed pseudo-random fifth of the episodes is held out (:func:`held_out_split`); models learned
-on the other four fifths are scored by the log-likelihood of the fifth's steps (eq. 5 along
-eq. 4, :func:`held_out_log_probs`). :func:`select_rank` scores the first r discovered core tests
+on the other four fifths are scored by the quadratic score of their predictions for the fifth's
+steps (eq. 5 along eq. 4, :func:`held_out_scores`; it estimates the squared error against the
+teacher, which the log score, dominated by a few steps a model calls impossible, did not). :func:`select_rank` scores the first r discovered core tests
 for each r and keeps the best; where a smaller r is within one standard error of it
 (:func:`fewest_within_one_se`) the fifth cannot tell, and five folds decide
 (:func:`other_folds`); :func:`merge_candidates` scores the merged-histories machine
@@ -28,7 +29,6 @@ from learning.episodes import EpisodeSet
 from learning.policy_matrix import columns_for
 from learning.ppr import PPRModel
 from learning.ppr_merge import (
-    HELD_OUT_FLOOR,
     StateMachine,
     machine_to_ppr,
     merge_states,
@@ -37,7 +37,7 @@ from learning.ppr_merge import (
 from learning.ppr_parameters import counting_parameters
 from learning.ppr_refine import refine_from_two_starts
 from learning.ppr_variants import ContextPPRLearner, fsc_to_ppr
-from learning.tree_filter import filter_states, node_log_probs
+from learning.tree_filter import filter_states, node_scores
 
 #: Seed of the fixed split of episodes used to choose the number of core tests.
 VALIDATION_SEED = 0
@@ -79,9 +79,9 @@ EM_MAX_STATES = 12
 EM_MAX_WORK = 500_000
 EM_RESTARTS = 3
 EM_MAX_ITER = 100
-#: EM stops when an iteration gains less than this per step (the baseline's default is 1e-7): the
-#: candidate must gain several nats over the folds to be kept (0.1 nats per iteration on 1000
-#: steps is far below that), and on reactive data, where it is refused, EM creeps on for hundreds
+#: EM stops when an iteration gains less than this log-likelihood per step (the baseline's default
+#: is 1e-7): the candidate must gain several standard errors over the folds to be kept (0.1 nats
+#: per iteration on 1000 steps moves its predictions far less than that), and on reactive data, where it is refused, EM creeps on for hundreds
 #: of iterations (obstacle 3000 steps: a fit 0.35 s at 1e-7 and 300 iterations, 0.15 s now)
 EM_TOL = 1e-4
 EM_SEED = 0
@@ -163,53 +163,54 @@ def other_folds(data: EpisodeSet, depth):
         yield PrefixTree.from_episodes(fit, depth), PrefixTree.from_episodes(held, depth)
 
 
-def held_out_log_probs(val_tree: PrefixTree, initial, m_oa, m_oaq) -> np.ndarray:
-    """log Pr(a | h, o) of the step into every node of the held-out tree (eq. 5 from the states
-    of eq. 4, floored at ``HELD_OUT_FLOOR``)."""
+def held_out_scores(val_tree: PrefixTree, initial, m_oa, m_oaq) -> np.ndarray:
+    """The held-out score of the step into every node of the held-out tree: the quadratic score
+    (:func:`learning.metrics.quadratic_score`) of eq. 5's prediction from the states of eq. 4
+    for the action taken. Every choice of the learner sums these, weighted by the node counts."""
     P = filter_states(val_tree, initial, m_oa, m_oaq)
-    return node_log_probs(val_tree, m_oa, P, floor=HELD_OUT_FLOOR)
+    return node_scores(val_tree, m_oa, P)
 
 
-def _gain(counts: np.ndarray, log_probs: np.ndarray, base: np.ndarray) -> tuple[float, float]:
-    """The held-out log-likelihood of ``log_probs`` minus ``base``'s (per node, weighted by the
-    node counts) and the variance of that sum, the steps taken as independent."""
+def _gain(counts: np.ndarray, node_scores: np.ndarray, base: np.ndarray) -> tuple[float, float]:
+    """The held-out score of ``node_scores`` minus ``base``'s (per node, weighted by the node
+    counts) and the variance of that sum, the steps taken as independent."""
     w = counts.astype(np.float64)
-    d = log_probs - base
+    d = node_scores - base
     total = float((w * d).sum())
     return total, float((w * (d - total / w.sum()) ** 2).sum())
 
 
 def within_one_se(counts: np.ndarray, best: np.ndarray, other: np.ndarray) -> bool:
-    """Whether the held-out log-likelihood of ``other`` (per node, :func:`held_out_log_probs`) is
+    """Whether the held-out score of ``other`` (per node, :func:`held_out_scores`) is
     within one standard error of ``best``'s: the error of the summed per-step difference, the
     steps taken as independent."""
     total, var = _gain(counts, best, other)
     return total <= float(np.sqrt(var))
 
 
-def fewest_within_one_se(counts: np.ndarray, log_probs: list[np.ndarray]) -> int:
-    """The fewest core tests whose held-out log-likelihood is within one standard error of the
+def fewest_within_one_se(counts: np.ndarray, node_scores: list[np.ndarray]) -> int:
+    """The fewest core tests whose held-out score is within one standard error of the
     best's (the one-standard-error rule of cross-validation). Below the best, the fixed fifth
     cannot tell the two numbers apart (see :func:`select_rank`)."""
     w = counts.astype(np.float64)
-    best = int(np.argmax([float((w * lp).sum()) for lp in log_probs]))
+    best = int(np.argmax([float((w * lp).sum()) for lp in node_scores]))
     for r in range(best):
-        if within_one_se(counts, log_probs[best], log_probs[r]):
+        if within_one_se(counts, node_scores[best], node_scores[r]):
             return r + 1
     return best + 1
 
 
 @dataclass
 class RankSelection:
-    """What :func:`select_rank` found: the number of core tests to keep, the held-out
-    log-likelihood per number scored, per number the refinement's iterations (0: none), the
-    held-out log-probabilities per node of each number scored and, when the fifth could not
-    tell, the log-likelihoods summed over five folds."""
+    """What :func:`select_rank` found: the number of core tests to keep, the held-out score per
+    number scored, per number the refinement's iterations (0: none), the held-out scores per
+    node of each number scored and, when the fifth could not tell, the scores summed over five
+    folds."""
 
     keep: int
     scores: list[float]
     iterations: list[int]
-    log_probs: dict[int, np.ndarray] = field(default_factory=dict)
+    node_scores: dict[int, np.ndarray] = field(default_factory=dict)
     cross_validation_scores: list[float] = field(default_factory=list)
     undecided: bool = False  # the fifth could not tell and the five folds are still to run (ranks_over_folds)
     strict_score: float | None = None  # the strict level's tests kept (strict_over_prefixes): their fifth's score
@@ -232,14 +233,15 @@ def select_rank(split: tuple[PrefixTree, PrefixTree] | None, tests, max_history:
                 refine_on: bool = False, data: EpisodeSet | None = None, depth=None,
                 cross_validate: bool = True) -> RankSelection:
     """How many of the discovered core tests (in their order of discovery, each test's tail
-    comes before it) give the best log-likelihood of held-out episodes, and for each number
-    the refinement iterations after which the held-out likelihood was best (0: none).
+    comes before it) give the best score on held-out episodes, and for each number the
+    refinement's iterations (0: none).
 
     The fixed fifth decides unless a smaller number is within one standard error of its best
     (:func:`fewest_within_one_se`): then, given the episodes ``data``, the other four folds are
-    held out in turn and the sum over the five decides (a 600-step reactive stream: +0.15 nats
-    on the fifth for a spurious second core test, -32 over five folds; a 1000-step flip teacher:
-    +5.7 on the fifth, standard error 18, for a real one, +96 over five folds; docs/ppr.md).
+    held out in turn and the sum over the five decides (with the log score: a 600-step reactive
+    stream +0.15 nats on the fifth for a spurious second core test, -32 over five folds; a
+    1000-step flip teacher +5.7 on the fifth, standard error 18, for a real one, +96 over five
+    folds; docs/ppr.md).
     Without ``select`` only the full number is scored (for the refinement's stopping point).
     Without ``cross_validate`` the folds are left to the caller: ``undecided`` says they are
     due, :func:`ranks_over_folds` runs them (the learner skips them where the context controller
@@ -251,24 +253,24 @@ def select_rank(split: tuple[PrefixTree, PrefixTree] | None, tests, max_history:
     columns = columns_for(fit_tree, tests)
     scores: list[float] = []
     its = [0] * len(tests)
-    log_probs: dict[int, np.ndarray] = {}
+    node_scores: dict[int, np.ndarray] = {}
     ranks = range(1, len(tests) + 1) if select else [len(tests)]
     for r in ranks:
         initial, m_oa, m_oaq, its[r - 1] = _rank_candidate(fit_tree, columns, r, max_history, refit_iterations,
                                                            refine_iterations, refine_on)
-        lp = held_out_log_probs(val_tree, initial, m_oa, m_oaq)
-        log_probs[r] = lp
+        lp = held_out_scores(val_tree, initial, m_oa, m_oaq)
+        node_scores[r] = lp
         scores.append(float((val_tree.count * lp).sum()))
         if len(scores) >= 3 and max(scores[-2:]) < max(scores[:-2]):
             break  # two numbers in a row below the best: more core tests only fit noise (saves the time)
     if not select:
-        return RankSelection(len(tests), scores, its, log_probs)
+        return RankSelection(len(tests), scores, its, node_scores)
     keep = int(np.argmax(scores)) + 1
     undecided = (data is not None and
-                 fewest_within_one_se(val_tree.count, [log_probs[r] for r in range(1, len(scores) + 1)]) < keep)
-    selection = RankSelection(keep, scores, its, log_probs, [], undecided)
+                 fewest_within_one_se(val_tree.count, [node_scores[r] for r in range(1, len(scores) + 1)]) < keep)
+    selection = RankSelection(keep, scores, its, node_scores, [], undecided)
     if undecided and cross_validate:
-        selection = ranks_over_folds(selection, data, depth, tests, max_history, refit_iterations,
+        selection = ranks_over_folds(selection, val_tree, data, depth, tests, max_history, refit_iterations,
                                      refine_iterations, refine_on)
     return selection
 
@@ -285,39 +287,60 @@ def strict_over_prefixes(split: tuple[PrefixTree, PrefixTree], ranks: RankSelect
     r = len(strict_tests)
     initial, m_oa, m_oaq, its = _rank_candidate(fit_tree, columns_for(fit_tree, strict_tests), r, max_history,
                                                 refit_iterations, refine_iterations, refine_on)
-    lp = held_out_log_probs(val_tree, initial, m_oa, m_oaq)
+    lp = held_out_scores(val_tree, initial, m_oa, m_oaq)
     score = float((val_tree.count * lp).sum())
     if score <= max(ranks.scores):
         return None
     return RankSelection(r, list(ranks.scores), [0] * (r - 1) + [its], {r: lp}, [], False, score)
 
 
-def ranks_over_folds(selection: RankSelection, data: EpisodeSet, depth, tests, max_history: int | None,
-                     refit_iterations: int, refine_iterations: int, refine_on: bool) -> RankSelection:
+def ranks_over_folds(selection: RankSelection, val_tree: PrefixTree, data: EpisodeSet, depth, tests,
+                     max_history: int | None, refit_iterations: int, refine_iterations: int,
+                     refine_on: bool) -> RankSelection:
     """Where the fifth could not tell (``selection.undecided``): the numbers of core tests it
-    scored, learned and scored on the other four folds too, the sum over the five deciding."""
+    scored, learned and scored on the other four folds too. The sum over the five decides, by
+    the one-standard-error rule again: the fewest core tests whose five-fold score is within one
+    standard error of the best's (the per-step differences of the five held-out fifths). A
+    spurious test can win five small folds by chance as it won the fifth (a reactive obstacle
+    stream of 600 steps: +2.2 over five folds, one standard error 7, for a second test with 7
+    times the counts' RMSD; docs/ppr.md)."""
+    n = len(selection.scores)
     cv = list(selection.scores)
+    per_fold = [(val_tree.count, dict(selection.node_scores))]  # the fixed fifth's, scored already
     for fit_k, val_k in other_folds(data, depth):
         columns_k = columns_for(fit_k, tests)
-        for r in range(1, len(cv) + 1):
+        scores_k = {}
+        for r in range(1, n + 1):
             initial, m_oa, m_oaq, _ = _rank_candidate(fit_k, columns_k, r, max_history, refit_iterations,
                                                       refine_iterations, refine_on)
-            cv[r - 1] += float((val_k.count * held_out_log_probs(val_k, initial, m_oa, m_oaq)).sum())
-    return replace(selection, keep=int(np.argmax(cv)) + 1, cross_validation_scores=cv, undecided=False)
+            scores_k[r] = held_out_scores(val_k, initial, m_oa, m_oaq)
+            cv[r - 1] += float((val_k.count * scores_k[r]).sum())
+        per_fold.append((val_k.count, scores_k))
+    best = int(np.argmax(cv)) + 1
+    keep = best
+    for r in range(1, best):
+        total = var = 0.0
+        for counts, scores_k in per_fold:
+            g, v = _gain(counts, scores_k[best], scores_k[r])
+            total, var = total + g, var + v
+        if total <= np.sqrt(var):
+            keep = r
+            break
+    return replace(selection, keep=keep, cross_validation_scores=cv, undecided=False)
 
 
 @dataclass
 class MergeCandidates:
-    """Per level of the merge test scored: the held-out log-likelihood, the log-probabilities per
-    node and the machine's number of states."""
+    """Per level of the merge test scored: the held-out score, the scores per node and the
+    machine's number of states."""
 
     scores: dict[float, float] = field(default_factory=dict)
-    log_probs: dict[float, np.ndarray] = field(default_factory=dict)
+    node_scores: dict[float, np.ndarray] = field(default_factory=dict)
     sizes: dict[float, int] = field(default_factory=dict)
 
 
 def merge_candidates(split: tuple[PrefixTree, PrefixTree], max_core_tests: int) -> MergeCandidates:
-    """Held-out log-likelihood of the merged-histories PPR learned on the other four fifths,
+    """Held-out score of the merged-histories PPR learned on the other four fifths,
     per level of the merge test in ``MERGE_ALPHAS`` (levels giving the same machine size are
     scored once; machines too large for ``max_core_tests`` or ``MAX_MERGED_PARAMETERS`` are
     left out)."""
@@ -336,49 +359,54 @@ def merge_candidates(split: tuple[PrefixTree, PrefixTree], max_core_tests: int) 
         if K > max_core_tests or fit_tree.n_observations * fit_tree.n_actions * K * K > MAX_MERGED_PARAMETERS:
             continue
         _, initial, m_oa, m_oaq = machine_to_ppr(machine)
-        lp = held_out_log_probs(val_tree, initial, m_oa, m_oaq)
+        lp = held_out_scores(val_tree, initial, m_oa, m_oaq)
         out.scores[a] = float((val_tree.count * lp).sum())
-        out.log_probs[a] = lp
+        out.node_scores[a] = lp
         out.sizes[a] = K
     return out
 
 
-def choose(val_tree: PrefixTree, ppr_log_probs: np.ndarray | None, merged: MergeCandidates,
+def choose(val_tree: PrefixTree, ppr_scores: np.ndarray | None, merged: MergeCandidates,
            rank: int) -> float | None:
     """The level of the merge test whose machine to keep, or None for the refined PPR of
-    ``rank`` core tests: the candidate with the highest held-out log-likelihood (of equal
-    scores, the one with the fewest free parameters: |O| |A| N^2 for the PPR,
-    K |O| (|A| - 1) for a machine of K states). None also when the PPR was not scored (no rank
-    selection, no refinement: no judge)."""
-    if ppr_log_probs is None:
+    ``rank`` core tests: of the candidates whose held-out score is within one standard error of
+    the best's (:func:`within_one_se`), the one with the fewest free parameters (|O| |A| N^2 for
+    the PPR, K |O| (|A| - 1) for a machine of K states), as the number of core tests is chosen.
+    The fifth cannot tell them apart, and the simpler is the one to keep: on observation-flip at
+    10,000 steps the refined PPR of two core tests won the fifth by 0.4 over the machine of two
+    states and predicts at twice its RMSD (docs/ppr.md, "The held-out score"). None also when
+    the PPR was not scored (no rank selection, no refinement: no judge)."""
+    if ppr_scores is None:
         return None
     n_obs, n_act = val_tree.n_observations, val_tree.n_actions
-    cands = [(float((val_tree.count * ppr_log_probs).sum()), -n_obs * n_act * rank * rank, None)]
+    cands = [(float((val_tree.count * ppr_scores).sum()), -n_obs * n_act * rank * rank, None, ppr_scores)]
     for a, K in merged.sizes.items():
-        lp = merged.log_probs[a]
-        cands.append((float((val_tree.count * lp).sum()), -K * n_obs * (n_act - 1), a))
-    return max(cands, key=lambda c: c[:2])[2]
+        lp = merged.node_scores[a]
+        cands.append((float((val_tree.count * lp).sum()), -K * n_obs * (n_act - 1), a, lp))
+    best = max(cands, key=lambda c: c[:2])
+    close = [c for c in cands if c is best or within_one_se(val_tree.count, best[3], c[3])]
+    return max(close, key=lambda c: (c[1], c[0]))[2]
 
 
 def _controller(fit: EpisodeSet, val_tree: PrefixTree):
-    """The context controller learned on ``fit`` and its held-out log-probabilities per node."""
+    """The context controller learned on ``fit`` and its held-out scores per node."""
     learner = ContextPPRLearner().fit_controller(fit)
-    return learner, learner.controller_.node_log_probs(val_tree, learner.mapping_, HELD_OUT_FLOOR)
+    return learner, learner.controller_.node_scores(val_tree, learner.mapping_)
 
 
-def _machine_log_probs(split: tuple[PrefixTree, PrefixTree], alpha: float) -> np.ndarray:
-    """The held-out log-probabilities per node of the machine merged at level ``alpha`` on the
+def _machine_scores(split: tuple[PrefixTree, PrefixTree], alpha: float) -> np.ndarray:
+    """The held-out scores per node of the machine merged at level ``alpha`` on the
     split's four fifths, as :func:`merge_candidates` merges it."""
     _, initial, m_oa, m_oaq = machine_to_ppr(merge_states(split[0], alpha))
-    return held_out_log_probs(split[1], initial, m_oa, m_oaq)
+    return held_out_scores(split[1], initial, m_oa, m_oaq)
 
 
 class OtherFolds:
     """Folds 1 to 4 beside the fixed fifth, for judging candidates against one baseline model
     over five folds: each fold's episodes learned on, its (learned on, held out) trees and the
-    baseline's held-out log-probabilities (``base(split)``, learned on the fold's four fifths),
+    baseline's held-out scores per node (``base(split)``, learned on the fold's four fifths),
     built on first use and shared by the candidates judged against that baseline. Where
-    discovery proposes one core test the baseline is the counts (:func:`one_test_log_probs`) and
+    discovery proposes one core test the baseline is the counts (:func:`one_test_scores`) and
     the candidates the machines and the context controller; where the fifth cannot tell the
     controller from a machine, the baseline is the machine (:func:`beats_machine_over_folds`)."""
 
@@ -387,7 +415,7 @@ class OtherFolds:
         self._splits: list | None = None
 
     def splits(self) -> list:
-        """Per fold 1 to 4: (episodes learned on, (learned on, held out) trees, baseline log-probs)."""
+        """Per fold 1 to 4: (episodes learned on, (learned on, held out) trees, baseline's scores per node)."""
         if self._splits is None:
             self._splits = []
             for fit, held in other_fold_sets(self.data):
@@ -395,13 +423,13 @@ class OtherFolds:
                 self._splits.append((fit, split, self.base(split)))
         return self._splits
 
-    def gain(self, first: tuple[float, float], log_probs_of) -> tuple[float, float]:
+    def gain(self, first: tuple[float, float], node_scores_of) -> tuple[float, float]:
         """A candidate's held-out gain over the baseline and its variance (:func:`_gain`) summed
-        over five folds: ``first`` is the fixed fifth's; ``log_probs_of(fit, split)`` gives the
-        candidate's held-out log-probabilities per node learned on a fold's four fifths."""
+        over five folds: ``first`` is the fixed fifth's; ``node_scores_of(fit, split)`` gives the
+        candidate's held-out scores per node learned on a fold's four fifths."""
         total, var = first
         for fit, split, base in self.splits():
-            g, v = _gain(split[1].count, log_probs_of(fit, split), base)
+            g, v = _gain(split[1].count, node_scores_of(fit, split), base)
             total, var = total + g, var + v
         return total, var
 
@@ -409,11 +437,11 @@ class OtherFolds:
 def one_test_folds(data: EpisodeSet, depth, tests, max_history, refit_iterations: int) -> OtherFolds:
     """The five folds where discovery proposes one core test: the counts, the PPR of that test,
     are the baseline the machines and the context controller must beat."""
-    return OtherFolds(data, depth, lambda split: one_test_log_probs(split, tests, max_history, refit_iterations))
+    return OtherFolds(data, depth, lambda split: one_test_scores(split, tests, max_history, refit_iterations))
 
 
-def _controller_log_probs(fit: EpisodeSet, split: tuple[PrefixTree, PrefixTree]) -> np.ndarray:
-    """The context controller's held-out log-probabilities per node, learned on ``fit``."""
+def _controller_scores(fit: EpisodeSet, split: tuple[PrefixTree, PrefixTree]) -> np.ndarray:
+    """The context controller's held-out scores per node, learned on ``fit``."""
     return _controller(fit, split[1])[1]
 
 
@@ -424,7 +452,7 @@ def _confirmed(gain: tuple[float, float]) -> bool:
     return bool(total > ONE_TEST_MARGIN * np.sqrt(var))
 
 
-def machine_over_counts(val_tree: PrefixTree, counts_log_probs: np.ndarray, merged: MergeCandidates,
+def machine_over_counts(val_tree: PrefixTree, counts_scores: np.ndarray, merged: MergeCandidates,
                         folds: OtherFolds) -> tuple[float | None, float]:
     """Where discovery proposes one core test: the merge level whose machine beats the counts by
     more than ``ONE_TEST_MARGIN`` standard errors over five folds (the rule the context
@@ -438,10 +466,10 @@ def machine_over_counts(val_tree: PrefixTree, counts_log_probs: np.ndarray, merg
     the context controller (docs/ppr.md, "Machines where one core test is proposed")."""
     best, best_gain = None, -np.inf
     for alpha in merged.sizes:
-        first = _gain(val_tree.count, merged.log_probs[alpha], counts_log_probs)
+        first = _gain(val_tree.count, merged.node_scores[alpha], counts_scores)
         if first[0] <= 0:
             continue
-        gain = folds.gain(first, lambda fit, split, a=alpha: _machine_log_probs(split, a))
+        gain = folds.gain(first, lambda fit, split, a=alpha: _machine_scores(split, a))
         if _confirmed(gain) and gain[0] > best_gain:
             best, best_gain = alpha, gain[0]
     return best, best_gain
@@ -475,12 +503,12 @@ def em_work(data: EpisodeSet, n_states: int) -> int:
     return sum(distinct.values()) * n_states * n_states
 
 
-def _em_log_probs(fit: EpisodeSet, val_tree: PrefixTree) -> np.ndarray:
+def _em_scores(fit: EpisodeSet, val_tree: PrefixTree) -> np.ndarray:
     model, _ = em_controller(fit)
-    return held_out_log_probs(val_tree, model.initial, model.m_oa, model.m_oaq)
+    return held_out_scores(val_tree, model.initial, model.m_oa, model.m_oaq)
 
 
-def em_over_counts(data: EpisodeSet, val_tree: PrefixTree, counts_log_probs: np.ndarray,
+def em_over_counts(data: EpisodeSet, val_tree: PrefixTree, counts_scores: np.ndarray,
                    folds: OtherFolds) -> float:
     """Where discovery proposes one core test: the five-fold gain of the EM candidate
     (:func:`em_controller`) over the counts where it is beyond ``ONE_TEST_MARGIN`` standard
@@ -498,10 +526,10 @@ def em_over_counts(data: EpisodeSet, val_tree: PrefixTree, counts_log_probs: np.
     if k > EM_MAX_STATES or em_work(data, k) > EM_MAX_WORK:
         return -np.inf
     fit = four_fifths(data)
-    first = _gain(val_tree.count, _em_log_probs(fit, val_tree), counts_log_probs)
+    first = _gain(val_tree.count, _em_scores(fit, val_tree), counts_scores)
     if first[0] <= 0:
         return -np.inf
-    gain = folds.gain(first, lambda fit, split: _em_log_probs(fit, split[1]))
+    gain = folds.gain(first, lambda fit, split: _em_scores(fit, split[1]))
     return gain[0] if _confirmed(gain) else -np.inf
 
 
@@ -517,7 +545,7 @@ def beats_counts_over_folds(folds: OtherFolds, to_beat: float, first: tuple[floa
     controller is the counts per observation, smoothed), so on a reactive teacher the fifth's
     gain is about as often positive as negative, and one standard error is passed in about one
     fit in six by chance (Figure 3's obstacle fits: 14 of 160)."""
-    gain = folds.gain(first, _controller_log_probs)
+    gain = folds.gain(first, _controller_scores)
     return _confirmed(gain) and gain[0] > to_beat
 
 
@@ -529,34 +557,34 @@ def beats_machine_over_folds(data: EpisodeSet, depth, alpha: float, first: tuple
 
     Asked only where the fifth cannot tell the two (the gain within one standard error either
     way): on a route segment at 20 repetitions the fifth is 4 or 5 episodes, and on B -> C it
-    chose the machine in two training sets of ten (one by 10 nats) that five folds reject by
+    chose the machine in two training sets of ten (one by 10 nats of the log score) that five folds reject by
     about 4 standard errors and that predicts 2 to 3 times worse on fresh traversals
     (docs/ppr.md, "The context candidate")."""
-    folds = OtherFolds(data, depth, lambda split: _machine_log_probs(split, alpha))
-    total, var = folds.gain(first, _controller_log_probs)
+    folds = OtherFolds(data, depth, lambda split: _machine_scores(split, alpha))
+    total, var = folds.gain(first, _controller_scores)
     return bool(total > np.sqrt(var))
 
 
-def one_test_log_probs(split: tuple[PrefixTree, PrefixTree], tests, max_history,
-                       refit_iterations: int) -> np.ndarray:
-    """The held-out log-probabilities per node of the PPR of the one core test proposed, learned
+def one_test_scores(split: tuple[PrefixTree, PrefixTree], tests, max_history,
+                    refit_iterations: int) -> np.ndarray:
+    """The held-out scores per node of the PPR of the one core test proposed, learned
     on the four fifths: what the context controller has to beat when no rank is selected."""
     fit_tree, val_tree = split
     initial, m_oa, m_oaq, _ = _rank_candidate(fit_tree, columns_for(fit_tree, tests), 1, max_history,
                                               refit_iterations, 0, False)
-    return held_out_log_probs(val_tree, initial, m_oa, m_oaq)
+    return held_out_scores(val_tree, initial, m_oa, m_oaq)
 
 
-def _higher(counts: np.ndarray, log_probs: np.ndarray, best: np.ndarray) -> bool:
-    """Whether ``log_probs`` has the higher held-out log-likelihood."""
+def _higher(counts: np.ndarray, node_scores: np.ndarray, best: np.ndarray) -> bool:
+    """Whether ``node_scores`` has the higher held-out score."""
     w = counts.astype(np.float64)
-    return float((w * log_probs).sum()) > float((w * best).sum())
+    return float((w * node_scores).sum()) > float((w * best).sum())
 
 
-def _beats(counts: np.ndarray, log_probs: np.ndarray, best: np.ndarray) -> bool:
-    """Whether ``log_probs`` has the higher held-out log-likelihood by more than one standard
+def _beats(counts: np.ndarray, node_scores: np.ndarray, best: np.ndarray) -> bool:
+    """Whether ``node_scores`` has the higher held-out score by more than one standard
     error of the per-step difference (:func:`within_one_se`)."""
-    return _higher(counts, log_probs, best) and not within_one_se(counts, log_probs, best)
+    return _higher(counts, node_scores, best) and not within_one_se(counts, node_scores, best)
 
 
 def _undecided(gain: tuple[float, float]) -> bool:
@@ -579,24 +607,24 @@ class ContextCandidate:
         self.val_tree = val_tree
         self.budget = budget
         self.depth = depth
-        self._fit = self._controller = self._ppr_log_probs = None
+        self._fit = self._controller = self._ppr_scores = None
         self._over_machine: dict[float, bool] = {}
 
     def controller(self):
-        """(the learner, its held-out log-probabilities per node)."""
+        """(the learner, its held-out scores per node)."""
         if self._controller is None:
             self._fit = four_fifths(self.data)
             self._controller = _controller(self._fit, self.val_tree)
         return self._controller
 
-    def ppr_log_probs(self) -> np.ndarray:
-        """The held-out log-probabilities per node of the controller's PPR, cut at the budget."""
-        if self._ppr_log_probs is None:
+    def ppr_scores(self) -> np.ndarray:
+        """The held-out scores per node of the controller's PPR, cut at the budget."""
+        if self._ppr_scores is None:
             learner, _ = self.controller()
             fit = self._fit
             model = learner.to_ppr(fit.observations, fit.actions, context_core_tests(fit, self.budget))
-            self._ppr_log_probs = held_out_log_probs(self.val_tree, model.initial, model.m_oa, model.m_oaq)
-        return self._ppr_log_probs
+            self._ppr_scores = held_out_scores(self.val_tree, model.initial, model.m_oa, model.m_oaq)
+        return self._ppr_scores
 
     def _beats_machine_over_folds(self, alpha: float, gain: tuple[float, float]) -> bool:
         # the fifth's gain over a machine depends on its level alone, so one verdict per level
@@ -604,43 +632,44 @@ class ContextCandidate:
             self._over_machine[alpha] = beats_machine_over_folds(self.data, self.depth, alpha, gain)
         return self._over_machine[alpha]
 
-    def decide(self, best_log_probs: np.ndarray | None, over_folds=None, machine: float | None = None):
-        """The held-out log-probabilities per node of the controller's PPR learned on the four
-        fifths, and whether it is to be kept: its held-out log-likelihood beats
-        ``best_log_probs`` (the choice among the refined PPR and the machines) by more than one
+    def decide(self, best_scores: np.ndarray | None, over_folds=None, machine: float | None = None):
+        """The held-out scores per node of the controller's PPR learned on the four
+        fifths, and whether it is to be kept: its held-out score beats
+        ``best_scores`` (the choice among the refined PPR and the machines) by more than one
         standard error of the per-step difference. A margin the other choices do without: the
         controller is a family of its own, chosen by its own cross-validation on the same four
-        fifths, and on small data it can win the fifth by a nat while predicting far worse
+        fifths, and on small data it could win the fifth by a nat of the log score while predicting far worse
         (docs/ppr.md, "The context candidate"). The controller itself is scored first: its PPR,
         cut to fewer core tests than its rank, predicts no better than it, so where the
         controller does not win the PPR is not built. ``over_folds`` (given the fifth's (gain,
         variance), whether five folds confirm, :func:`beats_counts_over_folds`) is the decision
         of the one-core-test case; there the fifth only screens (a higher score, no margin),
         because the fifth of 20 episodes (5 of them) can refuse by chance what five folds
-        confirm (E -> F at 20 repetitions: +6.4 nats, 0.6 standard errors on the fifth).
+        confirm (E -> F at 20 repetitions, with the log score: +6.4 nats, 0.6 standard errors on
+        the fifth).
         ``machine``, the merge level when the choice is that machine: where the fifth cannot tell
         the controller from it, within one standard error either way, five folds decide
         (:func:`beats_machine_over_folds`), and the cut PPR is then kept unless the fifth finds it
         worse than the machine by more than one. (None, False) when there is no choice to beat."""
-        if best_log_probs is None:
+        if best_scores is None:
             return None, False
         val_tree = self.val_tree
         # with the five folds to decide, the fifth only screens: a higher score is enough there
         fifth = _beats if over_folds is None else _higher
         _, lp = self.controller()
-        gain = _gain(val_tree.count, lp, best_log_probs)  # the fifth's, for the folds to add to
+        gain = _gain(val_tree.count, lp, best_scores)  # the fifth's, for the folds to add to
         by_folds = machine is not None and _undecided(gain)
         if by_folds:
             if not self._beats_machine_over_folds(machine, gain):
                 return lp, False
-        elif not fifth(val_tree.count, lp, best_log_probs):
+        elif not fifth(val_tree.count, lp, best_scores):
             return lp, False
         if over_folds is not None and not over_folds(gain):
             return lp, False
-        lp = self.ppr_log_probs()
+        lp = self.ppr_scores()
         if by_folds:
-            return lp, not _beats(val_tree.count, best_log_probs, lp)
-        return lp, fifth(val_tree.count, lp, best_log_probs)
+            return lp, not _beats(val_tree.count, best_scores, lp)
+        return lp, fifth(val_tree.count, lp, best_scores)
 
 
 def final_machine(tree: PrefixTree, alpha: float, n_states: int) -> StateMachine:

@@ -38,6 +38,7 @@ from scipy.linalg import solve_triangular
 from learning.episodes import EpisodeSet, check_episode_set
 from learning.errors import UserInputError
 from learning.fsc import FSCModel
+from learning.metrics import quadratic_score
 from learning.ppr import PPRModel
 
 #: Largest residual entry below which a test column counts as dependent (exact data).
@@ -494,17 +495,18 @@ class ContextController:
             s = self.next[s, o * self.n_act + a]
         return np.array(out)
 
-    def node_log_probs(self, tree, mapping: np.ndarray, floor: float) -> np.ndarray:
-        """log Pr(a | h, o) of the step into every node h o a of a :class:`PrefixTree` over full
-        observation ids (``mapping``: full id -> compact id), floored at ``floor``; 0 at the root.
-        The same quantity as :func:`learning.tree_filter.node_log_probs` for a PPR."""
+    def node_scores(self, tree, mapping: np.ndarray) -> np.ndarray:
+        """The quadratic score (:func:`learning.metrics.quadratic_score`) of the prediction for the
+        step into every node h o a of a :class:`PrefixTree` over full observation ids
+        (``mapping``: full id -> compact id); 0 at the root. The same quantity as
+        :func:`learning.tree_filter.node_scores` for a PPR."""
         state = np.full(tree.n_nodes, self.start, dtype=np.int64)
         out = np.zeros(tree.n_nodes)
         o, a = mapping[tree.obs], tree.act
         for d in range(1, int(tree.depth.max(initial=0)) + 1):  # parents before children
             idx = np.flatnonzero(tree.depth == d)
             s = state[tree.parent[idx]]
-            out[idx] = np.log(np.maximum(self.probs[s, o[idx], a[idx]], floor))
+            out[idx] = quadratic_score(self.probs[s, o[idx]], a[idx])
             state[idx] = self.next[s, o[idx] * self.n_act + a[idx]]
         return out
 

@@ -1,5 +1,5 @@
 """Eq. 4 and eq. 5 over every node of a prefix tree at once: the model's states Pr(Q | h) at
-every history of the data, and the log-probability of every step taken.
+every history of the data, and the log-probability and the quadratic score of every step taken.
 
 On a :class:`~learning.counting.PrefixTree` every history is one node, weighted by how many
 episodes passed through it, so one forward pass over the nodes (depth by depth, every node of a
@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from learning.counting import PrefixTree
+from learning.metrics import quadratic_score
 from learning.ppr import QUIET, eq4_update_quiet, eq5_predict
 
 
@@ -78,6 +79,16 @@ def node_log_probs(tree: PrefixTree, m_oa, P, chunk: int = 4096, floor: float = 
         idx = np.arange(start, min(start + chunk, tree.n_nodes))
         p = eq5_predict(m_oa[tree.obs[idx]], P[tree.parent[idx]])[np.arange(len(idx)), tree.act[idx]]
         out[idx] = np.log(np.maximum(p, floor))
+    return out
+
+
+def node_scores(tree: PrefixTree, m_oa, P, chunk: int = 4096) -> np.ndarray:
+    """The quadratic score (:func:`learning.metrics.quadratic_score`) of eq. 5's prediction from
+    the parent's state in ``P`` for the step into every node h o a; 0 at the root."""
+    out = np.zeros(tree.n_nodes)
+    for start in range(1, tree.n_nodes, chunk):
+        idx = np.arange(start, min(start + chunk, tree.n_nodes))
+        out[idx] = quadratic_score(eq5_predict(m_oa[tree.obs[idx]], P[tree.parent[idx]]), tree.act[idx])
     return out
 
 

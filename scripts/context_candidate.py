@@ -4,7 +4,7 @@ For each training set: the default learner without the candidate (``PPRLearner(c
 and the default (``PPRLearner()``), each learned on all the data; which model each kept (``ppr``:
 the refined PPR, ``machine``: the merged histories, ``context``: the context controller's PPR),
 its core tests, its RMSD on fresh episodes against the teacher's distributions and the fit's wall
-seconds; then the held-out fifth's log-likelihood of the choice without the candidate and of the
+seconds; then the held-out fifth's score of the choice without the candidate and of the
 candidate (the controller's own score where it did not win as a controller, so its PPR was not
 built; blank where no candidate was scored, fewer than ten episodes, or where the episodes were
 learned in groups, one fifth per group).

@@ -56,8 +56,8 @@ def measure(names, sizes, trials: int) -> None:
             print(f"  {base.candidate_alpha:g} level: {len(loose)} tests {loose}")
             print(f"  {base.alpha:g} level: {len(strict)} tests {strict}"
                   f" ({'a prefix' if strict == loose[:len(strict)] else 'not a prefix'} of the other)")
-            print(f"  fifth: best prefix {prefixes.keep} of {len(loose)} {max(prefixes.scores):.1f} nats, "
-                  f"the {base.alpha:g} level's {len(strict)} {whole.scores[-1]:.1f} nats")
+            print(f"  fifth: best prefix {prefixes.keep} of {len(loose)} {max(prefixes.scores):.2f}, "
+                  f"the {base.alpha:g} level's {len(strict)} {whole.scores[-1]:.2f} (held-out scores)")
             kept = ", strict kept" if getattr(default, "strict_score_", None) is not None else ""
             print(f"  RMSD: default {rmsd(default.model_):.4f} ({default.kept_}, {default.rank_} core tests{kept}), "
                   f"{base.alpha:g} level {rmsd(strict_model.model_):.4f}, oracle {rmsd(oracle(teacher, train)):.4f}",

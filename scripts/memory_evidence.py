@@ -17,7 +17,8 @@ script asks how far the best candidates anyone could offer get on those same fiv
 Each is written as a PPR (``learning.ppr_variants.fsc_to_ppr``, exact) and scored by eq. 5 along
 eq. 4, as the learner scores its candidates. Printed per training set (the bench's seeds): the
 number of core tests discovery proposes, the default's RMSD and choice, and each candidate's
-five-fold gain over the counts in nats and in standard errors. A gain below the margin is one the
+five-fold gain over the counts (the learner's held-out score, the quadratic score summed over
+the steps) and in standard errors. A gain below the margin is one the
 one-core-test rule cannot accept without accepting memory on reactive data by chance as often.
 
 ``--null`` measures that chance: Baum-Welch with 2 x observations states (the states it is given
@@ -42,7 +43,7 @@ def five_fold_gain(data, candidate) -> tuple[float, float]:
     folds, and its standard error: ``candidate(episodes)`` learns a PPR on a fold's four fifths."""
     from learning.counting import PrefixTree
     from learning.ppr_learn import PPRLearner
-    from learning.ppr_select import _fold_sets, _folds, _gain, held_out_log_probs
+    from learning.ppr_select import _fold_sets, _folds, _gain, held_out_scores
 
     fold = _folds(len(data.episodes))
     total = var = 0.0
@@ -55,8 +56,8 @@ def five_fold_gain(data, candidate) -> tuple[float, float]:
         counts = PPRLearner(refine=False, merge=False, context=False, select_rank=False,
                             max_core_tests=1).fit(fit).model_
         model = candidate(fit)
-        g, v = _gain(val.count, held_out_log_probs(val, model.initial, model.m_oa, model.m_oaq),
-                     held_out_log_probs(val, counts.initial, counts.m_oa, counts.m_oaq))
+        g, v = _gain(val.count, held_out_scores(val, model.initial, model.m_oa, model.m_oaq),
+                     held_out_scores(val, counts.initial, counts.m_oa, counts.m_oaq))
         total, var = total + g, var + v
     return total, float(np.sqrt(var))
 
@@ -90,7 +91,7 @@ def measure(names, sizes, trials: int) -> list[dict]:
                 gain, se = five_fold_gain(train.data, cand)
                 row[label] = (gain, se)
             rows.append(row)
-            parts = "  ".join(f"{k} {row[k][0]:+6.1f} nats = {row[k][0] / row[k][1]:4.2f} se"
+            parts = "  ".join(f"{k} {row[k][0]:+7.2f} = {row[k][0] / row[k][1]:4.2f} se"
                               for k in candidates)
             print(f"{name:14s} {steps:6d} trial {trial}: proposed {row['proposed']:2d}, default "
                   f"{row['default']:.4f} ({row['kept']}), oracle {row['oracle']:.4f};  {parts}"
@@ -111,7 +112,7 @@ def null_gains(sizes) -> list[float]:
             BaumWelch(n_states=k, n_restarts=3, max_iter=300, seed=s).fit(fit).model_))
         out.append(gain / se)
         print(f"reactive {world:>8s} policy {seed} {steps:6d} steps: "
-              f"Baum-Welch ({k} states) {gain:+6.1f} nats = {gain / se:5.2f} se", flush=True)
+              f"Baum-Welch ({k} states) {gain:+7.2f} = {gain / se:5.2f} se", flush=True)
     print(f"largest of {len(out)}: {max(out):.2f} se; above 2: {sum(g > 2 for g in out)}; "
           f"above 3: {sum(g > 3 for g in out)}")
     return out

@@ -99,13 +99,17 @@ def test_learned_model_file_predicts_like_the_learner(tmp_path, capsys, episodes
 
 
 def test_learn_says_which_candidate_the_held_out_episodes_chose(tmp_path, capsys):
-    """On a teacher with memory from 1000 steps the default keeps the context controller (two-back)
-    or the EM controller (random-switch); `learn` says so, and says nothing of the kind where the
-    refined PPR is kept."""
+    """The default keeps the context controller on E -> F at 20 repetitions (Figure 7's trial 0)
+    and the EM controller on a teacher whose mode switches at random (1000 steps); `learn` says
+    so, and says nothing of the kind where Algorithm 1's PPR is learned."""
     from sim.memory_teachers import FAMILY, sample
+    from sim.rollout import pathfinding_protocol
+    from wheelchair_ppr.experiments.common import default_world, rng, seed_of
+    from wheelchair_ppr.experiments.pathfinding import pathfinding_setup, select
 
-    path = tmp_path / "two-back.json"
-    write_episodes(path, sample(FAMILY["two-back"](), 1000, seed=1000).data)
+    path = tmp_path / "e-f.json"
+    route = pathfinding_setup()[0]
+    write_episodes(path, select(pathfinding_protocol(20, rng(seed_of(7, 20, 0), 0), default_world(), route).data, "E-F"))
     code, stdout, _ = run(capsys, "learn", path, "--out", tmp_path / "m.json")
     assert code == 0 and "(the context controller, chosen on held-out episodes)" in stdout
     code, stdout, _ = run(capsys, "learn", path, "--out", tmp_path / "a1.json", "--epsilon", "0.9")

@@ -308,21 +308,22 @@ def test_one_core_test_keeps_memory_where_the_teacher_has_it():
 
 def test_one_core_test_keeps_the_em_controller_where_the_mode_switches_at_random():
     """random-switch at 1000 steps (the bench's second training set): discovery proposes one core
-    test, no merged machine (deterministic in the history) nor the context controller beats the
-    counts by the margin, and EM's controller of two states per observation does (3.6 standard
-    errors over five folds, scripts/memory_evidence.py): kept, it predicts at 0.084 where the
-    counts do at 0.145 (Baum-Welch told the teacher's states: 0.074). It is seeded: a second fit
-    gives the same model."""
+    test, no merged machine (deterministic in the history) beats the counts by the margin, and
+    EM's controller of two states per observation does, by more than the context controller
+    (which the quadratic score also confirms here): kept, it predicts at 0.084 where the counts
+    do at 0.145 (Baum-Welch told the teacher's states: 0.074). It is seeded: a second fit gives
+    the same model."""
     from learning.ppr_learn import PPRLearner
 
     teacher = FAMILY["random-switch"]()
     w = teacher.world()
     data = sample(teacher, 1000, seed=2000, world=w).data
     test = sample(teacher, 3000, seed=999, world=w)
-    default, no_em = PPRLearner().fit(data), PPRLearner(em=False).fit(data)
-    assert no_em.kept_ == "ppr" and no_em.rank_ == 1
+    default = PPRLearner().fit(data)
+    counts = PPRLearner(em=False, context=False, merge=False).fit(data)
+    assert counts.kept_ == "ppr" and counts.rank_ == 1
     assert default.kept_ == "em"
-    rmsd = [evaluate(m.model_, test.data.episodes, test.distributions)["rmsd"] for m in (default, no_em)]
+    rmsd = [evaluate(m.model_, test.data.episodes, test.distributions)["rmsd"] for m in (default, counts)]
     assert rmsd[0] < 0.6 * rmsd[1]
     np.testing.assert_array_equal(PPRLearner().fit(data).model_.m_oaq, default.model_.m_oaq)
 
@@ -401,6 +402,63 @@ def test_the_strict_levels_core_tests_are_kept_where_the_looser_order_hides_a_lo
     default, prefixes, best = np.mean(got, axis=0)
     assert default <= 2.0 * best
     assert default <= 0.6 * prefixes
+
+
+@pytest.mark.slow
+def test_the_quadratic_score_keeps_what_predicts_better_where_the_log_score_is_carried_by_steps_called_impossible():
+    """Why the fifth is scored by the quadratic score (docs/ppr.md, "The held-out score"). On
+    three-back at 3000 steps (a variant, never used to choose a default), second set of the
+    bench: the strict level's four core tests predict the teacher better than the looser
+    order's best prefix of two (RMSD 0.097 against 0.156, each learned on all the data), yet
+    the log score on the fifth put them 64 nats lower, because seven held-out steps the strict
+    model calls impossible (at most 1e-6, eq. 5's clipping at 0) cost it 88 nats; on the other
+    steps it is ahead by 24. The quadratic score, bounded at 2 a step, ranks them as the RMSD
+    does. And the default, scored so, keeps a refined PPR on both sets: measured 0.0945 and
+    0.0971, a mean 3.9 times the oracle's, where with the log score it kept the context
+    controller at 0.134 and 0.133 (5.4 times)."""
+    from learning.counting import PrefixTree
+    from learning.policy_matrix import columns_for
+    from learning.ppr import PPRModel
+    from learning.ppr_discovery import discover
+    from learning.ppr_learn import PPRLearner
+    from learning.ppr_select import _rank_candidate, held_out_scores, held_out_split
+    from learning.tree_filter import filter_states, node_log_probs
+    from sim.memory_teachers import bench_sets
+
+    sets = list(bench_sets("three-back", [3000], 2))
+    teacher, _, _, train, test = sets[1]
+    data, learner = train.data, PPRLearner()
+    tree, split = PrefixTree.from_episodes(data), held_out_split(data, None)
+    fit_tree, val_tree = split
+    loose, strict = (list(discover(tree, learner.method, None, learner.max_history, learner.max_test,
+                                   learner.max_core_tests, a).core_tests) for a in (0.2, learner.alpha))
+    assert strict != loose[:len(strict)] and max(len(t) for t in strict) == 3
+
+    def on_the_fifth(tests):
+        initial, m_oa, m_oaq, _ = _rank_candidate(fit_tree, columns_for(fit_tree, tests), len(tests),
+                                                  learner.max_history, learner.refit_iterations,
+                                                  learner.refine_iterations, True)
+        log = node_log_probs(val_tree, m_oa, filter_states(val_tree, initial, m_oa, m_oaq), floor=1e-6)
+        return log, held_out_scores(val_tree, initial, m_oa, m_oaq)
+
+    def on_all_the_data(tests):
+        initial, m_oa, m_oaq, _ = _rank_candidate(tree, columns_for(tree, tests), len(tests), learner.max_history,
+                                                  learner.refit_iterations, learner.refine_iterations, True)
+        model = PPRModel(data.observations, data.actions, [list(t) for t in tests], initial, m_oa, m_oaq)
+        return evaluate(model, test.data.episodes, test.distributions)["rmsd"]
+
+    w = val_tree.count.astype(float)
+    (log_s, quad_s), (log_p, quad_p) = on_the_fifth(strict), on_the_fifth(loose[:2])
+    gain = w * (log_s - log_p)
+    impossible = log_s <= np.log(1e-6) + 1e-9
+    assert gain.sum() < -40 and 3 <= impossible.sum() <= 12  # the log score: the prefix, by 64 nats
+    assert gain[impossible].sum() < gain.sum() and gain[~impossible].sum() > 10  # ... carried by those steps
+    assert float((w * (quad_s - quad_p)).sum()) > 0  # the quadratic score: the strict tests
+    assert on_all_the_data(strict) < 0.8 * on_all_the_data(loose[:2])  # ... which predict better
+    got = [[evaluate(PPRLearner().fit(tr.data).model_, te.data.episodes, te.distributions)["rmsd"],
+            evaluate(oracle(t, tr), te.data.episodes, te.distributions)["rmsd"]] for t, _, _, tr, te in sets]
+    default, best = np.mean(got, axis=0)
+    assert default <= 4.3 * best  # 3.9 measured; 5.4 with the log score
 
 
 def test_the_scripts_name_teachers_and_sizes_or_say_what_is_wrong():

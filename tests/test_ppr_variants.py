@@ -81,11 +81,11 @@ def test_context_learner_ppr_equals_its_controller():
 
 
 def test_controller_scores_a_prefix_tree_as_its_ppr_does():
-    """What the default learner's context candidate relies on: the controller's log-probability
-    of each held-out step equals that of its exact PPR (eq. 5 along eq. 4), unseen observations
+    """What the default learner's context candidate relies on: the controller's score of each
+    held-out step equals that of its exact PPR (eq. 5 along eq. 4), unseen observations
     included."""
     from learning.counting import PrefixTree
-    from learning.ppr_select import held_out_log_probs
+    from learning.ppr_select import held_out_scores
 
     rng = np.random.default_rng(8)
     fsc = random_fsc(rng, n_obs=5)
@@ -93,8 +93,8 @@ def test_controller_scores_a_prefix_tree_as_its_ppr_does():
     learner = ContextPPRLearner(orders=(0, 1, 2)).fit(data)
     held = PrefixTree.from_episodes(EpisodeSet(fsc.observations, fsc.actions, sample_episodes(fsc, rng, n=15, n_obs=5)))
     assert 4 in held.obs  # an observation the learner never saw
-    got = learner.controller_.node_log_probs(held, learner.mapping_, 1e-6)
-    want = held_out_log_probs(held, learner.model_.initial, learner.model_.m_oa, learner.model_.m_oaq)
+    got = learner.controller_.node_scores(held, learner.mapping_)
+    want = held_out_scores(held, learner.model_.initial, learner.model_.m_oa, learner.model_.m_oaq)
     np.testing.assert_allclose(got, want, atol=1e-9)
 
 
