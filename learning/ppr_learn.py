@@ -297,26 +297,27 @@ class PPRLearner:
             self.cross_validation_scores_ = ranks.cross_validation_scores
             tests, columns = tests[:keep], columns[:keep]
             iterations = ranks.iterations[keep - 1]
-            # the counts kept although discovery proposed more: a machine, the EM or the context
-            # controller must then beat them as where one test is proposed, over five folds by
-            # ONE_TEST_MARGIN standard errors, not on the fifth alone (a reactive obstacle stream
-            # of 600 steps kept a machine of 3 states at 7 times the counts' RMSD; docs/ppr.md)
-            one_test = one_test or (keep == 1 and context_on and len(data.episodes) >= 10)
         alpha_merge, best_scores, (lp, keep_context) = context_against(len(tests))
+        # the counts kept although discovery proposed more, and the fifth alone prefers a machine
+        # or the context controller to them: those must beat the counts as where one test is
+        # proposed, over five folds by ONE_TEST_MARGIN standard errors (a reactive obstacle
+        # stream of 600 steps kept a machine of 3 states at 7 times the counts' RMSD; docs/ppr.md)
+        counts_kept = ranks is not None and len(tests) == 1 and (alpha_merge is not None or keep_context)
         keep_em = False
         self.context_score_ = None
         over_folds = None
-        if split is not None and one_test:
+        if split is not None and (one_test or counts_kept):
             # the counts are the choice to beat: a machine or the EM controller, then the context
             # controller, each confirmed over five folds, the last only beyond the others' gain
             best_scores = one_test_scores(split, tests, self.max_history, self.refit_iterations)
             folds = one_test_folds(data, depth, tests, self.max_history, self.refit_iterations)
             machine_gain = -np.inf
             if merge_on:
-                merged = merge_candidates(split, self.max_core_tests)
-                self.merge_scores_ = merged.scores
+                if merged is None:
+                    merged = merge_candidates(split, self.max_core_tests)
+                    self.merge_scores_ = merged.scores
                 alpha_merge, machine_gain = machine_over_counts(split[1], best_scores, merged, folds)
-            if em_on:
+            if em_on and one_test:  # EM is a candidate only where one test is proposed (its cost)
                 em_gain = em_over_counts(data, split[1], best_scores, folds)
                 if em_gain > machine_gain:  # the EM controller is the choice to beat now
                     alpha_merge, machine_gain, keep_em = None, em_gain, True

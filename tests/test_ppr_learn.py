@@ -454,9 +454,10 @@ def test_a_kept_count_model_faces_the_machines_over_five_folds_as_where_one_test
     """A 600-step obstacle stream (one of 400 seeds searched) where discovery proposes three core
     tests and the folds keep one: the merged machine of 3 states then scored higher than the
     counts on the fifth, and the fifth alone kept it, at 7 times the counts' RMSD. Kept counts
-    are now the choice to beat as where one test is proposed (over five folds, by
-    ONE_TEST_MARGIN standard errors): the counts stay. Over the 400 seeds: 0 sets kept anything
-    but the counts, against 1 with the log score and no such rule."""
+    are now the choice to beat as where one test is proposed: what the fifth prefers to them must
+    beat them over five folds by ONE_TEST_MARGIN standard errors, and the counts stay. Over the
+    400 seeds (scripts/held_out_score.py --null): 0 sets kept anything but the counts, against 1
+    with the log score and no such rule."""
     from learning.metrics import evaluate
     from learning.reactive import ActionCounts
     from sim.rollout import obstacle_protocol
