@@ -49,6 +49,7 @@ from learning.ppr_select import (
     em_controller,
     em_over_counts,
     final_machine,
+    held_out_scores,
     held_out_split,
     machine_over_counts,
     merge_candidates,
@@ -57,6 +58,7 @@ from learning.ppr_select import (
     ranks_over_folds,
     select_rank,
     strict_over_prefixes,
+    within_one_se,
 )
 from learning.ppr_variants import ContextPPRLearner
 
@@ -105,7 +107,9 @@ class PPRLearner:
     :func:`~learning.ppr_select.held_out_scores`), ``cross_validation_scores_`` (the same summed over
     five folds, when the fifth alone could not tell: empty otherwise), ``strict_score_`` (the
     ``alpha`` level's tests' held-out score where they were kept over the prefixes, None
-    otherwise), ``tree_`` (the counts),
+    otherwise), ``judged_model_kept_`` (True where the refit on all the episodes predicted them
+    worse than the refined PPR the fifth judged, learned on four fifths, which is then the model),
+    ``tree_`` (the counts),
     ``n_steps_``;
     ``merge_scores_`` (held-out score per merge level tried), ``merge_alpha_`` and
     ``n_states_`` (the level and number of states of the machine kept, None when the refined
@@ -229,6 +233,7 @@ class PPRLearner:
         held_out = data is not None and not tree.exact and len(tests) > 1 and len(data.episodes) >= 10
         iterations = 0
         self.refine_iterations_ = 0
+        self.judged_model_kept_ = False
         merge_on = self.epsilon is None if self.merge is None else self.merge
         context_on = self.epsilon is None if self.context is None else self.context
         em_on = self.epsilon is None if self.em is None else self.em
@@ -356,6 +361,16 @@ class PPRLearner:
                 initial, m_oaq = r.initial, r.m_oaq
                 m_oa = m_oaq[:, :, 0].copy()
                 self.refine_iterations_ = r.iterations
+                judged = ranks.models.get(len(tests)) if ranks is not None else None
+                if judged is not None and _in_sample_worse(tree, judged, (initial, m_oaq)):
+                    # the refit on all the episodes predicts them worse than the model the fifth
+                    # judged, learned on four fifths of them, by more than one standard error: the
+                    # refinement found a worse optimum (a PPR of 5 core tests on B -> C at 40
+                    # repetitions: RMSD 0.41 against 0.22), so the judged model is kept
+                    # (docs/ppr.md, "The held-out score")
+                    initial, m_oaq = judged
+                    m_oa = m_oaq[:, :, 0].copy()
+                    self.judged_model_kept_ = True
             self.pivots_ = list(found.pivots[: len(tests)])
         self.tree_ = tree
         self.core_tests_ = [list(t) for t in tests]
@@ -363,3 +378,13 @@ class PPRLearner:
         self.n_steps_ = tree.n_steps
         self.model_ = PPRModel(observations, actions, self.core_tests_, initial, m_oa, m_oaq)
         return self
+
+
+def _in_sample_worse(tree: PrefixTree, judged, refit) -> bool:
+    """Whether the PPR ``refit`` (initial, m_oaq) predicts the episodes of ``tree`` worse than
+    ``judged`` by more than one standard error of the summed per-step difference of their
+    held-out scores (the scores of the episodes themselves, here)."""
+    def scores(initial, m_oaq):
+        return held_out_scores(tree, initial, m_oaq[:, :, 0], m_oaq)
+
+    return not within_one_se(tree.count, scores(*judged), scores(*refit))

@@ -214,6 +214,7 @@ class RankSelection:
     cross_validation_scores: list[float] = field(default_factory=list)
     undecided: bool = False  # the fifth could not tell and the five folds are still to run (ranks_over_folds)
     strict_score: float | None = None  # the strict level's tests kept (strict_over_prefixes): their fifth's score
+    models: dict[int, tuple] = field(default_factory=dict)  # per number scored, the four fifths' (initial, m_oaq)
 
 
 def _rank_candidate(fit_tree: PrefixTree, columns, r: int, max_history, refit_iterations: int,
@@ -254,21 +255,23 @@ def select_rank(split: tuple[PrefixTree, PrefixTree] | None, tests, max_history:
     scores: list[float] = []
     its = [0] * len(tests)
     node_scores: dict[int, np.ndarray] = {}
+    models: dict[int, tuple] = {}
     ranks = range(1, len(tests) + 1) if select else [len(tests)]
     for r in ranks:
         initial, m_oa, m_oaq, its[r - 1] = _rank_candidate(fit_tree, columns, r, max_history, refit_iterations,
                                                            refine_iterations, refine_on)
         lp = held_out_scores(val_tree, initial, m_oa, m_oaq)
         node_scores[r] = lp
+        models[r] = (initial, m_oaq)
         scores.append(float((val_tree.count * lp).sum()))
         if len(scores) >= 3 and max(scores[-2:]) < max(scores[:-2]):
             break  # two numbers in a row below the best: more core tests only fit noise (saves the time)
     if not select:
-        return RankSelection(len(tests), scores, its, node_scores)
+        return RankSelection(len(tests), scores, its, node_scores, models=models)
     keep = int(np.argmax(scores)) + 1
     undecided = (data is not None and
                  fewest_within_one_se(val_tree.count, [node_scores[r] for r in range(1, len(scores) + 1)]) < keep)
-    selection = RankSelection(keep, scores, its, node_scores, [], undecided)
+    selection = RankSelection(keep, scores, its, node_scores, [], undecided, models=models)
     if undecided and cross_validate:
         selection = ranks_over_folds(selection, val_tree, data, depth, tests, max_history, refit_iterations,
                                      refine_iterations, refine_on)
@@ -291,7 +294,8 @@ def strict_over_prefixes(split: tuple[PrefixTree, PrefixTree], ranks: RankSelect
     score = float((val_tree.count * lp).sum())
     if score <= max(ranks.scores):
         return None
-    return RankSelection(r, list(ranks.scores), [0] * (r - 1) + [its], {r: lp}, [], False, score)
+    return RankSelection(r, list(ranks.scores), [0] * (r - 1) + [its], {r: lp}, [], False, score,
+                         {r: (initial, m_oaq)})
 
 
 def ranks_over_folds(selection: RankSelection, val_tree: PrefixTree, data: EpisodeSet, depth, tests,

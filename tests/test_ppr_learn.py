@@ -723,3 +723,30 @@ def test_the_em_candidate_is_not_tried_beyond_its_states_or_its_work(monkeypatch
     monkeypatch.setattr(ps, "em_controller", never)
     learner = PPRLearner().fit(data)
     assert len(learner.discovered_tests_) == 1 and learner.kept_ == "ppr"
+
+
+@pytest.mark.slow
+def test_a_refit_that_predicts_its_own_episodes_worse_than_the_judged_model_is_not_kept(monkeypatch):
+    """B -> C at 40 repetitions (Figure 7's trial 1): the fifth judges the refined PPR of 5 core
+    tests learned on four fifths (RMSD 0.22 on fresh traversals), but the refinement on all the
+    episodes, from the same starts, ends in a worse optimum (0.41, its quadratic score on the
+    fifth -102 against the judged model's -28 though the fifth is now its own training data).
+    A refit that predicts its own episodes worse than the judged model by more than one standard
+    error is not kept."""
+    import learning.ppr_learn as ppr_learn
+    from learning.metrics import evaluate
+    from sim.rollout import pathfinding_protocol
+    from wheelchair_ppr.experiments.common import default_world, rng, seed_of
+    from wheelchair_ppr.experiments.pathfinding import pathfinding_setup, segment_test, select
+
+    world = default_world()
+    route = pathfinding_setup()[0]
+    data = select(pathfinding_protocol(40, rng(seed_of(7, 40, 1), 0), world, route).data, "B-C")
+    episodes, truth = segment_test(pathfinding_protocol(20, 99, world, route), "B-C")
+    default = PPRLearner().fit(data)
+    assert default.kept_ == "ppr" and default.judged_model_kept_
+    monkeypatch.setattr(ppr_learn, "_in_sample_worse", lambda tree, judged, refit: False)
+    refit = PPRLearner().fit(data)
+    assert refit.rank_ == default.rank_ and not refit.judged_model_kept_
+    rmsd = [evaluate(m.model_, episodes, truth)["rmsd"] for m in (default, refit)]
+    assert rmsd[0] < 0.7 * rmsd[1]
