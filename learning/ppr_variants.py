@@ -495,19 +495,26 @@ class ContextController:
             s = self.next[s, o * self.n_act + a]
         return np.array(out)
 
-    def node_scores(self, tree, mapping: np.ndarray) -> np.ndarray:
-        """The quadratic score (:func:`learning.metrics.quadratic_score`) of the prediction for the
-        step into every node h o a of a :class:`PrefixTree` over full observation ids
-        (``mapping``: full id -> compact id); 0 at the root. The same quantity as
-        :func:`learning.tree_filter.node_scores` for a PPR."""
+    def node_predictions(self, tree, mapping: np.ndarray) -> np.ndarray:
+        """``(M, |A|)``: the prediction for the step into every node h o a of a
+        :class:`PrefixTree` over full observation ids (``mapping``: full id -> compact id);
+        uniform at the root, which no step enters."""
         state = np.full(tree.n_nodes, self.start, dtype=np.int64)
-        out = np.zeros(tree.n_nodes)
+        out = np.full((tree.n_nodes, self.n_act), 1.0 / self.n_act)
         o, a = mapping[tree.obs], tree.act
         for d in range(1, int(tree.depth.max(initial=0)) + 1):  # parents before children
             idx = np.flatnonzero(tree.depth == d)
             s = state[tree.parent[idx]]
-            out[idx] = quadratic_score(self.probs[s, o[idx]], a[idx])
+            out[idx] = self.probs[s, o[idx]]
             state[idx] = self.next[s, o[idx] * self.n_act + a[idx]]
+        return out
+
+    def node_scores(self, tree, mapping: np.ndarray) -> np.ndarray:
+        """The quadratic score (:func:`learning.metrics.quadratic_score`) of the prediction for the
+        step into every node of ``tree`` (:meth:`node_predictions`); 0 at the root. The same
+        quantity as :func:`learning.tree_filter.node_scores` for a PPR."""
+        out = quadratic_score(self.node_predictions(tree, mapping), tree.act)
+        out[0] = 0.0
         return out
 
     def minimised(self) -> ContextController:

@@ -34,15 +34,9 @@ def log_score():
 
     def controller_log(fit, val_tree):
         learner = ps.ContextPPRLearner().fit_controller(fit)
-        c, mapping = learner.controller_, learner.mapping_
-        state = np.full(val_tree.n_nodes, c.start, dtype=np.int64)
-        out = np.zeros(val_tree.n_nodes)
-        o, a = mapping[val_tree.obs], val_tree.act
-        for d in range(1, int(val_tree.depth.max(initial=0)) + 1):  # parents before children
-            idx = np.flatnonzero(val_tree.depth == d)
-            s = state[val_tree.parent[idx]]
-            out[idx] = np.log(np.maximum(c.probs[s, o[idx], a[idx]], 1e-6))
-            state[idx] = c.next[s, o[idx] * c.n_act + a[idx]]
+        p = learner.controller_.node_predictions(val_tree, learner.mapping_)
+        out = np.log(np.maximum(p[np.arange(val_tree.n_nodes), val_tree.act], 1e-6))
+        out[0] = 0.0
         return learner, out
 
     saved = ps.held_out_scores, ps._controller
