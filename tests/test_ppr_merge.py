@@ -83,18 +83,26 @@ def test_merging_of_reactive_data_is_one_state():
 @pytest.mark.slow
 def test_default_keeps_the_machine_only_when_held_out_episodes_prefer_it():
     """On a deterministic-mode teacher the held-out fifth prefers the machine (its RMSD is then
-    the oracle's: the same counts per state) in most training sets (in the others the two
-    score within a fraction of a nat); on random-switch (a mode that is not a function of the
-    history) it keeps the refined PPR. ``merge=False`` and a fixed epsilon never merge."""
+    the oracle's: the same counts per state) in most training sets, or cannot tell it from the
+    refined PPR (within one standard error), and then the machine, with fewer free parameters,
+    is kept (``learning.ppr_select.choose``); on random-switch (a mode that is not a function of
+    the history) it keeps the refined PPR. ``merge=False`` and a fixed epsilon never merge."""
     from learning.ppr_learn import PPRLearner
+    from learning.ppr_select import held_out_split, merge_candidates, select_rank, within_one_se
 
     kept = []
     for seed in range(4):
         flip = sample(FAMILY["flip"](), 6000, seed=seed).data
         learner = PPRLearner().fit(flip)
         kept.append(learner.n_states_ == 2)
-        if learner.n_states_ is not None:
-            assert max(learner.merge_scores_.values()) >= max(learner.validation_scores_)
+        if learner.n_states_ is not None and max(learner.merge_scores_.values()) < max(learner.validation_scores_):
+            split = held_out_split(flip, None)
+            machine = merge_candidates(split, learner.max_core_tests).node_scores[learner.merge_alpha_]
+            tests = [tuple(map(tuple, t)) for t in learner.discovered_tests_]
+            ranks = select_rank(split, tests, learner.max_history, learner.refit_iterations,
+                                learner.refine_iterations, True, True)
+            ppr = ranks.node_scores[int(np.argmax(ranks.scores)) + 1]
+            assert within_one_se(split[1].count, ppr, machine)  # the fifth cannot tell: the simpler
     assert sum(kept) >= 3
     assert PPRLearner(merge=False).fit(flip).n_states_ is None
     assert PPRLearner(epsilon=0.9).fit(flip).n_states_ is None
