@@ -192,15 +192,15 @@ def refine(tree: PrefixTree, initial, m_oaq, max_iter: int = 200, ridge: float =
 
 
 def refine_from_two_starts(tree: PrefixTree, columns: list[Column], initial, m_oaq, max_history: int | None,
-                           max_iter: int, tol: float = 1e-7) -> Refinement:
+                           max_iter: int) -> Refinement:
     """The likelihood refinement from two starts, the counting model after its refit
     (``initial``, ``m_oaq``) and the plain least squares before it (the likelihood has local
     optima and either can be the better start: docs/ppr.md), keeping the one with the higher
     training likelihood."""
-    best = refine(tree, initial, m_oaq, max_iter=max_iter, tol=tol)
+    best = refine(tree, initial, m_oaq, max_iter=max_iter)
     lsq_initial, _, lsq_m_oaq = fit_parameters(tree, columns, max_history)
     if not np.allclose(lsq_m_oaq, m_oaq):
-        other = refine(tree, lsq_initial, lsq_m_oaq, max_iter=max_iter, tol=tol)
+        other = refine(tree, lsq_initial, lsq_m_oaq, max_iter=max_iter)
         if other.train_ll > best.train_ll:
             best = other
     return best
