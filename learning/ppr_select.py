@@ -188,14 +188,22 @@ def within_one_se(counts: np.ndarray, best: np.ndarray, other: np.ndarray) -> bo
     return total <= float(np.sqrt(var))
 
 
-def fewest_within_one_se(counts: np.ndarray, node_scores: list[np.ndarray]) -> int:
-    """The fewest core tests whose held-out score is within one standard error of the
-    best's (the one-standard-error rule of cross-validation). Below the best, the fixed fifth
-    cannot tell the two numbers apart (see :func:`select_rank`)."""
-    w = counts.astype(np.float64)
-    best = int(np.argmax([float((w * lp).sum()) for lp in node_scores]))
+def fewest_within_one_se(folds: list[tuple[np.ndarray, list[np.ndarray]]]) -> int:
+    """The fewest core tests whose held-out score is within one standard error of the best's
+    (the one-standard-error rule of cross-validation). ``folds``: per held-out fold, its node
+    counts and the held-out scores per node of each number of core tests (1, 2, ...); one fold
+    is the fixed fifth (below its best the fifth cannot tell the two numbers apart, see
+    :func:`select_rank`), five are :func:`ranks_over_folds`', whose sums and variances add."""
+    n = len(folds[0][1])
+    totals = [sum(float((counts.astype(np.float64) * scores[r]).sum()) for counts, scores in folds)
+              for r in range(n)]
+    best = int(np.argmax(totals))
     for r in range(best):
-        if within_one_se(counts, node_scores[best], node_scores[r]):
+        total = var = 0.0
+        for counts, scores in folds:
+            g, v = _gain(counts, scores[best], scores[r])
+            total, var = total + g, var + v
+        if total <= np.sqrt(var):
             return r + 1
     return best + 1
 
@@ -270,7 +278,7 @@ def select_rank(split: tuple[PrefixTree, PrefixTree] | None, tests, max_history:
         return RankSelection(len(tests), scores, its, node_scores, models=models)
     keep = int(np.argmax(scores)) + 1
     undecided = (data is not None and
-                 fewest_within_one_se(val_tree.count, [node_scores[r] for r in range(1, len(scores) + 1)]) < keep)
+                 fewest_within_one_se([(val_tree.count, [node_scores[r] for r in range(1, len(scores) + 1)])]) < keep)
     selection = RankSelection(keep, scores, its, node_scores, [], undecided, models=models)
     if undecided and cross_validate:
         selection = ranks_over_folds(selection, val_tree, data, depth, tests, max_history, refit_iterations,
@@ -309,27 +317,17 @@ def ranks_over_folds(selection: RankSelection, val_tree: PrefixTree, data: Episo
     stream of 600 steps: +2.2 over five folds, one standard error 7, for a second test with 7
     times the counts' RMSD; docs/ppr.md)."""
     n = len(selection.scores)
-    cv = list(selection.scores)
-    per_fold = [(val_tree.count, dict(selection.node_scores))]  # the fixed fifth's, scored already
+    per_fold = [(val_tree.count, [selection.node_scores[r] for r in range(1, n + 1)])]  # scored already
     for fit_k, val_k in other_folds(data, depth):
         columns_k = columns_for(fit_k, tests)
-        scores_k = {}
+        scores_k = []
         for r in range(1, n + 1):
             initial, m_oa, m_oaq, _ = _rank_candidate(fit_k, columns_k, r, max_history, refit_iterations,
                                                       refine_iterations, refine_on)
-            scores_k[r] = held_out_scores(val_k, initial, m_oa, m_oaq)
-            cv[r - 1] += float((val_k.count * scores_k[r]).sum())
+            scores_k.append(held_out_scores(val_k, initial, m_oa, m_oaq))
         per_fold.append((val_k.count, scores_k))
-    best = int(np.argmax(cv)) + 1
-    keep = best
-    for r in range(1, best):
-        total = var = 0.0
-        for counts, scores_k in per_fold:
-            g, v = _gain(counts, scores_k[best], scores_k[r])
-            total, var = total + g, var + v
-        if total <= np.sqrt(var):
-            keep = r
-            break
+    cv = [sum(float((counts * scores[r]).sum()) for counts, scores in per_fold) for r in range(n)]
+    keep = fewest_within_one_se(per_fold)
     return replace(selection, keep=keep, cross_validation_scores=cv, undecided=False)
 
 
