@@ -71,14 +71,20 @@ def filter_states(tree: PrefixTree, initial, m_oa, m_oaq) -> np.ndarray:
     return TreeFilter.of(tree).states(np.asarray(initial, dtype=np.float64), m)
 
 
+def _node_chunks(tree: PrefixTree, m_oa, P, chunk: int):
+    """Per block of at most ``chunk`` nodes (the root left out): the nodes and eq. 5's
+    prediction for the step into each, from its parent's state in ``P``."""
+    for start in range(1, tree.n_nodes, chunk):
+        idx = np.arange(start, min(start + chunk, tree.n_nodes))
+        yield idx, eq5_predict(m_oa[tree.obs[idx]], P[tree.parent[idx]])
+
+
 def node_log_probs(tree: PrefixTree, m_oa, P, chunk: int = 4096, floor: float = 1e-12) -> np.ndarray:
     """log Pr(a | h, o) of the step into every node h o a (eq. 5 from the parent's state in
     ``P``, probabilities floored at ``floor``); 0 at the root."""
     out = np.zeros(tree.n_nodes)
-    for start in range(1, tree.n_nodes, chunk):
-        idx = np.arange(start, min(start + chunk, tree.n_nodes))
-        p = eq5_predict(m_oa[tree.obs[idx]], P[tree.parent[idx]])[np.arange(len(idx)), tree.act[idx]]
-        out[idx] = np.log(np.maximum(p, floor))
+    for idx, p in _node_chunks(tree, m_oa, P, chunk):
+        out[idx] = np.log(np.maximum(p[np.arange(len(idx)), tree.act[idx]], floor))
     return out
 
 
@@ -86,9 +92,8 @@ def node_scores(tree: PrefixTree, m_oa, P, chunk: int = 4096) -> np.ndarray:
     """The quadratic score (:func:`learning.metrics.quadratic_score`) of eq. 5's prediction from
     the parent's state in ``P`` for the step into every node h o a; 0 at the root."""
     out = np.zeros(tree.n_nodes)
-    for start in range(1, tree.n_nodes, chunk):
-        idx = np.arange(start, min(start + chunk, tree.n_nodes))
-        out[idx] = quadratic_score(eq5_predict(m_oa[tree.obs[idx]], P[tree.parent[idx]]), tree.act[idx])
+    for idx, p in _node_chunks(tree, m_oa, P, chunk):
+        out[idx] = quadratic_score(p, tree.act[idx])
     return out
 
 
