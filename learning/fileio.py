@@ -38,16 +38,12 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
     writes all of its outputs or none. A failure names ``path``, never the temporary file.
     """
     path = Path(path)
-    if path.exists() and not path.is_file() and not path.is_dir():
-        # /dev/null, a FIFO, /dev/stdout (a link to a pipe that realpath cannot name): written
-        # through, never replaced by a file
+    if written_in_place(path):
         _write_device(path, data)
         return
-    if path.is_symlink():
-        # write where the link points, as the shell's ">" does, and keep the link
-        given, path = path, Path(os.path.realpath(path))
-        if path.is_dir():
-            raise UserInputError(f"{given}: links to the folder {path}, not a file")
+    given, path = path, write_target(path)
+    if path != given and path.is_dir():
+        raise UserInputError(f"{given}: links to the folder {path}, not a file")
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
         raise UserInputError(f"{path}: folder {folder} does not exist")
@@ -69,6 +65,18 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
         if isinstance(exc, OSError):
             raise UserInputError(f"{path}: cannot write the file ({exc.strerror or exc})") from None
         raise
+
+
+def written_in_place(path: Path) -> bool:
+    """Whether an output at ``path`` is written through in place: a device or a FIFO (/dev/null,
+    /dev/stdout on a pipe, a link that realpath cannot name), never replaced by a file."""
+    return path.exists() and not path.is_file() and not path.is_dir()
+
+
+def write_target(path: Path) -> Path:
+    """The file a write to ``path`` makes or replaces: a link's target, as the shell's ">" writes
+    where the link points and keeps the link; ``path`` itself otherwise."""
+    return Path(os.path.realpath(path)) if path.is_symlink() else path
 
 
 def _write_device(path: Path, data: bytes) -> None:

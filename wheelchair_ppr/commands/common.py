@@ -11,6 +11,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from learning.errors import UserInputError
+from learning.fileio import write_target, written_in_place
 
 #: The stated limits of the command line, checked when the arguments are parsed (the message
 #: gives the limit); the README's "Limits" section lists them. Option name -> (smallest,
@@ -132,9 +133,9 @@ def output_path(text: str) -> Path:
         raise argparse.ArgumentTypeError(f"{text}: is a folder, not a file")
     if not os.access(folder, os.W_OK | os.X_OK):
         raise argparse.ArgumentTypeError(f"{text}: folder {folder} is not writable")
-    if path.exists() and not path.is_file():
-        return path  # a device or a FIFO, written in place (learning.fileio): nothing to try here
-    target = Path(os.path.realpath(path)) if path.is_symlink() else path
+    if written_in_place(path):
+        return path  # a device or a FIFO: nothing is made, so nothing to try here
+    target = write_target(path)
     target_folder = target.parent if str(target.parent) else Path(".")
     if not target_folder.is_dir():
         raise argparse.ArgumentTypeError(f"{text}: links to {target}, whose folder does not exist")
