@@ -475,6 +475,7 @@ def test_a_kept_count_model_faces_the_machines_over_five_folds_as_where_one_test
     assert ppr == pytest.approx(oracle, abs=1e-9)
 
 
+@pytest.mark.slow  # 14 s: two fits of a route segment; make test-fast stays under 90 s
 def test_the_folds_over_ranks_wait_until_the_context_controller_could_lose(monkeypatch):
     """B -> C at 20 repetitions (Figure 7's trial 1): the fifth cannot tell two numbers of core
     tests apart, and the context controller beats the choice of each. The folds are then not
