@@ -85,6 +85,8 @@ def _write_device(path: Path, data: bytes) -> None:
     try:
         with open(path, "wb") as handle:
             handle.write(data)
+    except BrokenPipeError:  # the reader of a pipe went away (| head): not the user's mistake
+        raise
     except OSError as exc:
         raise UserInputError(f"{path}: cannot write ({exc.strerror or exc})") from None
 

@@ -127,7 +127,25 @@ def test_dev_stdout_is_written_through_when_it_is_a_pipe(tmp_path):
     out = subprocess.run([sys.executable, "-m", "wheelchair_ppr", "rollout", "--task", "obstacle", "--steps", "5",
                           "--out", "/dev/stdout"], capture_output=True, text=True, cwd=tmp_path, timeout=120)
     assert out.returncode == 0, out.stderr
-    assert "ppr-episodes" in out.stdout and "wrote /dev/stdout" in out.stderr + out.stdout
+    # the stream is the file and nothing else (it was followed by the "wrote" line, which broke
+    # `... --out /dev/stdout | program`): the command's own lines go to stderr
+    assert main(["rollout", "--task", "obstacle", "--steps", "5", "--out", str(tmp_path / "e.json")]) == 0
+    assert out.stdout == (tmp_path / "e.json").read_text()
+    assert "wrote /dev/stdout" in out.stderr
+
+
+def test_a_reader_that_goes_away_ends_the_command_quietly(tmp_path):
+    """`wheelchair-ppr ... | head`: the pipe closes before the command's output is written; it
+    ends with SIGPIPE's status 141 and no traceback, and leaves no file behind."""
+    for out in (["--out", "/dev/stdout"], ["--out", "e.json"]):  # the file itself, or the "wrote" line
+        proc = subprocess.Popen([sys.executable, "-m", "wheelchair_ppr", "rollout", "--task", "obstacle",
+                                 "--steps", "2000", *out], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                cwd=tmp_path)
+        proc.stdout.close()  # the reader is gone before the first byte
+        err = proc.stderr.read().decode()
+        assert proc.wait(timeout=120) == 141, err
+        assert err == ""
+    assert [n for n in os.listdir(tmp_path) if n != "e.json"] == []
 
 
 def test_an_output_to_a_fifo_is_written_through_not_replaced(tmp_path):

@@ -16,10 +16,11 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import signal
 import sys
 import threading
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager, redirect_stdout
 from pathlib import Path
 
 from learning.errors import UserInputError
@@ -128,8 +129,16 @@ def declared_paths(args: argparse.Namespace) -> tuple[list[tuple[str, Path]], li
     return pairs(getattr(module, "INPUTS", ())), pairs(getattr(module, "OUTPUTS", ()))
 
 
+def _silence_stdout() -> None:
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):  # stdout is no file (a test's capture)
+        pass
+
+
 def main(argv: list[str] | None = None) -> int:
-    from wheelchair_ppr.commands.common import check_paths
+    from wheelchair_ppr.commands.common import check_paths, is_standard_output
 
     words = sys.argv[1:] if argv is None else argv
     # the command is the first word (the top level's own options take no values); without one,
@@ -142,16 +151,29 @@ def main(argv: list[str] | None = None) -> int:
     if hasattr(args, "_parser"):
         args._given = given_options(args._parser, [str(w) for w in words])
     try:
-        # one BLAS thread, as in every worker: the same bytes on any machine and with any --jobs
-        with _terminate_as_exception(), deferred_writes(), one_blas_thread():
-            finish = getattr(args._module, "finish_arguments", None)
-            if finish is not None:
-                finish(args)
-            for dest in (*getattr(args._module, "INPUTS", ()), *getattr(args._module, "OUTPUTS", ())):
-                if getattr(args, dest, None) == "":  # Path("") is the current folder: say what was typed
-                    raise UserInputError(f"{dest.removesuffix('_path')}: an empty file name")
-            check_paths(*declared_paths(args))
-            return int(args._run(args) or 0)
+        # the stack is left last, so a redirection entered in it also covers the lines that
+        # deferred_writes prints when it ends
+        with ExitStack() as lines_elsewhere:
+            # one BLAS thread, as in every worker: the same bytes on any machine and with any --jobs
+            with _terminate_as_exception(), deferred_writes(), one_blas_thread():
+                finish = getattr(args._module, "finish_arguments", None)
+                if finish is not None:
+                    finish(args)
+                for dest in (*getattr(args._module, "INPUTS", ()), *getattr(args._module, "OUTPUTS", ())):
+                    if getattr(args, dest, None) == "":  # Path("") is the current folder: say what was typed
+                        raise UserInputError(f"{dest.removesuffix('_path')}: an empty file name")
+                inputs, outputs = declared_paths(args)
+                check_paths(inputs, outputs)
+                if any(is_standard_output(path) for _, path in outputs):
+                    # an output is the stream itself (--out /dev/stdout | next-program): the
+                    # command's own lines go to stderr, so the stream holds the file and nothing else
+                    lines_elsewhere.enter_context(redirect_stdout(sys.stderr))
+                return int(args._run(args) or 0)
+    except BrokenPipeError:
+        # the reader of stdout went away (| head): stop quietly, as Unix tools do, with SIGPIPE's
+        # status; stdout is pointed at /dev/null so that Python's exit flush cannot fail again
+        _silence_stdout()
+        return 141
     except UserInputError as exc:
         print(f"wheelchair-ppr {args.command}: error: {one_line(exc)}", file=sys.stderr)
         return 2

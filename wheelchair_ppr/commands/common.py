@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import io
 import math
 import os
+import sys
 import tempfile
 from pathlib import Path
 
@@ -195,6 +197,17 @@ def _same_file(a: Path, b: Path) -> bool:
         return a.resolve() == b.resolve()
     except (OSError, RuntimeError):  # a symlink loop, a path too long: compare the text
         return os.path.abspath(a) == os.path.abspath(b)
+
+
+def is_standard_output(path: Path) -> bool:
+    """Whether ``path`` is the file the process's standard output goes to (``/dev/stdout``,
+    ``/dev/fd/1``, or the file that stdout is redirected to): then that output is the stream, and
+    the command's own lines must go elsewhere or they would end up inside it."""
+    try:
+        here, out = os.stat(path), os.fstat(sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError, io.UnsupportedOperation):  # no such file; stdout no file
+        return False
+    return (here.st_dev, here.st_ino) == (out.st_dev, out.st_ino)
 
 
 def check_paths(inputs: list[tuple[str, Path]], outputs: list[tuple[str, Path]]) -> None:
