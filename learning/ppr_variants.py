@@ -102,11 +102,17 @@ def linear_to_ppr(lin: LinearPolicy, tol: float = TOLERANCE, max_core_tests: int
     E = (first / np.linalg.norm(first))[None, :]  # orthonormal rows spanning the core columns
     cand_tests: list[tuple[tuple[int, int], ...]] = []
     cand_full: list[np.ndarray] = []
-    # the residuals of the candidates, rows of a buffer that grows by doubling (a copy of every
-    # row per new core test was a third of the time), and each row's largest |entry|
+    # the residuals of the live candidates, rows of a buffer that grows by doubling (a copy of
+    # every row per new core test was a third of the time), each row's largest |entry| and its
+    # candidate. A residual whose largest entry is at most DEAD is dropped: its 2-norm is at most
+    # sqrt(dim) times that, at most tol / 2, and projecting out more core columns never makes a
+    # residual longer, so it could never be chosen nor stop the search (on whole routes a
+    # quarter to nine tenths of the candidates; the same core tests, bit for bit)
+    dead = tol / (2.0 * np.sqrt(len(first)))
     buffer = np.zeros((0, len(first)))
     rows = 0
     size = np.zeros(0)
+    owner = np.zeros(0, np.int64)
     frontier = 0
     while True:
         if frontier < len(tests):  # the extensions of the newest core tests join the pool
@@ -119,32 +125,41 @@ def linear_to_ppr(lin: LinearPolicy, tol: float = TOLERANCE, max_core_tests: int
             V_new = lin.restrict(np.stack(new_full, axis=1)).T
             for _ in range(2):  # classical Gram-Schmidt twice (Kahan: twice is enough)
                 V_new = V_new - np.einsum("ck,kd->cd", np.einsum("cd,kd->ck", V_new, E), E)
-            if rows + len(V_new) > len(buffer):
-                grown = np.zeros((max(2 * len(buffer), rows + len(V_new)), len(first)))
+            new_size = _max_abs(V_new)
+            live = np.flatnonzero(new_size > dead)
+            if rows + len(live) > len(buffer):
+                grown = np.zeros((max(2 * len(buffer), rows + len(live)), len(first)))
                 grown[:rows] = buffer[:rows]
                 buffer = grown
-            buffer[rows:rows + len(V_new)] = V_new
-            rows += len(V_new)
-            size = np.concatenate([size, _max_abs(V_new)])
+            buffer[rows:rows + len(live)] = V_new[live]
+            rows += len(live)
+            size = np.concatenate([size, new_size[live]])
+            owner = np.concatenate([owner, len(cand_tests) + live])
             cand_full += new_full
             cand_tests += new_tests
             frontier = len(tests)
         if max_core_tests is not None and len(tests) >= max_core_tests:
             break
         R = buffer[:rows]
-        best = int(np.argmax(size))
-        if size[best] <= tol:
+        best = int(np.argmax(size)) if rows else 0
+        if not rows or size[best] <= tol:
             break
         r = R[best]
         for _ in range(2):  # re-orthogonalise
             r = r - np.einsum("k,kd->d", np.einsum("kd,d->k", E, r), E)
         e = r / np.linalg.norm(r)
         E = np.concatenate([E, e[None, :]])
-        tests.append(cand_tests[best])
-        full.append(cand_full[best])
+        tests.append(cand_tests[owner[best]])
+        full.append(cand_full[owner[best]])
         _project_out(R, e, size)
-        R[best] = 0.0
         size[best] = 0.0
+        keep = np.flatnonzero(size > dead)
+        if len(keep) < 0.75 * rows:  # compact once a quarter of the rows is dead
+            buffer[:len(keep)] = R[keep]
+            rows = len(keep)
+            size, owner = size[keep], owner[keep]
+        else:
+            R[best] = 0.0
     n = len(tests)
     V = lin.restrict(np.stack(full, axis=1))  # (r, N), full column rank
     Qb, Rb = np.linalg.qr(V)
