@@ -6,6 +6,7 @@ import json
 import math
 import os
 import re
+import stat
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -49,8 +50,10 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
         raise UserInputError(f"{path}: folder {folder} does not exist")
     tmp = None
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; a written file gets the usual mode
+        fd, tmp = tempfile.mkstemp(prefix=f".{_short(path.name)}.", suffix=".tmp", dir=folder)
+        # mkstemp makes 0600: a new file gets the usual mode, a replaced one keeps its own (a
+        # private 0600 file must not come back readable by all)
+        os.chmod(tmp, stat.S_IMODE(os.stat(path).st_mode) if path.is_file() else 0o666 & ~_umask())
         with os.fdopen(fd, "wb") as handle:
             handle.write(data)
             handle.flush()
@@ -65,6 +68,15 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
         if isinstance(exc, OSError):
             raise UserInputError(f"{path}: cannot write the file ({exc.strerror or exc})") from None
         raise
+
+
+#: Bytes of the output's name kept in its temporary file's name: with the dot, the random part
+#: and ".tmp" it stays within the 255 bytes a file name may have, whatever the output is called.
+TEMPORARY_NAME_BYTES = 200
+
+
+def _short(name: str) -> str:
+    return name.encode("utf-8", "surrogateescape")[:TEMPORARY_NAME_BYTES].decode("utf-8", "ignore")
 
 
 def written_in_place(path: Path) -> bool:
@@ -157,6 +169,23 @@ def _umask() -> int:
     return mask
 
 
+def report_json(obj: Any, indent: int | None = None) -> str:
+    """``obj`` as JSON that every parser reads: a number that is not finite (a median delay over
+    runs without an alarm is infinite) is written as null, never as ``Infinity`` or ``NaN``, which
+    JSON does not have."""
+    return json.dumps(_finite(obj), indent=indent, allow_nan=False)
+
+
+def _finite(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if math.isfinite(obj) else None
+    return obj
+
+
 def write_json(path: str | os.PathLike, obj: Any) -> None:
     """Atomically write ``obj`` as compact UTF-8 JSON."""
     atomic_write_text(path, json.dumps(obj, separators=(",", ":")) + "\n")
@@ -203,6 +232,9 @@ def read_json(path: str | os.PathLike, formats: tuple[str, ...] = ()) -> Any:
         return json.loads(text)
     except json.JSONDecodeError as exc:
         raise UserInputError(f"{path}:{exc.lineno}:{exc.colno}: not JSON ({exc.msg})") from None
+    except ValueError as exc:  # an integer of more digits than Python converts (4300), which no project file holds
+        raise UserInputError(f"{path}: a number too long to convert ({str(exc).split(':')[0].lower()}); "
+                             "no project file holds one") from None
     except RecursionError:  # unreachable below MAX_DEPTH; kept so that no traceback escapes
         raise UserInputError(f"{path}: nested too deeply") from None
 
@@ -292,7 +324,20 @@ def check_names(path: str | os.PathLike, obj: dict, key: str) -> list[str]:
         raise UserInputError(f"{path}: \"{key}\" must be a non-empty list of names")
     if len(set(names)) != len(names):
         raise UserInputError(f"{path}: \"{key}\" has repeated names")
+    for i, name in enumerate(names):
+        if not name.strip() or not name.isprintable() or _has_surrogate(name):
+            # names are printed (inspect, tables): a control character or a lone surrogate
+            # would break the terminal's output or its encoding, an empty name says nothing
+            raise UserInputError(f"{path}: \"{key}\"[{i}] must be printable text, got {name!r}"[:200])
     return names
+
+
+def _has_surrogate(text: str) -> bool:
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return True
+    return False
 
 
 def nested_array(path: Any, raw: Any, key: str, shape: tuple[int, ...], dims: str) -> np.ndarray:

@@ -131,11 +131,13 @@ def load_map(path: str | os.PathLike | None = None, required_waypoints: str = ""
     """Load a map file; ``None`` is the default map shipped with the package."""
     path = default_map_path() if path is None else Path(path)
     try:
-        size = path.stat().st_size
-        if size > MAX_MAP_BYTES and path.is_file():
-            raise MapError(f"{path}: the map file has {size:,} bytes, more than the limit of "
+        with open(path, "rb") as handle:  # at most one byte past the limit: a device (/dev/zero) has no size
+            data = handle.read(MAX_MAP_BYTES + 1)
+        if len(data) > MAX_MAP_BYTES:
+            has = f"{path.stat().st_size:,} bytes, more" if path.is_file() else "more bytes"
+            raise MapError(f"{path}: the map file has {has} than the limit of "
                            f"{MAX_MAP_BYTES:,} (a {MAX_MAP_SIDE} x {MAX_MAP_SIDE} map)")
-        text = Path(path).read_text(encoding="utf-8")
+        text = data.decode("utf-8")
     except FileNotFoundError:
         raise MapError(f"{path}: no such map file") from None
     except IsADirectoryError:

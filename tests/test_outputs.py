@@ -34,15 +34,17 @@ def test_an_output_naming_an_input_is_refused_before_any_work(tmp_path, episodes
     link.symlink_to(episodes)
     room = tmp_path / "M.txt"
     room.write_text("#####\n#...#\n#####\n")
+    pictured = tmp_path / "E.png"
+    pictured.write_bytes(before)
     cases = [
         ["learn", episodes, "--out", episodes],
         ["learn", episodes, "--method", "fsc", "--out", tmp_path / "." / "E.json"],
         ["learn", episodes, "--out", link],
         ["detect", episodes, "--normal", "n.json", "--abnormal", "a.json", "--csv", episodes],
-        ["map", "--episodes", episodes, "--out", episodes],
+        ["map", "--episodes", pictured, "--out", pictured],  # a picture's name, so that only the rule refuses it
         ["rollout", "--map", room, "--task", "obstacle", "--steps", "5", "--out", room],
         ["rollout", "--map", room, "--task", "obstacle", "--steps", "5", "--out", tmp_path / "M.route.json"],
-        ["validate", "--out", tmp_path / "R.json", "--plot", tmp_path / "R.json"],
+        ["validate", "--out", tmp_path / "R.png", "--plot", tmp_path / "R.png"],
         ["validate", "--out", tmp_path / "R.png"],
     ]
     for argv in cases:
@@ -52,7 +54,8 @@ def test_an_output_naming_an_input_is_refused_before_any_work(tmp_path, episodes
         assert "overwritten" in err or "its own file" in err or "would take the same name" in err, err
     assert episodes.read_bytes() == before
     assert room.read_text() == "#####\n#...#\n#####\n"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["E.json", "M.txt", "link.json"]
+    assert pictured.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["E.json", "E.png", "M.txt", "link.json"]
 
 
 @pytest.mark.parametrize("target", ["file", "under-file"])
@@ -165,7 +168,13 @@ def test_an_output_to_a_fifo_is_written_through_not_replaced(tmp_path):
     assert sorted(os.listdir(tmp_path)) == ["pipe"]
 
 
-def test_sigterm_during_a_run_leaves_no_temporary_file(tmp_path):
+@pytest.mark.parametrize("signum, words", [(signal.SIGTERM, "terminated"),
+                                           (signal.SIGHUP, "hung up (the terminal closed)"),
+                                           (signal.SIGQUIT, "quit")])
+def test_an_ending_signal_during_a_run_leaves_no_temporary_file(tmp_path, signum, words):
+    """SIGTERM, SIGHUP (the terminal closed) and SIGQUIT (Ctrl-\\) end the run as Ctrl-C does: the
+    staged file is removed, the status is 128 + the signal's number (SIGHUP and SIGQUIT had left
+    the temporary file behind)."""
     out = tmp_path / "o.json"
     script = textwrap.dedent(f"""
         import sys, time
@@ -185,8 +194,8 @@ def test_sigterm_during_a_run_leaves_no_temporary_file(tmp_path):
                             text=True)
     assert proc.stdout.readline().strip() == "staged"
     assert any(p.name.endswith(".tmp") for p in tmp_path.iterdir())
-    proc.send_signal(signal.SIGTERM)
+    proc.send_signal(signum)
     _, err = proc.communicate(timeout=30)
-    assert proc.returncode == 143
-    assert err.strip().splitlines() == ["wheelchair-ppr rollout: terminated"]
+    assert proc.returncode == 128 + signum
+    assert err.strip().splitlines() == [f"wheelchair-ppr rollout: {words}"]
     assert list(tmp_path.iterdir()) == []

@@ -183,10 +183,10 @@ def test_learned_pathfinding_model_file_is_smaller_and_the_same(tmp_path):
     from sim.rollout import pathfinding_protocol
 
     # the file's encoding, not which candidate wins, is under test: without the context candidate
-    # the fit takes 3 s and the model (two groups of episodes, a second core test) keeps version
-    # 1's copy small enough to write and read back in a second
+    # and the refinement the fit takes half a second (with the refinement 19 s) and the model (two
+    # groups of episodes, 9 core tests) keeps version 1's copy small enough to write and read back
     data = pathfinding_protocol(6, seed=0).data
-    model = PPRLearner(context=False).fit(data).model_
+    model = PPRLearner(context=False, refine=False).fit(data).model_
     assert model.n_core_tests >= 2
     obj = model.to_json()
     assert obj["version"] == 2 and len(obj["m_oaq"]) < model.n_observations / 4

@@ -48,7 +48,17 @@ class _Parser(argparse.ArgumentParser):
 
 
 class Terminated(BaseException):
-    """SIGTERM, raised where the run is so that ``finally`` blocks clean up as on Ctrl-C."""
+    """SIGTERM, SIGHUP (the terminal closed) or SIGQUIT (Ctrl-\\), raised where the run is so
+    that ``finally`` blocks clean up as on Ctrl-C; ``signum`` is the signal."""
+
+    def __init__(self, signum: int = signal.SIGTERM) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+#: The signals that end a run as an exception (no temporary file left behind); each exits with
+#: 128 + its number, as the shell reports a process the signal killed.
+ENDING_SIGNALS = tuple(getattr(signal, name) for name in ("SIGTERM", "SIGHUP", "SIGQUIT") if hasattr(signal, name))
 
 
 @contextmanager
@@ -58,13 +68,14 @@ def _terminate_as_exception():
         return
 
     def handler(signum, frame):
-        raise Terminated
+        raise Terminated(signum)
 
-    previous = signal.signal(signal.SIGTERM, handler)
+    previous = {signum: signal.signal(signum, handler) for signum in ENDING_SIGNALS}
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for signum, before in previous.items():
+            signal.signal(signum, before)
 
 
 def command_module(name: str):
@@ -129,6 +140,10 @@ def declared_paths(args: argparse.Namespace) -> tuple[list[tuple[str, Path]], li
     return pairs(getattr(module, "INPUTS", ())), pairs(getattr(module, "OUTPUTS", ()))
 
 
+_SIGNAL_WORDS = {getattr(signal, "SIGHUP", None): "hung up (the terminal closed)",
+                 getattr(signal, "SIGQUIT", None): "quit"}
+
+
 def _silence_stdout() -> None:
     try:
         devnull = os.open(os.devnull, os.O_WRONLY)
@@ -184,9 +199,12 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"wheelchair-ppr {args.command}: interrupted", file=sys.stderr)
         return 130
-    except Terminated:
-        print(f"wheelchair-ppr {args.command}: terminated", file=sys.stderr)
-        return 143
+    except Terminated as exc:
+        try:  # after a hang-up the terminal may be gone
+            print(f"wheelchair-ppr {args.command}: {_SIGNAL_WORDS.get(exc.signum, 'terminated')}", file=sys.stderr)
+        except (OSError, ValueError, AttributeError):
+            pass
+        return 128 + int(exc.signum)
 
 
 if __name__ == "__main__":

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+from pathlib import Path
 
 from learning.fileio import atomic_write_bytes
 
@@ -26,7 +27,9 @@ def save_figure(fig, path, tight: bool = True) -> None:
     axes): the tight bounding box costs a second draw (about half a second for six panels)."""
     plt = pyplot()
     buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=120, bbox_inches="tight" if tight else None)
+    kind = Path(path).suffix.lower().lstrip(".")  # the options allow .png, .svg and .pdf (picture_path)
+    fig.savefig(buffer, format=kind if kind in ("svg", "pdf") else "png", dpi=120,
+                bbox_inches="tight" if tight else None)
     plt.close(fig)
     atomic_write_bytes(path, buffer.getvalue())
 

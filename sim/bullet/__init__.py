@@ -7,6 +7,7 @@ teachers' protocols on it.
 """
 
 import contextlib
+import fcntl
 import os
 import sys
 
@@ -17,26 +18,34 @@ def native_output_silenced():
     import and a line per merged link when it loads a URDF with ``URDF_MERGE_FIXED_LINKS``, and a
     command's output (or a pipe into another program) should not carry either. Python's own
     streams are flushed first, so nothing of ours is lost."""
-    sys.stdout.flush()
-    sys.stderr.flush()
+    for stream in (sys.stdout, sys.stderr):
+        if stream is not None:  # None: the process was started with that descriptor closed (>&-)
+            stream.flush()
+    # the copies live above 2: with 1 or 2 closed (>&-) a plain dup or open would take its place
+    saved = {}
+    for fd in (1, 2):
+        try:
+            saved[fd] = fcntl.fcntl(fd, fcntl.F_DUPFD, 3)
+        except OSError:  # started closed: silenced all the same, and closed again after
+            saved[fd] = None
+    opened = os.open(os.devnull, os.O_WRONLY)
+    devnull = fcntl.fcntl(opened, fcntl.F_DUPFD, 3)
+    os.close(opened)
     try:
-        saved = [os.dup(1), os.dup(2)]
-    except OSError:  # no descriptors to protect
-        yield
-        return
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    try:
-        os.dup2(devnull, 1)
-        os.dup2(devnull, 2)
+        for fd in saved:
+            os.dup2(devnull, fd)
         try:
             yield
         finally:
             _flush_c_stdio()  # the C output may sit in C's buffers when the output is a pipe
     finally:
-        os.dup2(saved[0], 1)
-        os.dup2(saved[1], 2)
-        for fd in (*saved, devnull):
-            os.close(fd)
+        for fd, copy in saved.items():
+            if copy is None:
+                os.close(fd)
+            else:
+                os.dup2(copy, fd)
+                os.close(copy)
+        os.close(devnull)
 
 
 def _flush_c_stdio() -> None:

@@ -10,9 +10,8 @@ unassisted user on the same random stream (sim/assist.py).
 from __future__ import annotations
 
 import argparse
-import json
 
-from learning.fileio import announce, atomic_write_text
+from learning.fileio import announce, atomic_write_text, report_json
 from wheelchair_ppr.commands.common import (
     add_map_argument,
     limited_int,
@@ -20,6 +19,7 @@ from wheelchair_ppr.commands.common import (
     non_negative_int,
     output_path,
     parse_noise,
+    picture_path,
     probability,
     progress_bar,
     refuse_options,
@@ -45,7 +45,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seeds", type=limited_int("seeds"), default=200, help="runs, one seed each (default 200)")
     parser.add_argument("--seed", type=non_negative_int, default=0, help="run i uses the seed (SEED, i) (default 0)")
     parser.add_argument("--json", type=output_path, metavar="FILE", help="write the summary and every run's figures")
-    parser.add_argument("--picture", type=output_path, metavar="PNG", help="the timeline of the first run")
+    parser.add_argument("--picture", type=picture_path(), metavar="PNG", help="the timeline of the first run")
     add_map_argument(parser)
 
 
@@ -92,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
         out = {"normal": str(args.normal), "abnormal": str(args.abnormal), "rho": args.rho, "prior_normal": args.prior_normal,
                "takeover": args.takeover, "sim": args.sim, "seed": args.seed, "summary": s,
                "runs": [{**r, "seed": list(r["seed"])} for r in rows]}
-        atomic_write_text(args.json, json.dumps(out, indent=1) + "\n")
+        atomic_write_text(args.json, report_json(out, indent=1) + "\n")
         announce(f"wrote {args.json}")
     if first is not None:
         from wheelchair_ppr.plotting import assist_timeline

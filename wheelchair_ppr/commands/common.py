@@ -121,11 +121,29 @@ def probability(text: str) -> float:
     return value
 
 
+#: The most bytes a file's name may have (POSIX file systems: 255).
+NAME_MAX_BYTES = 255
+
+
 def output_path(text: str) -> Path:
     """An output file whose folder exists and is writable (checked before any work is done)."""
     if not text:
         raise argparse.ArgumentTypeError("an empty file name")
-    path = Path(text)
+    if text.endswith(("/", os.sep)):  # Path would drop the slash and write a file of that name
+        raise argparse.ArgumentTypeError(f"{text}: names a folder (it ends in /); give a file name")
+    try:
+        return _checked_output(text, Path(text))
+    except OSError as exc:  # a folder that cannot be searched, a path the system refuses
+        raise argparse.ArgumentTypeError(f"{text}: {exc.strerror or exc}") from None
+
+
+def _checked_output(text: str, path: Path) -> Path:
+    if written_in_place(path):  # a device or a FIFO: written through, its folder is not touched
+        if not os.access(path, os.W_OK):
+            raise argparse.ArgumentTypeError(f"{text}: is not writable")
+        return path
+    if len(path.name.encode("utf-8", "surrogateescape")) > NAME_MAX_BYTES:
+        raise argparse.ArgumentTypeError(f"{text}: the file name has more than {NAME_MAX_BYTES} bytes")
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
         if _under_a_file(folder):
@@ -135,9 +153,10 @@ def output_path(text: str) -> Path:
         raise argparse.ArgumentTypeError(f"{text}: is a folder, not a file")
     if not os.access(folder, os.W_OK | os.X_OK):
         raise argparse.ArgumentTypeError(f"{text}: folder {folder} is not writable")
-    if written_in_place(path):
-        return path  # a device or a FIFO: nothing is made, so nothing to try here
     target = write_target(path)
+    if target.is_file() and not os.access(target, os.W_OK):
+        # the rename would replace it all the same; the shell's > refuses a read-only file, so do we
+        raise argparse.ArgumentTypeError(f"{text}: the file is read-only; make it writable or choose another name")
     target_folder = target.parent if str(target.parent) else Path(".")
     if not target_folder.is_dir():
         raise argparse.ArgumentTypeError(f"{text}: links to {target}, whose folder does not exist")
@@ -145,6 +164,25 @@ def output_path(text: str) -> Path:
     if problem:
         raise argparse.ArgumentTypeError(f"{text}: cannot write in folder {target_folder} ({problem})")
     return path
+
+
+#: The picture formats, by the name's ending: what matplotlib writes with no other package.
+FIGURE_FORMATS = (".png", ".svg", ".pdf")
+
+
+def picture_path(formats: tuple[str, ...] = FIGURE_FORMATS):
+    """The type of a picture option: an :func:`output_path` whose name ends in one of ``formats``
+    (a name without an ending, or a device, gets PNG), so that the bytes are what the name says."""
+
+    def picture(text: str) -> Path:
+        path = output_path(text)
+        if path.suffix and path.suffix.lower() not in formats and not written_in_place(path):
+            kinds = ", ".join(f[1:].upper() for f in formats)
+            raise argparse.ArgumentTypeError(f"{text}: a picture is written as {kinds}; name it "
+                                             f"{' or '.join(formats)}")
+        return path
+
+    return picture
 
 
 def _cannot_create_in(folder: Path) -> str | None:
@@ -160,8 +198,17 @@ def _cannot_create_in(folder: Path) -> str | None:
     return None
 
 
+def input_folder(text: str) -> Path:
+    """A folder to read: named (an empty name would be the current folder, which nobody typed)."""
+    if not text:
+        raise argparse.ArgumentTypeError("an empty folder name")
+    return Path(text)
+
+
 def output_folder(text: str) -> Path:
     """An output folder: an existing folder, or one that can be made (no file in the way)."""
+    if not text:  # Path("") is the current folder: its files would be written over
+        raise argparse.ArgumentTypeError("an empty folder name")
     path = Path(text)
     if path.exists() and not path.is_dir():
         raise argparse.ArgumentTypeError(f"{text}: is a file, not a folder")
@@ -243,7 +290,7 @@ def load_world(map_path: str | os.PathLike | None, success_prob: float = 0.9, wi
 def progress_bar(total: int, desc: str, unit: str = "step"):
     """A tqdm bar on stderr that stays out of the way when the run is short or not a terminal."""
     return tqdm(total=total, desc=desc, unit=unit, unit_scale=True, leave=False,
-                disable=None, mininterval=0.5)
+                disable=True if sys.stderr is None else None, mininterval=0.5)  # None: started with 2>&-
 
 
 def require(condition: bool, message: str) -> None:

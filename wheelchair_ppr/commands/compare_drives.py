@@ -12,10 +12,12 @@ from __future__ import annotations
 import argparse
 import json
 
+import numpy as np
+
 from learning.episodes import read_episodes
 from learning.errors import UserInputError
-from learning.fileio import announce, atomic_write_text
-from wheelchair_ppr.commands.common import load_world, output_path
+from learning.fileio import announce, atomic_write_text, report_json
+from wheelchair_ppr.commands.common import load_world, output_path, picture_path
 
 NAME = "compare-drives"
 HELP = "compare two drives (written by drive): action and occupancy total variation, bumps, reach rates"
@@ -28,7 +30,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("a", metavar="A.json", help="a drive's ppr-episodes file")
     parser.add_argument("b", metavar="B.json", help="another drive's file, of the same task and map")
     parser.add_argument("--json", type=output_path, metavar="FILE", help="also write the comparison as JSON")
-    parser.add_argument("--picture", type=output_path, metavar="PNG",
+    parser.add_argument("--picture", type=picture_path(), metavar="PNG",
                         help="the two drives side by side (occupancy maps, or pathfinding runs)")
 
 
@@ -48,7 +50,7 @@ def compare_files(path_a, path_b) -> dict:
             raise UserInputError(f"{path}: the drive holds no episode with a step to compare")
     if a.meta.get("task") != b.meta.get("task"):
         raise UserInputError(f"{path_a} is a {a.meta.get('task')!r} drive, {path_b} a {b.meta.get('task')!r} drive")
-    if a.meta.get("map") != b.meta.get("map"):
+    if not _same_map(a.meta.get("map"), b.meta.get("map"), with_route=a.meta.get("task") == "pathfinding"):
         raise UserInputError(f"{path_a} and {path_b} were driven on different maps")
     world = load_world(a.meta.get("map"))
     out = {"task": a.meta["task"], "a": {"file": str(path_a), "driver": a.meta["driver"], "sim": a.meta.get("sim"),
@@ -64,6 +66,26 @@ def compare_files(path_a, path_b) -> dict:
         out["a"]["segments"] = pathfinding_stats(a, world, route, str(path_a))
         out["b"]["segments"] = pathfinding_stats(b, world, route, str(path_b))
     return out
+
+
+def _same_map(map_a, map_b, with_route: bool) -> bool:
+    """Whether two drives' ``meta.map`` name the same map: the same text, or files that hold the
+    same walls and waypoints (and, for pathfinding, the same route) however they were spelled
+    (./map.txt, a link, a copy)."""
+    if map_a == map_b:
+        return True
+    try:
+        worlds = [load_world(m, with_route=with_route) for m in (map_a, map_b)]
+    except UserInputError:  # one of them cannot be read here: only the names can tell
+        return False
+    if with_route:
+        (world_a, route_a), (world_b, route_b) = worlds
+        if route_a != route_b:
+            return False
+    else:
+        world_a, world_b = worlds
+    return (np.array_equal(world_a.map.walls, world_b.map.walls)
+            and world_a.map.waypoints == world_b.map.waypoints)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -87,7 +109,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"  {name:7s}  {_f(ra, 'reach_rate')}  {_f(rb, 'reach_rate')}  {_f(ra, 'median_steps_to_goal', 14)}"
                   f"  {_f(rb, 'median_steps_to_goal', 14)}  {_f(ra, 'on_route_fraction', 10)}  {_f(rb, 'on_route_fraction', 10)}")
     if args.json:
-        atomic_write_text(args.json, json.dumps(out, indent=1) + "\n")
+        atomic_write_text(args.json, report_json(out, indent=1) + "\n")
         announce(f"wrote {args.json}")
     if args.picture:
         from sim.maps import load_map, load_route

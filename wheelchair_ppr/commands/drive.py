@@ -9,11 +9,10 @@ pathfinding, ``meta.reached`` per run; prints a summary (``--summary FILE``: as 
 from __future__ import annotations
 
 import argparse
-import json
 
 from learning.episodes import write_episodes
 from learning.errors import UserInputError
-from learning.fileio import announce, atomic_write_text, read_json
+from learning.fileio import announce, atomic_write_text, read_json, report_json
 from wheelchair_ppr.commands.common import (
     add_map_argument,
     limited_int,
@@ -21,6 +20,7 @@ from wheelchair_ppr.commands.common import (
     non_negative_int,
     output_path,
     parse_noise,
+    picture_path,
     progress_bar,
     refuse_options,
 )
@@ -54,7 +54,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="obstacle: reset point every N steps (default 3, the protocol's)")
     parser.add_argument("--out", type=output_path, required=True, metavar="FILE", help="the ppr-episodes file to write")
     parser.add_argument("--summary", type=output_path, metavar="FILE", help="also write the summary as JSON")
-    parser.add_argument("--picture", type=output_path, metavar="PNG",
+    parser.add_argument("--picture", type=picture_path(), metavar="PNG",
                         help="the map with the drive (obstacle: occupancy and the first steps; pathfinding: "
                              "the runs)")
     add_map_argument(parser)
@@ -170,7 +170,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"  {name:7s}  {row['runs']:4d}  {row['reach_rate']:10.2f}  {med:>20s}  {row['on_route_fraction']:8.2f}")
     announce(f"wrote {args.out}")
     if args.summary:
-        atomic_write_text(args.summary, json.dumps(summary, indent=1) + "\n")
+        atomic_write_text(args.summary, report_json(summary, indent=1) + "\n")
         announce(f"wrote {args.summary}")
     if args.picture:
         from wheelchair_ppr.plotting import drive_picture

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import json
 
 import numpy as np
 
 from learning.errors import UserInputError
+from learning.fileio import report_json
 from learning.metrics import evaluate
 from learning.models import load_model
 from wheelchair_ppr.commands.common import (
@@ -97,7 +97,7 @@ def _pathfinding(args, model, world, route) -> int:
     for name in names:
         out[name] = _report(f"pathfinding {name}", per[name][0], per[name][1], as_json=args.json, echo=not args.json)
     if args.json:
-        print(json.dumps({"task": "pathfinding", "segments": out}))
+        print(report_json({"task": "pathfinding", "segments": out}))
     return 0
 
 
@@ -123,7 +123,7 @@ def _report(label: str, scores: list[dict], floor: list[dict] | None = None, as_
         out.update({"floor": f, "floor_se": f_se, "floor_kl": fk, "gap": g, "gap_se": g_se})
         line += f"  floor RMSD {f:.4f}  gap {g:+.4f} +- {g_se:.4f}"
     if as_json and echo:
-        print(json.dumps(out))
+        print(report_json(out))
     elif echo:
         print(line)
     return out

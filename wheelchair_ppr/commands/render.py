@@ -13,7 +13,7 @@ from wheelchair_ppr.commands.common import (
     add_map_argument,
     limited_int,
     non_negative_int,
-    output_path,
+    picture_path,
 )
 
 NAME = "render"
@@ -24,7 +24,7 @@ OUTPUTS = ("out",)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", type=output_path, required=True, metavar="FILE", help="PNG file to write")
+    parser.add_argument("--out", type=picture_path((".png",)), required=True, metavar="FILE", help="PNG file to write")
     parser.add_argument("--state", type=int, nargs=3, metavar=("X", "Y", "K"),
                         help="cell and heading 0..7 (default: a random free state from --seed)")
     parser.add_argument("--seed", type=non_negative_int, default=0, help="seed of the random state (default 0)")

@@ -72,11 +72,13 @@ def read_csv(path: Path, figure: str | None = None) -> list[dict]:
     """A figure CSV written by :func:`write_csv` (of ``figure``, when given: a row of another
     figure is refused); a malformed one is a :class:`UserInputError` naming the file, the line
     and the column. A leading byte-order mark (a spreadsheet's export) is allowed."""
-    if path.stat().st_size > MAX_FILE_BYTES:
-        raise UserInputError(f"{path}: more than the limit of {MAX_FILE_BYTES:,} bytes")
     rows = []
     try:
-        with open(path, newline="", encoding="utf-8-sig") as handle:
+        with open(path, "rb") as raw:  # at most one byte past the limit: a link to a device has no size
+            data = raw.read(MAX_FILE_BYTES + 1)
+        if len(data) > MAX_FILE_BYTES:
+            raise UserInputError(f"{path}: more than the limit of {MAX_FILE_BYTES:,} bytes")
+        with io.StringIO(data.decode("utf-8-sig"), newline="") as handle:
             reader = csv.DictReader(handle)
             if reader.fieldnames is None or set(COLUMNS) - set(reader.fieldnames):
                 raise UserInputError(f"{path}:1: expected the columns {', '.join(COLUMNS)}")

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from learning.errors import UserInputError
+from wheelchair_ppr.commands.common import input_folder
 from wheelchair_ppr.commands.reproduce import read_csv
 from wheelchair_ppr.experiments import FIGURES
 
@@ -17,7 +17,7 @@ OUTPUTS = ()
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("folder", type=Path, help="the --out folder of reproduce")
+    parser.add_argument("folder", type=input_folder, help="the --out folder of reproduce")
 
 
 def run(args: argparse.Namespace) -> int:

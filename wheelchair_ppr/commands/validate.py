@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
 
 from learning.errors import UserInputError
-from learning.fileio import announce, atomic_write_text
+from learning.fileio import announce, atomic_write_text, report_json, written_in_place
 from wheelchair_ppr.commands.common import (
     NOISE_PRESETS,
     add_map_argument,
@@ -21,6 +20,7 @@ from wheelchair_ppr.commands.common import (
     output_path,
     parse_noise,
     parse_physics,
+    picture_path,
     probability,
     progress_bar,
 )
@@ -41,14 +41,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--success-prob", type=probability, default=0.9)
     parser.add_argument("--cell-size", type=limited_float("cell-size"), default=None, help="metres per cell (default: the bullet world's)")
     parser.add_argument("--out", type=output_path, required=True, metavar="REPORT.json")
-    parser.add_argument("--plot", type=output_path, metavar="PNG", help="the picture (default: REPORT.png)")
+    parser.add_argument("--plot", type=picture_path(), metavar="PNG", help="the picture (default: REPORT.png)")
     add_physics_argument(parser)
     add_map_argument(parser)
 
 
 def finish_arguments(args: argparse.Namespace) -> None:
     if args.plot is None:
-        args.plot = Path(args.out).with_suffix(".png")
+        if written_in_place(Path(args.out)):  # /dev/stdout, a FIFO: no folder of the user's to put REPORT.png in
+            raise UserInputError(f"--out {args.out}: is a device or a pipe, so the picture needs its own "
+                                 "name; give --plot PNG")
+        try:  # the default name gets the checks a typed --plot gets
+            args.plot = output_path(str(Path(args.out).with_suffix(".png")))
+        except argparse.ArgumentTypeError as exc:
+            raise UserInputError(f"--plot (default from --out): {exc}") from None
         if args.plot == Path(args.out):  # the default picture would be the report itself
             raise UserInputError(f"--out {args.out}: the report is JSON, and its picture would take the "
                                  "same name; give --out a .json name or the picture its own --plot")
@@ -79,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
     rep.update({"seed": args.seed, "policy": args.policy, "success_prob": args.success_prob,
                 "cell_size": twin.cell_size, "time_step": twin.world.time_step,
                 "physics": physics_name(physics), "physics_params": describe(physics)})
-    atomic_write_text(args.out, json.dumps(rep) + "\n")
+    atomic_write_text(args.out, report_json(rep) + "\n")
     plot = args.plot or Path(args.out).with_suffix(".png")
     draw_report(rep, plot)  # both files appear together when the run ends (cli.main)
     print(summary(rep))
