@@ -172,3 +172,17 @@ def test_a_command_started_with_stdout_or_stderr_closed_runs(tmp_path, closed):
     assert proc.returncode == 0, proc.stderr.decode()
     assert json.loads((tmp_path / "o.json").read_text())["format"] == "ppr-episodes"
     assert b"Traceback" not in proc.stderr + proc.stdout
+
+
+def test_a_device_output_needs_only_the_device_writable(monkeypatch):
+    """A user who may not write in /dev (anyone but root) had `--out /dev/null` refused for the
+    folder; a device is written through, its folder never touched."""
+    import argparse
+
+    import wheelchair_ppr.commands.common as common
+
+    real = os.access
+    monkeypatch.setattr(common.os, "access", lambda p, mode: False if str(p) == "/dev" else real(p, mode))
+    assert common.output_path("/dev/null") == common.Path("/dev/null")
+    with pytest.raises(argparse.ArgumentTypeError, match="folder /dev is not writable"):
+        common.output_path("/dev/new-file.json")
