@@ -27,6 +27,21 @@ def small_world(text: str, success_prob: float = 0.9) -> GridWorld:
     return GridWorld(parse_map(text.strip("\n") + "\n", "<test>"), success_prob)
 
 
+def learned_obstacle(folder, steps: int, seed: int) -> None:
+    """``folder/E.json``, an obstacle stream of ``steps`` from ``seed`` written by the command
+    line, and ``folder/M.json``, the default model learned from it (the inputs of the command-line
+    misuse tests)."""
+    import contextlib
+    import io
+
+    from wheelchair_ppr.cli import main
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert main(["rollout", "--task", "obstacle", "--steps", str(steps), "--seed", str(seed),
+                     "--out", str(folder / "E.json")]) == 0
+        assert main(["learn", str(folder / "E.json"), "--out", str(folder / "M.json")]) == 0
+
+
 def pytest_collection_modifyitems(items):
     """Every test that runs on the local Ray (the ``ray_cluster`` fixture, or a ``backend`` of
     "ray") is marked ``ray``: starting Ray and its workers is seconds of CPU per test, which

@@ -14,6 +14,7 @@ import shutil
 
 import pytest
 
+from tests.conftest import learned_obstacle
 from wheelchair_ppr.cli import given_options, main
 
 
@@ -22,9 +23,7 @@ def folder(tmp_path_factory):
     from sim.maps import default_map_path, route_path_for
 
     d = tmp_path_factory.mktemp("refusals")
-    with contextlib.redirect_stdout(io.StringIO()):
-        assert main(["rollout", "--task", "obstacle", "--steps", "60", "--seed", "3", "--out", str(d / "E.json")]) == 0
-        assert main(["learn", str(d / "E.json"), "--out", str(d / "M.json")]) == 0
+    learned_obstacle(d, 60, 3)
     model = json.loads((d / "M.json").read_text())
     (d / "renamed.json").write_text(json.dumps({**model, "observations": ["x", "y", "z"]}))
     (d / "swapped.json").write_text(json.dumps({**model, "actions": ["forward", "right", "left"]}))

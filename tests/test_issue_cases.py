@@ -18,6 +18,7 @@ from learning.errors import UserInputError
 from learning.ppr_learn import PPRLearner
 from learning.ppr_variants import ContextPPRLearner
 from learning.reactive import ActionCounts
+from tests.conftest import learned_obstacle
 from wheelchair_ppr.cli import main
 
 ROOM = "#########\n#A..B..C#\n#.......#\n#D..E..F#\n#########\n"
@@ -26,10 +27,7 @@ ROOM = "#########\n#A..B..C#\n#.......#\n#D..E..F#\n#########\n"
 @pytest.fixture(scope="module")
 def folder(tmp_path_factory):
     d = tmp_path_factory.mktemp("issue12")
-    quiet = io.StringIO()
-    with contextlib.redirect_stdout(quiet):
-        assert main(["rollout", "--task", "obstacle", "--steps", "60", "--seed", "2", "--out", str(d / "E.json")]) == 0
-        assert main(["learn", str(d / "E.json"), "--out", str(d / "M.json")]) == 0
+    learned_obstacle(d, 60, 2)
     (d / "map.txt").write_text("#####\n#...#\n#...#\n#####\n")
     (d / "room.txt").write_text(ROOM)
     nested = "[" * 50_000 + "]" * 50_000

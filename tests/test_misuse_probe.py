@@ -15,15 +15,14 @@ import sys
 import pytest
 
 from learning.fileio import report_json
+from tests.conftest import learned_obstacle
 from wheelchair_ppr.cli import main
 
 
 @pytest.fixture(scope="module")
 def folder(tmp_path_factory):
     d = tmp_path_factory.mktemp("probe")
-    with contextlib.redirect_stdout(io.StringIO()):
-        assert main(["rollout", "--task", "obstacle", "--steps", "300", "--seed", "4", "--out", str(d / "E.json")]) == 0
-        assert main(["learn", str(d / "E.json"), "--out", str(d / "M.json")]) == 0
+    learned_obstacle(d, 300, 4)
     return d
 
 
