@@ -70,6 +70,10 @@ def test_output_names_the_system_cannot_take_are_refused_before_the_run(folder, 
     e = str(folder / "E.json")
     refused(capsys, ["learn", e, "--out", str(tmp_path / ("a" * 260 + ".json"))], "--out", "too long")
     refused(capsys, ["learn", e, "--out", str(tmp_path / "new") + "/"], "names a folder")
+    os.symlink("loop.json", tmp_path / "loop.json")  # it had been replaced by a file
+    refused(capsys, ["learn", e, "--out", str(tmp_path / "loop.json")], "loops back")
+    assert os.path.islink(tmp_path / "loop.json")
+    (tmp_path / "loop.json").unlink()
     # a legal name near the limit: its temporary file's name is cut so that the write succeeds
     name = "c" * 250 + ".json"
     with contextlib.redirect_stdout(io.StringIO()):

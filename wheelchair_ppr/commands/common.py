@@ -144,6 +144,13 @@ def _checked_output(text: str, path: Path) -> Path:
         return path
     if len(path.name.encode("utf-8", "surrogateescape")) > NAME_MAX_BYTES:
         raise argparse.ArgumentTypeError(f"{text}: the file name has more than {NAME_MAX_BYTES} bytes")
+    if path.is_symlink():
+        try:
+            path.resolve(strict=True)
+        except FileNotFoundError:
+            pass  # a dangling link: its target is made, as the shell's > makes it
+        except (RuntimeError, OSError):  # the link leads back to itself: no file to write
+            raise argparse.ArgumentTypeError(f"{text}: is a link that loops back to itself") from None
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
         if _under_a_file(folder):
