@@ -26,6 +26,7 @@ function.
 from __future__ import annotations
 
 import inspect
+from collections.abc import Callable
 from functools import partial
 
 import numpy as np
@@ -166,7 +167,27 @@ class PPRLearner:
         if self.max_context_parameters is not None and self.max_context_parameters < 1:
             raise UserInputError(f"max_context_parameters must be at least 1, got {self.max_context_parameters!r}")
 
-    def fit(self, data: EpisodeSet) -> PPRLearner:
+    def fit(self, data: EpisodeSet, progress: Callable[[str], None] | None = None) -> PPRLearner:
+        """Learn a PPR from the episodes ``data``.
+
+        Parameters
+        ----------
+        data : EpisodeSet
+        progress : callable, optional
+            Called with a few words as each stage of the fit begins ("refining 3 core tests"):
+            a command's progress bar. Learning is the same with or without it.
+
+        Returns
+        -------
+        self
+        """
+        self._progress = progress or _silent  # for fit_tree; not kept after the fit (no callable pickled)
+        try:
+            return self._fit(data)
+        finally:
+            del self._progress
+
+    def _fit(self, data: EpisodeSet) -> PPRLearner:
         from learning.episodes import check_episode_set  # the check every learner's fit shares
 
         check_episode_set(data)
@@ -180,6 +201,7 @@ class PPRLearner:
         groups = observation_groups(data) if (self.epsilon is None if self.groups is None else self.groups) else [[]]
         if len(groups) > 1:
             return self._fit_groups(data, groups)
+        self._progress("counting the histories")
         tree = PrefixTree.from_episodes(data, max_depth=depth)
         return self.fit_tree(tree, data.observations, data.actions, data, depth)
 
@@ -195,9 +217,10 @@ class PPRLearner:
         left = MAX_CONTEXT_PARAMETERS if self.max_context_parameters is None else self.max_context_parameters
         left_steps = data.n_steps
         self.groups_ = [None] * len(sets)
-        for k in sorted(range(len(sets)), key=lambda k: (sets[k].n_steps, k)):
+        for done, k in enumerate(sorted(range(len(sets)), key=lambda k: (sets[k].n_steps, k))):
             share = max(1, left * sets[k].n_steps // left_steps)
-            self.groups_[k] = PPRLearner(**(params | {"max_context_parameters": share})).fit(sets[k])
+            in_group = partial(_in_group, self._progress, f"group {done + 1} of {len(sets)}")
+            self.groups_[k] = PPRLearner(**(params | {"max_context_parameters": share})).fit(sets[k], in_group)
             left = max(0, left - min(share, context_parameters(sets[k], self.groups_[k].rank_)))
             left_steps -= sets[k].n_steps
         self.model_ = block_diagonal([g.model_ for g in self.groups_], sets)
@@ -215,6 +238,8 @@ class PPRLearner:
         number that best predicts held-out episodes (a fixed fifth, learned on the others).
         """
         self._check()
+        progress = getattr(self, "_progress", _silent)  # set by fit; fit_tree may be called alone
+        progress("discovering core tests")
         # By default only with the noise cutoff: a fixed epsilon is the paper's Algorithm 1 as is.
         select = self.epsilon is None if self.select_rank is None else self.select_rank
         alpha = self.alpha
@@ -249,7 +274,7 @@ class PPRLearner:
             # tests wait: they are run only if their choice could change the model (below)
             ranks = select_rank(split, tests, self.max_history, self.refit_iterations,
                                 self.refine_iterations, select, refine_on, data, depth,
-                                cross_validate=not context_on)
+                                cross_validate=not context_on, progress=progress)
         self.strict_score_ = None
         if ranks is not None and ranks.keep > 1 and alpha > self.alpha and self.epsilon is None:
             # the number kept is a prefix of the looser level's order: the strict level's tests,
@@ -272,8 +297,11 @@ class PPRLearner:
         merged = None
         if held_out and split is not None and merge_on:
             # merged histories against the refined PPR, on the same held-out fifth
+            progress("merging histories")
             merged = merge_candidates(split, self.max_core_tests)
             self.merge_scores_ = merged.scores
+        if split is not None and context_on:
+            progress("the context controller")
         candidate = (ContextCandidate(data, split[1], self.max_context_parameters, depth)
                      if split is not None and context_on else None)
 
@@ -295,6 +323,7 @@ class PPRLearner:
             # repetitions); otherwise they decide as always.
             order = [ranks.keep] + [r for r in range(1, len(ranks.scores) + 1) if r != ranks.keep]
             if not all(context_against(r)[2][1] for r in order):
+                progress("five folds over the numbers of core tests")
                 ranks = ranks_over_folds(ranks, split[1], data, depth, tests, self.max_history,
                                          self.refit_iterations, self.refine_iterations, refine_on)
         if ranks is not None:
@@ -314,6 +343,7 @@ class PPRLearner:
         if split is not None and (one_test or counts_kept):
             # the counts are the choice to beat: a machine or the EM controller, then the context
             # controller, each confirmed over five folds, the last only beyond the others' gain
+            progress("five folds against the counts")
             best_scores = one_test_scores(split, tests, self.max_history, self.refit_iterations)
             folds = one_test_folds(data, depth, tests, self.max_history, self.refit_iterations)
             machine_gain = -np.inf
@@ -334,6 +364,7 @@ class PPRLearner:
             self.context_score_ = float((split[1].count * lp).sum())
         self.kept_ = ("context" if keep_context else "em" if keep_em else
                       "ppr" if alpha_merge is None else "machine")
+        progress(f"the final fit on all episodes ({_KEPT_WORDS[self.kept_]})")
         if keep_context:
             self.merge_alpha_ = None
             context = ContextPPRLearner(max_core_tests=context_core_tests(data, self.max_context_parameters)).fit(data)
@@ -378,6 +409,19 @@ class PPRLearner:
         self.n_steps_ = tree.n_steps
         self.model_ = PPRModel(observations, actions, self.core_tests_, initial, m_oa, m_oaq)
         return self
+
+
+def _silent(stage: str) -> None:
+    pass
+
+
+def _in_group(progress: Callable[[str], None], group: str, stage: str) -> None:
+    progress(f"{group}: {stage}")
+
+
+#: How a stage report names what was kept (PPRLearner.kept_).
+_KEPT_WORDS = {"context": "the context controller", "em": "the EM controller", "ppr": "the PPR",
+               "machine": "the merged machine"}
 
 
 def _in_sample_worse(tree: PrefixTree, judged, refit) -> bool:

@@ -240,7 +240,7 @@ def _rank_candidate(fit_tree: PrefixTree, columns, r: int, max_history, refit_it
 def select_rank(split: tuple[PrefixTree, PrefixTree] | None, tests, max_history: int | None,
                 refit_iterations: int, refine_iterations: int, select: bool = True,
                 refine_on: bool = False, data: EpisodeSet | None = None, depth=None,
-                cross_validate: bool = True) -> RankSelection:
+                cross_validate: bool = True, progress=None) -> RankSelection:
     """How many of the discovered core tests (in their order of discovery, each test's tail
     comes before it) give the best score on held-out episodes, and for each number the
     refinement's iterations (0: none).
@@ -254,7 +254,7 @@ def select_rank(split: tuple[PrefixTree, PrefixTree] | None, tests, max_history:
     Without ``select`` only the full number is scored (for the refinement's stopping point).
     Without ``cross_validate`` the folds are left to the caller: ``undecided`` says they are
     due, :func:`ranks_over_folds` runs them (the learner skips them where the context controller
-    wins whatever they decide).
+    wins whatever they decide). ``progress``, if given, is told each number as it is scored.
     """
     if split is None:
         return RankSelection(len(tests), [], [0] * len(tests))
@@ -266,6 +266,9 @@ def select_rank(split: tuple[PrefixTree, PrefixTree] | None, tests, max_history:
     models: dict[int, tuple] = {}
     ranks = range(1, len(tests) + 1) if select else [len(tests)]
     for r in ranks:
+        if progress is not None:
+            progress(f"{'refining' if refine_on and r > 1 else 'fitting'} {r} core test{'s' if r > 1 else ''} "
+                     f"(of {len(tests)} proposed)")
         initial, m_oa, m_oaq, its[r - 1] = _rank_candidate(fit_tree, columns, r, max_history, refit_iterations,
                                                            refine_iterations, refine_on)
         lp = held_out_scores(val_tree, initial, m_oa, m_oaq)

@@ -82,9 +82,9 @@ def test_learned_model_file_predicts_like_the_learner(tmp_path, capsys, episodes
     fitted = []
     real_fit = PPRLearner.fit
 
-    def recording_fit(self, data):
+    def recording_fit(self, data, progress=None):
         fitted.append(self)
-        return real_fit(self, data)
+        return real_fit(self, data, progress)
 
     monkeypatch.setattr(PPRLearner, "fit", recording_fit)
     out = tmp_path / "model.json"

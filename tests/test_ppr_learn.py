@@ -751,3 +751,21 @@ def test_a_refit_that_predicts_its_own_episodes_worse_than_the_judged_model_is_n
     assert refit.rank_ == default.rank_ and not refit.judged_model_kept_
     rmsd = [evaluate(m.model_, episodes, truth)["rmsd"] for m in (default, refit)]
     assert rmsd[0] < 0.7 * rmsd[1]
+
+
+def test_progress_is_told_each_stage_and_changes_nothing():
+    """``fit(data, progress)`` reports the stages of a long fit (the command line's bar) and
+    learns the same model; nothing of it stays on the learner, which pickles as before."""
+    import pickle
+
+    from sim.rollout import pathfinding_protocol
+
+    data = pathfinding_protocol(6, seed=0).data
+    stages: list[str] = []
+    told = PPRLearner(refine=False, context=False).fit(data, stages.append)
+    plain = PPRLearner(refine=False, context=False).fit(data)
+    assert np.array_equal(told.model_.m_oaq, plain.model_.m_oaq) and told.model_.core_tests == plain.model_.core_tests
+    assert stages[0].startswith("group 1 of 2: ") and any("core test" in s for s in stages)
+    assert stages[-1].startswith("group 2 of 2: the final fit on all episodes")
+    assert not hasattr(told, "_progress")
+    pickle.dumps(told)

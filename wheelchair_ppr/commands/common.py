@@ -294,10 +294,12 @@ def load_world(map_path: str | os.PathLike | None, success_prob: float = 0.9, wi
     return (world, route) if with_route else world
 
 
-def progress_bar(total: int, desc: str, unit: str = "step"):
-    """A tqdm bar on stderr that stays out of the way when the run is short or not a terminal."""
+def progress_bar(total: int | None, desc: str, unit: str = "step"):
+    """A tqdm bar on stderr that stays out of the way when the run is short or not a terminal
+    (``total`` None: a count of stages and the time, no end known)."""
     return tqdm(total=total, desc=desc, unit=unit, unit_scale=True, leave=False,
-                disable=True if sys.stderr is None else None, mininterval=0.5)  # None: started with 2>&-
+                disable=True if sys.stderr is None else None, mininterval=0.5,  # None: started with 2>&-
+                bar_format=None if total is not None else "{desc} [{elapsed}]")
 
 
 def require(condition: bool, message: str) -> None:

@@ -20,6 +20,7 @@ from wheelchair_ppr.commands.common import (
     limited_int,
     non_negative_int,
     output_path,
+    progress_bar,
     refuse_options,
 )
 
@@ -45,7 +46,8 @@ def _ppr(method: str) -> Callable[[argparse.Namespace, EpisodeSet], PolicyModel]
         max_test = args.max_length if args.max_length is not None else PPRLearner().max_test
         learner = PPRLearner(method=method, epsilon=args.epsilon, max_history=args.max_length,
                              max_test=max_test)
-        learner.fit(data)
+        with progress_bar(None, "learning", unit="stage") as bar:  # on a terminal: the stage under way
+            learner.fit(data, lambda stage: _stage(bar, stage))
         # for the summary line: which of the default's candidates the held-out episodes chose
         if learner.kept_ == "groups":
             args.kept = (f"{len(learner.groups_)} groups of episodes whose observations never meet, one "
@@ -55,6 +57,11 @@ def _ppr(method: str) -> Callable[[argparse.Namespace, EpisodeSet], PolicyModel]
         return learner.model_
 
     return fit
+
+
+def _stage(bar, stage: str) -> None:
+    bar.set_description_str(f"learning: {stage}", refresh=False)
+    bar.update(1)
 
 
 def _kept(learner: PPRLearner) -> str:
