@@ -300,9 +300,7 @@ class PPRLearner:
             progress("merging histories")
             merged = merge_candidates(split, self.max_core_tests)
             self.merge_scores_ = merged.scores
-        if split is not None and context_on:
-            progress("the context controller")
-        candidate = (ContextCandidate(data, split[1], self.max_context_parameters, depth)
+        candidate = (ContextCandidate(data, split[1], self.max_context_parameters, depth, progress)
                      if split is not None and context_on else None)
 
         def context_against(rank: int):

@@ -607,17 +607,20 @@ class ContextCandidate:
     core tests the five folds could keep) for the price of one. The five-fold verdicts against a
     machine (:func:`beats_machine_over_folds`) are kept too, one per merge level."""
 
-    def __init__(self, data: EpisodeSet, val_tree: PrefixTree, budget: int | None = None, depth=None) -> None:
+    def __init__(self, data: EpisodeSet, val_tree: PrefixTree, budget: int | None = None, depth=None,
+                 progress=None) -> None:
         self.data = data
         self.val_tree = val_tree
         self.budget = budget
         self.depth = depth
+        self.progress = progress or (lambda stage: None)  # told as each part is built (learn's bar)
         self._fit = self._controller = self._ppr_scores = None
         self._over_machine: dict[float, bool] = {}
 
     def controller(self):
         """(the learner, its held-out scores per node)."""
         if self._controller is None:
+            self.progress("the context controller: its cross-validation")
             self._fit = four_fifths(self.data)
             self._controller = _controller(self._fit, self.val_tree)
         return self._controller
@@ -627,6 +630,7 @@ class ContextCandidate:
         if self._ppr_scores is None:
             learner, _ = self.controller()
             fit = self._fit
+            self.progress(f"the context controller: its PPR ({learner.n_states_} contexts)")
             model = learner.to_ppr(fit.observations, fit.actions, context_core_tests(fit, self.budget))
             self._ppr_scores = held_out_scores(self.val_tree, model.initial, model.m_oa, model.m_oaq)
         return self._ppr_scores
