@@ -7,7 +7,9 @@ import math
 import os
 import re
 import stat
+import sys
 import tempfile
+import unicodedata
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -79,10 +81,23 @@ def _short(name: str) -> str:
     return name.encode("utf-8", "surrogateescape")[:TEMPORARY_NAME_BYTES].decode("utf-8", "ignore")
 
 
+def is_standard_output(path: str | os.PathLike) -> bool:
+    """Whether ``path`` is the file the process's standard output goes to (``/dev/stdout``,
+    ``/dev/fd/1``, or the file that stdout is redirected to), a pipe or a file: then that output
+    is the stream, written through it (``>>`` appends), and the command's own lines must go
+    elsewhere or they would end up inside it. A terminal or /dev/null carries no stream that a
+    line could spoil (``--out /dev/null > /dev/null`` stays quiet)."""
+    try:  # descriptor 1 itself: a command may have pointed sys.stdout elsewhere for its own lines
+        here, out = os.stat(path), os.fstat(1)
+    except (OSError, ValueError):  # no such file; descriptor 1 closed
+        return False
+    return (here.st_dev, here.st_ino) == (out.st_dev, out.st_ino) and not stat.S_ISCHR(out.st_mode)
+
+
 def written_in_place(path: Path) -> bool:
-    """Whether an output at ``path`` is written through in place: a device or a FIFO (/dev/null,
-    /dev/stdout on a pipe, a link that realpath cannot name), never replaced by a file."""
-    return path.exists() and not path.is_file() and not path.is_dir()
+    """Whether an output at ``path`` is written through in place: the process's standard output,
+    a device or a FIFO (/dev/null, a link that realpath cannot name), never replaced by a file."""
+    return is_standard_output(path) or (path.exists() and not path.is_file() and not path.is_dir())
 
 
 def write_target(path: Path) -> Path:
@@ -95,6 +110,13 @@ def _write_device(path: Path, data: bytes) -> None:
     """Write to a device or a FIFO in place: it is no file that a rename could replace (and
     replacing /dev/null with a file would break the system)."""
     try:
+        if is_standard_output(path):  # through the stream itself: opening the path anew would truncate a >> file
+            if sys.__stdout__ is not None:
+                sys.__stdout__.flush()
+            view = memoryview(data)
+            while view:
+                view = view[os.write(1, view):]
+            return
         with open(path, "wb") as handle:
             handle.write(data)
     except BrokenPipeError:  # the reader of a pipe went away (| head): not the user's mistake
@@ -325,19 +347,12 @@ def check_names(path: str | os.PathLike, obj: dict, key: str) -> list[str]:
     if len(set(names)) != len(names):
         raise UserInputError(f"{path}: \"{key}\" has repeated names")
     for i, name in enumerate(names):
-        if not name.strip() or not name.isprintable() or _has_surrogate(name):
-            # names are printed (inspect, tables): a control character or a lone surrogate
-            # would break the terminal's output or its encoding, an empty name says nothing
+        if not name.strip() or any(unicodedata.category(c) in ("Cc", "Cs") for c in name):
+            # names are printed (inspect, tables): a control character (an escape sequence, a
+            # newline) or a lone surrogate would break the terminal's output or its encoding, an
+            # empty name says nothing; other Unicode (a no-break space) is text like any
             raise UserInputError(f"{path}: \"{key}\"[{i}] must be printable text, got {name!r}"[:200])
     return names
-
-
-def _has_surrogate(text: str) -> bool:
-    try:
-        text.encode("utf-8")
-    except UnicodeEncodeError:
-        return True
-    return False
 
 
 def nested_array(path: Any, raw: Any, key: str, shape: tuple[int, ...], dims: str) -> np.ndarray:

@@ -69,9 +69,9 @@ CLI_CASES = [
     ("learn {d}/E.json --method fsc --out {d}/E.json", 2, r"is the input EPISODES"),
     ("detect {d}/E.json --normal {d}/M.json --abnormal {d}/M.json --csv {d}/E.json", 2, r"--csv .*is the input EPISODES"),
     ("detect {d}/E.json --normal {d}/M.json --abnormal {d}/M.json --csv {d}/M.json", 2, r"is the input --normal"),
-    ("map --episodes {d}/E.json --out {d}/E.json", 2, r"E.json: a picture is written as PNG, SVG, PDF"),
+    ("map --episodes {d}/E.json --out {d}/E.json", 2, r"is the input --episodes"),
     ("rollout --map {d}/map.txt --task obstacle --steps 5 --out {d}/map.txt", 2, r"is the input --map"),
-    ("validate --out {d}/R.png --plot {d}/R.png", 2, r"--plot .*R.png: is also --out"),
+    ("validate --out {d}/R.json --plot {d}/R.json", 2, r"--plot .*R.json: is also --out"),
     # seeds
     ("rollout --task obstacle --steps 5 --seed -1 --out {d}/x.json", 2, r"argument --seed: .*from 0 to"),
     ("render --seed -1 --out {d}/x.png", 2, r"argument --seed: "),

@@ -104,17 +104,19 @@ def test_a_read_only_output_is_refused_and_a_replaced_file_keeps_its_mode(folder
 
 
 def test_pictures_are_written_in_the_format_their_name_says(folder, tmp_path, capsys):
+    """They were PNG whatever their name (`--picture run.svg`); a name whose ending is no picture
+    format (run.v1, a date) still gets PNG, as before."""
     m = str(folder / "M.json")
     with contextlib.redirect_stdout(io.StringIO()):
         assert main(["drive", m, "--task", "obstacle", "--steps", "30", "--out", str(tmp_path / "d.json"),
                      "--picture", str(tmp_path / "d.svg")]) == 0
         assert main(["map", "--out", str(tmp_path / "map.pdf")]) == 0
-    assert (tmp_path / "d.svg").read_bytes().startswith(b"<?xml")  # it had been PNG under any name
+        assert main(["map", "--out", str(tmp_path / "map.jpg")]) == 0
+        assert main(["map", "--out", str(tmp_path / "map.2026-12-22")]) == 0
+    assert (tmp_path / "d.svg").read_bytes().startswith(b"<?xml")
     assert (tmp_path / "map.pdf").read_bytes().startswith(b"%PDF")
-    refused(capsys, ["drive", m, "--task", "obstacle", "--steps", "30", "--out", str(tmp_path / "e.json"),
-                     "--picture", str(tmp_path / "e.jpg")], "--picture", "PNG, SVG, PDF")
-    refused(capsys, ["render", "--out", str(tmp_path / "r.svg")], "--out", "PNG")
-    assert not (tmp_path / "e.json").exists()
+    assert (tmp_path / "map.jpg").read_bytes().startswith(b"\xff\xd8")
+    assert (tmp_path / "map.2026-12-22").read_bytes().startswith(b"\x89PNG")
 
 
 def test_validate_gives_its_default_picture_name_the_checks_of_a_typed_one(tmp_path):
@@ -129,12 +131,15 @@ def test_validate_gives_its_default_picture_name_the_checks_of_a_typed_one(tmp_p
 
 def test_names_must_be_printable(folder, tmp_path, capsys):
     """A lone surrogate made `inspect` end in a UnicodeEncodeError; an escape sequence in a name
-    was printed raw to the terminal."""
+    was printed raw to the terminal. Other Unicode is text like any (a no-break space)."""
     model = json.loads((folder / "M.json").read_text())
-    for i, bad in enumerate(["\ud800", "a\x1b[31mred", "", "  "]):
+    for i, bad in enumerate(["\ud800", "a\x1b[31mred", "two\nlines", "", "  "]):
         path = tmp_path / f"m{i}.json"
         path.write_text(json.dumps({**model, "observations": ["clear", bad, "ahead"]}))
         refused(capsys, ["inspect", str(path)], f"m{i}.json", "observations", "printable")
+    (tmp_path / "ok.json").write_text(json.dumps({**model, "observations": ["clear", "near\u00a0by", "ahead"]}))
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert main(["inspect", str(tmp_path / "ok.json")]) == 0
 
 
 def test_reports_never_hold_infinity_or_nan():
@@ -189,3 +194,45 @@ def test_a_device_output_needs_only_the_device_writable(monkeypatch):
     assert common.output_path("/dev/null") == common.Path("/dev/null")
     with pytest.raises(argparse.ArgumentTypeError, match="folder /dev is not writable"):
         common.output_path("/dev/new-file.json")
+
+
+def _command(*argv: str) -> list[str]:
+    return [sys.executable, "-m", "wheelchair_ppr", *argv]
+
+
+def test_an_output_that_is_stdout_is_written_through_it(tmp_path):
+    """`--out /dev/stdout > file` and `>> file`: written through the descriptor (the rename had
+    replaced the file, so `>>` lost what it held); `--out /dev/null > /dev/null` stays quiet."""
+    log = tmp_path / "log.json"
+    log.write_text("before\n")
+    with open(log, "ab") as handle:
+        proc = subprocess.run(_command("rollout", "--task", "obstacle", "--steps", "20", "--out", "/dev/stdout"),
+                              stdout=handle, stderr=subprocess.PIPE, cwd=tmp_path, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    head, body = log.read_text().split("\n", 1)
+    assert head == "before" and json.loads(body)["format"] == "ppr-episodes"
+    assert b"wrote /dev/stdout" in proc.stderr
+    with open(os.devnull, "wb") as null:
+        proc = subprocess.run(_command("rollout", "--task", "obstacle", "--steps", "20", "--out", "/dev/null"),
+                              stdout=null, stderr=subprocess.PIPE, cwd=tmp_path, timeout=120)
+    assert proc.returncode == 0 and proc.stderr == b""
+
+
+def test_a_hang_up_the_parent_ignores_is_ignored(tmp_path):
+    """`nohup wheelchair-ppr ...`: SIGHUP set to be ignored stays ignored, so the run outlives
+    the terminal (catching it had ended such runs with 129)."""
+    import signal
+
+    script = ("import signal, sys; signal.signal(signal.SIGHUP, signal.SIG_IGN); "
+              "from wheelchair_ppr.commands import rollout as r; from learning.episodes import write_episodes; "
+              "import time\n"
+              "def slow(path, data):\n    print('staged', flush=True); time.sleep(1); write_episodes(path, data)\n"
+              "r.write_episodes = slow\n"
+              "from wheelchair_ppr.cli import main\n"
+              "sys.exit(main(['rollout', '--task', 'obstacle', '--steps', '20', '--out', 'o.json']))")
+    proc = subprocess.Popen([sys.executable, "-c", script], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert proc.stdout.readline().strip() == b"staged"
+    proc.send_signal(signal.SIGHUP)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+    assert json.loads((tmp_path / "o.json").read_text())["format"] == "ppr-episodes"

@@ -34,17 +34,15 @@ def test_an_output_naming_an_input_is_refused_before_any_work(tmp_path, episodes
     link.symlink_to(episodes)
     room = tmp_path / "M.txt"
     room.write_text("#####\n#...#\n#####\n")
-    pictured = tmp_path / "E.png"
-    pictured.write_bytes(before)
     cases = [
         ["learn", episodes, "--out", episodes],
         ["learn", episodes, "--method", "fsc", "--out", tmp_path / "." / "E.json"],
         ["learn", episodes, "--out", link],
         ["detect", episodes, "--normal", "n.json", "--abnormal", "a.json", "--csv", episodes],
-        ["map", "--episodes", pictured, "--out", pictured],  # a picture's name, so that only the rule refuses it
+        ["map", "--episodes", episodes, "--out", episodes],
         ["rollout", "--map", room, "--task", "obstacle", "--steps", "5", "--out", room],
         ["rollout", "--map", room, "--task", "obstacle", "--steps", "5", "--out", tmp_path / "M.route.json"],
-        ["validate", "--out", tmp_path / "R.png", "--plot", tmp_path / "R.png"],
+        ["validate", "--out", tmp_path / "R.json", "--plot", tmp_path / "R.json"],
         ["validate", "--out", tmp_path / "R.png"],
     ]
     for argv in cases:
@@ -54,8 +52,7 @@ def test_an_output_naming_an_input_is_refused_before_any_work(tmp_path, episodes
         assert "overwritten" in err or "its own file" in err or "would take the same name" in err, err
     assert episodes.read_bytes() == before
     assert room.read_text() == "#####\n#...#\n#####\n"
-    assert pictured.read_bytes() == before
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["E.json", "E.png", "M.txt", "link.json"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["E.json", "M.txt", "link.json"]
 
 
 @pytest.mark.parametrize("target", ["file", "under-file"])

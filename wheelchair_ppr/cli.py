@@ -24,7 +24,7 @@ from contextlib import ExitStack, contextmanager, redirect_stdout
 from pathlib import Path
 
 from learning.errors import UserInputError
-from learning.fileio import deferred_writes
+from learning.fileio import deferred_writes, is_standard_output
 from wheelchair_ppr import __version__
 from wheelchair_ppr.parallel import one_blas_thread
 
@@ -70,7 +70,10 @@ def _terminate_as_exception():
     def handler(signum, frame):
         raise Terminated(signum)
 
-    previous = {signum: signal.signal(signum, handler) for signum in ENDING_SIGNALS}
+    # a signal the parent set to be ignored stays ignored (nohup's SIGHUP, the SIGQUIT of a job
+    # that a shell started with &): those runs are meant to outlive the terminal
+    previous = {signum: signal.signal(signum, handler) for signum in ENDING_SIGNALS
+                if signal.getsignal(signum) is not signal.SIG_IGN}
     try:
         yield
     finally:
@@ -153,7 +156,7 @@ def _silence_stdout() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from wheelchair_ppr.commands.common import check_paths, is_standard_output
+    from wheelchair_ppr.commands.common import check_paths
 
     words = sys.argv[1:] if argv is None else argv
     # the command is the first word (the top level's own options take no values); without one,

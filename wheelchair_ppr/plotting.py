@@ -21,15 +21,25 @@ def pyplot():
     return plt
 
 
+#: The picture formats written by the name's ending (matplotlib's writers; Pillow's, which
+#: matplotlib requires, for JPEG, TIFF and WebP). A name with another ending or none (run.v1,
+#: /dev/stdout) gets PNG.
+PICTURE_FORMATS = ("png", "svg", "svgz", "pdf", "eps", "ps", "jpg", "jpeg", "tif", "tiff", "webp")
+
+
+def picture_format(path) -> str:
+    """The format a picture named ``path`` is written in (:data:`PICTURE_FORMATS`)."""
+    kind = Path(path).suffix.lower().lstrip(".")
+    return kind if kind in PICTURE_FORMATS else "png"
+
+
 def save_figure(fig, path, tight: bool = True) -> None:
     """Render to memory, then write atomically: no half-written picture on an interruption.
     ``tight=False`` for a figure laid out already (``fig.tight_layout()``, nothing outside its
     axes): the tight bounding box costs a second draw (about half a second for six panels)."""
     plt = pyplot()
     buffer = io.BytesIO()
-    kind = Path(path).suffix.lower().lstrip(".")  # the options allow .png, .svg and .pdf (picture_path)
-    fig.savefig(buffer, format=kind if kind in ("svg", "pdf") else "png", dpi=120,
-                bbox_inches="tight" if tight else None)
+    fig.savefig(buffer, format=picture_format(path), dpi=120, bbox_inches="tight" if tight else None)
     plt.close(fig)
     atomic_write_bytes(path, buffer.getvalue())
 

@@ -19,7 +19,6 @@ from wheelchair_ppr.commands.common import (
     non_negative_int,
     output_path,
     parse_noise,
-    picture_path,
     probability,
     progress_bar,
     refuse_options,
@@ -45,7 +44,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seeds", type=limited_int("seeds"), default=200, help="runs, one seed each (default 200)")
     parser.add_argument("--seed", type=non_negative_int, default=0, help="run i uses the seed (SEED, i) (default 0)")
     parser.add_argument("--json", type=output_path, metavar="FILE", help="write the summary and every run's figures")
-    parser.add_argument("--picture", type=picture_path(), metavar="PNG", help="the timeline of the first run")
+    parser.add_argument("--picture", type=output_path, metavar="PNG", help="the timeline of the first run")
     add_map_argument(parser)
 
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import io
 import math
 import os
 import sys
@@ -138,7 +137,7 @@ def output_path(text: str) -> Path:
 
 
 def _checked_output(text: str, path: Path) -> Path:
-    if written_in_place(path):  # a device or a FIFO: written through, its folder is not touched
+    if written_in_place(path):  # stdout, a device or a FIFO: written through, its folder not touched
         if not os.access(path, os.W_OK):
             raise argparse.ArgumentTypeError(f"{text}: is not writable")
         return path
@@ -151,8 +150,12 @@ def _checked_output(text: str, path: Path) -> Path:
             pass  # a dangling link: its target is made, as the shell's > makes it
         except (RuntimeError, OSError):  # the link leads back to itself: no file to write
             raise argparse.ArgumentTypeError(f"{text}: is a link that loops back to itself") from None
-    folder = path.parent if str(path.parent) else Path(".")
+    # for a link, the folder its target is written in (/dev/stdout > file.json: the file's, not /dev)
+    where = write_target(path) if path.is_symlink() else path
+    folder = where.parent if str(where.parent) else Path(".")
     if not folder.is_dir():
+        if where is not path:
+            raise argparse.ArgumentTypeError(f"{text}: links to {where}, whose folder does not exist")
         if _under_a_file(folder):
             raise argparse.ArgumentTypeError(f"{text}: {_under_a_file(folder)} is a file, not a folder")
         raise argparse.ArgumentTypeError(f"{text}: folder {folder} does not exist")
@@ -160,36 +163,13 @@ def _checked_output(text: str, path: Path) -> Path:
         raise argparse.ArgumentTypeError(f"{text}: is a folder, not a file")
     if not os.access(folder, os.W_OK | os.X_OK):
         raise argparse.ArgumentTypeError(f"{text}: folder {folder} is not writable")
-    target = write_target(path)
-    if target.is_file() and not os.access(target, os.W_OK):
+    if where.is_file() and not os.access(where, os.W_OK):
         # the rename would replace it all the same; the shell's > refuses a read-only file, so do we
         raise argparse.ArgumentTypeError(f"{text}: the file is read-only; make it writable or choose another name")
-    target_folder = target.parent if str(target.parent) else Path(".")
-    if not target_folder.is_dir():
-        raise argparse.ArgumentTypeError(f"{text}: links to {target}, whose folder does not exist")
-    problem = _cannot_create_in(target_folder)
+    problem = _cannot_create_in(folder)
     if problem:
-        raise argparse.ArgumentTypeError(f"{text}: cannot write in folder {target_folder} ({problem})")
+        raise argparse.ArgumentTypeError(f"{text}: cannot write in folder {folder} ({problem})")
     return path
-
-
-#: The picture formats, by the name's ending: what matplotlib writes with no other package.
-FIGURE_FORMATS = (".png", ".svg", ".pdf")
-
-
-def picture_path(formats: tuple[str, ...] = FIGURE_FORMATS):
-    """The type of a picture option: an :func:`output_path` whose name ends in one of ``formats``
-    (a name without an ending, or a device, gets PNG), so that the bytes are what the name says."""
-
-    def picture(text: str) -> Path:
-        path = output_path(text)
-        if path.suffix and path.suffix.lower() not in formats and not written_in_place(path):
-            kinds = ", ".join(f[1:].upper() for f in formats)
-            raise argparse.ArgumentTypeError(f"{text}: a picture is written as {kinds}; name it "
-                                             f"{' or '.join(formats)}")
-        return path
-
-    return picture
 
 
 def _cannot_create_in(folder: Path) -> str | None:
@@ -251,17 +231,6 @@ def _same_file(a: Path, b: Path) -> bool:
         return a.resolve() == b.resolve()
     except (OSError, RuntimeError):  # a symlink loop, a path too long: compare the text
         return os.path.abspath(a) == os.path.abspath(b)
-
-
-def is_standard_output(path: Path) -> bool:
-    """Whether ``path`` is the file the process's standard output goes to (``/dev/stdout``,
-    ``/dev/fd/1``, or the file that stdout is redirected to): then that output is the stream, and
-    the command's own lines must go elsewhere or they would end up inside it."""
-    try:
-        here, out = os.stat(path), os.fstat(sys.stdout.fileno())
-    except (OSError, ValueError, AttributeError, io.UnsupportedOperation):  # no such file; stdout no file
-        return False
-    return (here.st_dev, here.st_ino) == (out.st_dev, out.st_ino)
 
 
 def check_paths(inputs: list[tuple[str, Path]], outputs: list[tuple[str, Path]]) -> None:

@@ -17,7 +17,7 @@ import numpy as np
 from learning.episodes import read_episodes
 from learning.errors import UserInputError
 from learning.fileio import announce, atomic_write_text, report_json
-from wheelchair_ppr.commands.common import load_world, output_path, picture_path
+from wheelchair_ppr.commands.common import load_world, output_path
 
 NAME = "compare-drives"
 HELP = "compare two drives (written by drive): action and occupancy total variation, bumps, reach rates"
@@ -30,7 +30,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("a", metavar="A.json", help="a drive's ppr-episodes file")
     parser.add_argument("b", metavar="B.json", help="another drive's file, of the same task and map")
     parser.add_argument("--json", type=output_path, metavar="FILE", help="also write the comparison as JSON")
-    parser.add_argument("--picture", type=picture_path(), metavar="PNG",
+    parser.add_argument("--picture", type=output_path, metavar="PNG",
                         help="the two drives side by side (occupancy maps, or pathfinding runs)")
 
 

@@ -20,7 +20,6 @@ from wheelchair_ppr.commands.common import (
     non_negative_int,
     output_path,
     parse_noise,
-    picture_path,
     progress_bar,
     refuse_options,
 )
@@ -54,7 +53,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="obstacle: reset point every N steps (default 3, the protocol's)")
     parser.add_argument("--out", type=output_path, required=True, metavar="FILE", help="the ppr-episodes file to write")
     parser.add_argument("--summary", type=output_path, metavar="FILE", help="also write the summary as JSON")
-    parser.add_argument("--picture", type=picture_path(), metavar="PNG",
+    parser.add_argument("--picture", type=output_path, metavar="PNG",
                         help="the map with the drive (obstacle: occupancy and the first steps; pathfinding: "
                              "the runs)")
     add_map_argument(parser)

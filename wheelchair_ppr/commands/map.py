@@ -7,7 +7,7 @@ import argparse
 from learning.episodes import read_episodes
 from learning.errors import UserInputError
 from learning.fileio import announce
-from wheelchair_ppr.commands.common import add_map_argument, limited_int, picture_path
+from wheelchair_ppr.commands.common import add_map_argument, limited_int, output_path
 
 NAME = "map"
 HELP = "draw the map, its waypoints and route (and a trajectory from an episode file) as PNG"
@@ -17,7 +17,7 @@ OUTPUTS = ("out",)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", type=picture_path(), required=True, metavar="PNG")
+    parser.add_argument("--out", type=output_path, required=True, metavar="PNG")
     parser.add_argument("--episodes", metavar="FILE", help="draw the states visited in this rollout")
     parser.add_argument("--max-steps", type=limited_int("max-steps"), default=300,
                         help="draw at most this many steps of the trajectory (default 300)")

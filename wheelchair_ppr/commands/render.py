@@ -13,8 +13,9 @@ from wheelchair_ppr.commands.common import (
     add_map_argument,
     limited_int,
     non_negative_int,
-    picture_path,
+    output_path,
 )
+from wheelchair_ppr.plotting import picture_format
 
 NAME = "render"
 HELP = "save a PNG picture of the bullet wheelchair in the map"
@@ -24,7 +25,7 @@ OUTPUTS = ("out",)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", type=picture_path((".png",)), required=True, metavar="FILE", help="PNG file to write")
+    parser.add_argument("--out", type=output_path, required=True, metavar="FILE", help="picture file to write (PNG; .svg, .pdf, .jpg ... by the name)")
     parser.add_argument("--state", type=int, nargs=3, metavar=("X", "Y", "K"),
                         help="cell and heading 0..7 (default: a random free state from --seed)")
     parser.add_argument("--seed", type=non_negative_int, default=0, help="seed of the random state (default 0)")
@@ -33,14 +34,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_map_argument(parser)
 
 
-def png_bytes(image: np.ndarray) -> bytes:
-    import matplotlib
+def picture_bytes(image: np.ndarray, kind: str = "png") -> bytes:
+    """The camera image as a file of format ``kind`` (:func:`wheelchair_ppr.plotting.picture_format`)."""
+    from wheelchair_ppr.plotting import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    if kind in ("jpg", "jpeg") and image.ndim == 3 and image.shape[2] == 4:
+        image = image[..., :3]  # JPEG has no alpha channel
     buffer = io.BytesIO()
-    plt.imsave(buffer, image, format="png")
+    pyplot().imsave(buffer, image, format=kind)
     return buffer.getvalue()
 
 
@@ -64,6 +65,6 @@ def run(args: argparse.Namespace) -> int:
         image = render_chair(twin, args.width, args.height)
     finally:
         twin.close()
-    atomic_write_bytes(args.out, png_bytes(image))
+    atomic_write_bytes(args.out, picture_bytes(image, picture_format(args.out)))
     announce(f"wrote {args.out}: the chair at state ({x}, {y}, {k}), {args.width} x {args.height}")
     return 0

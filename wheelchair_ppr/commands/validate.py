@@ -20,7 +20,6 @@ from wheelchair_ppr.commands.common import (
     output_path,
     parse_noise,
     parse_physics,
-    picture_path,
     probability,
     progress_bar,
 )
@@ -41,7 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--success-prob", type=probability, default=0.9)
     parser.add_argument("--cell-size", type=limited_float("cell-size"), default=None, help="metres per cell (default: the bullet world's)")
     parser.add_argument("--out", type=output_path, required=True, metavar="REPORT.json")
-    parser.add_argument("--plot", type=picture_path(), metavar="PNG", help="the picture (default: REPORT.png)")
+    parser.add_argument("--plot", type=output_path, metavar="PNG", help="the picture (default: REPORT.png)")
     add_physics_argument(parser)
     add_map_argument(parser)
 
