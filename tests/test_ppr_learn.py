@@ -14,6 +14,9 @@ from learning.ppr_learn import PPRLearner
 from learning.tree_filter import filter_states
 
 METHODS = ["gauss-jordan", "svd"]
+#: The methods in the edit-test loop: the default's in make test-fast, svd's (3 to 6 s a test)
+#: in make test only, where every method runs.
+FAST_LOOP_METHODS = [m if m == "gauss-jordan" else pytest.param(m, marks=pytest.mark.slow) for m in METHODS]
 
 
 # -- a small world and teachers with memory, written here so the tests know their truth ---------
@@ -299,7 +302,7 @@ def _obstacle(steps: int, seed: int):
     return rollout.obstacle_protocol(steps, seed=seed)
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", FAST_LOOP_METHODS)
 def test_obstacle_teacher_gives_one_core_test_and_matches_the_oracle(method):
     for steps, seeds in ((120, range(6)), (1000, range(3)), (30_000, range(2))):
         for seed in seeds:
@@ -324,7 +327,7 @@ def _valid(p: np.ndarray, n: int) -> bool:
     return p.shape == (n,) and bool(np.all(p >= 0)) and abs(float(p.sum()) - 1.0) < 1e-12
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", FAST_LOOP_METHODS)
 def test_learned_model_survives_unseen_pairs_and_long_runs(method):
     # Observation 2 and the pair (1, 2) never occur in the data; episodes of length 1 mixed in.
     data, _ = sample_stream(persistence_teacher(), 20_000, 10, seed=8)
