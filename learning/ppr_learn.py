@@ -58,6 +58,7 @@ from learning.ppr_select import (
     one_test_scores,
     ranks_over_folds,
     select_rank,
+    silent,
     strict_over_prefixes,
     within_one_se,
 )
@@ -181,14 +182,9 @@ class PPRLearner:
         -------
         self
         """
-        self._progress = progress or _silent  # for fit_tree; not kept after the fit (no callable pickled)
-        try:
-            return self._fit(data)
-        finally:
-            del self._progress
-
-    def _fit(self, data: EpisodeSet) -> PPRLearner:
         from learning.episodes import check_episode_set  # the check every learner's fit shares
+
+        progress = progress or silent
 
         check_episode_set(data)
         self._check()
@@ -200,12 +196,13 @@ class PPRLearner:
         self.groups_ = None
         groups = observation_groups(data) if (self.epsilon is None if self.groups is None else self.groups) else [[]]
         if len(groups) > 1:
-            return self._fit_groups(data, groups)
-        self._progress("counting the histories")
+            return self._fit_groups(data, groups, progress)
+        progress("counting the histories")
         tree = PrefixTree.from_episodes(data, max_depth=depth)
-        return self.fit_tree(tree, data.observations, data.actions, data, depth)
+        return self.fit_tree(tree, data.observations, data.actions, data, depth, progress)
 
-    def _fit_groups(self, data: EpisodeSet, groups: list[list[int]]) -> PPRLearner:
+    def _fit_groups(self, data: EpisodeSet, groups: list[list[int]],
+                    progress: Callable[[str], None]) -> PPRLearner:
         """One learner per group of episodes whose observations never meet
         (:mod:`learning.ppr_components`), their models written as one block-diagonal PPR."""
         sets = [subset(data, g) for g in groups]
@@ -219,7 +216,7 @@ class PPRLearner:
         self.groups_ = [None] * len(sets)
         for done, k in enumerate(sorted(range(len(sets)), key=lambda k: (sets[k].n_steps, k))):
             share = max(1, left * sets[k].n_steps // left_steps)
-            in_group = partial(_in_group, self._progress, f"group {done + 1} of {len(sets)}")
+            in_group = partial(_in_group, progress, f"group {done + 1} of {len(sets)}")
             self.groups_[k] = PPRLearner(**(params | {"max_context_parameters": share})).fit(sets[k], in_group)
             left = max(0, left - min(share, context_parameters(sets[k], self.groups_[k].rank_)))
             left_steps -= sets[k].n_steps
@@ -231,14 +228,13 @@ class PPRLearner:
         return self
 
     def fit_tree(self, tree: PrefixTree, observations, actions, data: EpisodeSet | None = None,
-                 depth: int | None = None) -> PPRLearner:
+                 depth: int | None = None, progress: Callable[[str], None] = silent) -> PPRLearner:
         """Discovery and parameters from a prefix tree, estimated or exact.
 
         With the episodes (``data``) and ``select_rank``, the core tests found are cut to the
         number that best predicts held-out episodes (a fixed fifth, learned on the others).
         """
         self._check()
-        progress = getattr(self, "_progress", _silent)  # set by fit; fit_tree may be called alone
         progress("discovering core tests")
         # By default only with the noise cutoff: a fixed epsilon is the paper's Algorithm 1 as is.
         select = self.epsilon is None if self.select_rank is None else self.select_rank
@@ -407,10 +403,6 @@ class PPRLearner:
         self.n_steps_ = tree.n_steps
         self.model_ = PPRModel(observations, actions, self.core_tests_, initial, m_oa, m_oaq)
         return self
-
-
-def _silent(stage: str) -> None:
-    pass
 
 
 def _in_group(progress: Callable[[str], None], group: str, stage: str) -> None:

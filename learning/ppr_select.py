@@ -18,6 +18,7 @@ docs/ppr.md gives the reasons and the measurements.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -58,6 +59,10 @@ MAX_CONTEXT_PARAMETERS = 500_000
 #: one-sided level of about 0.1%; :class:`ContextCandidate`). On 256 reactive training sets the
 #: largest seen was 2.75; on teachers with memory it was 2.2 to 10 (docs/ppr.md).
 ONE_TEST_MARGIN = 3.0
+
+
+def silent(stage: str) -> None:
+    """The progress callable of a fit that nobody watches (``PPRLearner.fit(data, progress)``)."""
 #: Where discovery proposes one core test, the stochastic controller learned by EM (Baum-Welch,
 #: :mod:`learning.baum_welch`) with this many states per observation the episodes show is a
 #: candidate too (:func:`em_over_counts`): the smallest controller that can carry a hidden mode
@@ -188,16 +193,20 @@ def within_one_se(counts: np.ndarray, best: np.ndarray, other: np.ndarray) -> bo
     return total <= float(np.sqrt(var))
 
 
+def fold_totals(folds: list[tuple[np.ndarray, list[np.ndarray]]]) -> list[float]:
+    """Per number of core tests (1, 2, ...), its held-out score summed over ``folds`` (node
+    counts and held-out scores per node, as :func:`fewest_within_one_se` takes them)."""
+    return [sum(float((counts.astype(np.float64) * scores[r]).sum()) for counts, scores in folds)
+            for r in range(len(folds[0][1]))]
+
+
 def fewest_within_one_se(folds: list[tuple[np.ndarray, list[np.ndarray]]]) -> int:
     """The fewest core tests whose held-out score is within one standard error of the best's
     (the one-standard-error rule of cross-validation). ``folds``: per held-out fold, its node
     counts and the held-out scores per node of each number of core tests (1, 2, ...); one fold
     is the fixed fifth (below its best the fifth cannot tell the two numbers apart, see
     :func:`select_rank`), five are :func:`ranks_over_folds`', whose sums and variances add."""
-    n = len(folds[0][1])
-    totals = [sum(float((counts.astype(np.float64) * scores[r]).sum()) for counts, scores in folds)
-              for r in range(n)]
-    best = int(np.argmax(totals))
+    best = int(np.argmax(fold_totals(folds)))
     for r in range(best):
         total = var = 0.0
         for counts, scores in folds:
@@ -240,7 +249,7 @@ def _rank_candidate(fit_tree: PrefixTree, columns, r: int, max_history, refit_it
 def select_rank(split: tuple[PrefixTree, PrefixTree] | None, tests, max_history: int | None,
                 refit_iterations: int, refine_iterations: int, select: bool = True,
                 refine_on: bool = False, data: EpisodeSet | None = None, depth=None,
-                cross_validate: bool = True, progress=None) -> RankSelection:
+                cross_validate: bool = True, progress: Callable[[str], None] = silent) -> RankSelection:
     """How many of the discovered core tests (in their order of discovery, each test's tail
     comes before it) give the best score on held-out episodes, and for each number the
     refinement's iterations (0: none).
@@ -254,7 +263,7 @@ def select_rank(split: tuple[PrefixTree, PrefixTree] | None, tests, max_history:
     Without ``select`` only the full number is scored (for the refinement's stopping point).
     Without ``cross_validate`` the folds are left to the caller: ``undecided`` says they are
     due, :func:`ranks_over_folds` runs them (the learner skips them where the context controller
-    wins whatever they decide). ``progress``, if given, is told each number as it is scored.
+    wins whatever they decide). ``progress`` is told each number as it is scored.
     """
     if split is None:
         return RankSelection(len(tests), [], [0] * len(tests))
@@ -266,9 +275,8 @@ def select_rank(split: tuple[PrefixTree, PrefixTree] | None, tests, max_history:
     models: dict[int, tuple] = {}
     ranks = range(1, len(tests) + 1) if select else [len(tests)]
     for r in ranks:
-        if progress is not None:
-            progress(f"{'refining' if refine_on and r > 1 else 'fitting'} {r} core test{'s' if r > 1 else ''} "
-                     f"(of {len(tests)} proposed)")
+        progress(f"{'refining' if refine_on and r > 1 else 'fitting'} {r} core test{'s' if r > 1 else ''} "
+                 f"(of {len(tests)} proposed)")
         initial, m_oa, m_oaq, its[r - 1] = _rank_candidate(fit_tree, columns, r, max_history, refit_iterations,
                                                            refine_iterations, refine_on)
         lp = held_out_scores(val_tree, initial, m_oa, m_oaq)
@@ -329,9 +337,8 @@ def ranks_over_folds(selection: RankSelection, val_tree: PrefixTree, data: Episo
                                                       refine_iterations, refine_on)
             scores_k.append(held_out_scores(val_k, initial, m_oa, m_oaq))
         per_fold.append((val_k.count, scores_k))
-    cv = [sum(float((counts * scores[r]).sum()) for counts, scores in per_fold) for r in range(n)]
-    keep = fewest_within_one_se(per_fold)
-    return replace(selection, keep=keep, cross_validation_scores=cv, undecided=False)
+    return replace(selection, keep=fewest_within_one_se(per_fold), cross_validation_scores=fold_totals(per_fold),
+                   undecided=False)
 
 
 @dataclass
@@ -608,12 +615,12 @@ class ContextCandidate:
     machine (:func:`beats_machine_over_folds`) are kept too, one per merge level."""
 
     def __init__(self, data: EpisodeSet, val_tree: PrefixTree, budget: int | None = None, depth=None,
-                 progress=None) -> None:
+                 progress: Callable[[str], None] = silent) -> None:
         self.data = data
         self.val_tree = val_tree
         self.budget = budget
         self.depth = depth
-        self.progress = progress or (lambda stage: None)  # told as each part is built (learn's bar)
+        self.progress = progress  # told as each part is built (learn's bar)
         self._fit = self._controller = self._ppr_scores = None
         self._over_machine: dict[float, bool] = {}
 
