@@ -151,7 +151,7 @@ def _checked_output(text: str, path: Path) -> Path:
         except (RuntimeError, OSError):  # the link leads back to itself: no file to write
             raise argparse.ArgumentTypeError(f"{text}: is a link that loops back to itself") from None
     # for a link, the folder its target is written in (/dev/stdout > file.json: the file's, not /dev)
-    where = write_target(path) if path.is_symlink() else path
+    where = write_target(path)
     folder = where.parent if str(where.parent) else Path(".")
     if not folder.is_dir():
         if where is not path:

@@ -15,7 +15,7 @@ from wheelchair_ppr.commands.common import (
     non_negative_int,
     output_path,
 )
-from wheelchair_ppr.plotting import picture_format
+from wheelchair_ppr.plotting import picture_format, pyplot
 
 NAME = "render"
 HELP = "save a PNG picture of the bullet wheelchair in the map"
@@ -36,8 +36,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def picture_bytes(image: np.ndarray, kind: str = "png") -> bytes:
     """The camera image as a file of format ``kind`` (:func:`wheelchair_ppr.plotting.picture_format`)."""
-    from wheelchair_ppr.plotting import pyplot
-
     if kind in ("jpg", "jpeg") and image.ndim == 3 and image.shape[2] == 4:
         image = image[..., :3]  # JPEG has no alpha channel
     buffer = io.BytesIO()

@@ -47,9 +47,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def finish_arguments(args: argparse.Namespace) -> None:
     if args.plot is None:
-        if written_in_place(Path(args.out)):  # /dev/stdout, a FIFO: no folder of the user's to put REPORT.png in
-            raise UserInputError(f"--out {args.out}: is a device or a pipe, so the picture needs its own "
-                                 "name; give --plot PNG")
+        if written_in_place(Path(args.out)):  # stdout, a device, a FIFO: no folder of the user's for REPORT.png
+            raise UserInputError(f"--out {args.out}: is written through (standard output, a device or a pipe), "
+                                 "so the picture needs its own name; give --plot PNG")
         try:  # the default name gets the checks a typed --plot gets
             args.plot = output_path(str(Path(args.out).with_suffix(".png")))
         except argparse.ArgumentTypeError as exc:
