@@ -19,6 +19,7 @@ _PUBLIC = {
     "classify": "learning.anomaly",
     "detection_delay": "learning.anomaly",
     "BaumWelch": "learning.baum_welch",
+    "ModeControllerEM": "learning.baum_welch",
     "EpisodeSet": "learning.episodes",
     "read_episodes": "learning.episodes",
     "write_episodes": "learning.episodes",

@@ -22,6 +22,10 @@ convergence monitor (:class:`ConvergenceMonitor`), in the manner of hmmlearn's `
 - Restarts: ``n_restarts`` random starts (rows drawn uniformly from the simplex, one
   ``numpy.random.Generator`` seeded with ``seed``), keeping the best training log-likelihood.
 
+:class:`ModeControllerEM` is the same EM for a controller of a few hidden modes that acts on the
+current observation, written as an FSC of modes x observations states with its M-step tied to
+that form (the learner's EM candidate, docs/ppr.md "The mode controller").
+
 ``tied_transitions=True`` is a test mode: eta[s, a, o', s'] does not depend on the action a, so
 with a single observation symbol the controller is a plain HMM over actions (hmmlearn's
 ``CategoricalHMM`` with startprob = initial[0], transmat = eta[:, a, 0, :], emissionprob = psi).
@@ -130,9 +134,12 @@ class BaumWelch:
         self.merge_duplicates = merge_duplicates
 
     # ------------------------------------------------------------------ checks
-    def _check(self) -> None:
+    def _check_size(self) -> None:
         if not isinstance(self.n_states, (int, np.integer)) or self.n_states < 1:
             raise UserInputError(f"the number of states must be a positive integer, got {self.n_states!r}")
+
+    def _check(self) -> None:
+        self._check_size()
         if not isinstance(self.n_restarts, (int, np.integer)) or self.n_restarts < 1:
             raise UserInputError(f"the number of restarts must be at least 1, got {self.n_restarts!r}")
         if not isinstance(self.max_iter, (int, np.integer)) or self.max_iter < 1:
@@ -143,6 +150,10 @@ class BaumWelch:
             raise UserInputError("the tolerance must be a number, got nan")
 
     # -------------------------------------------------------------- parameters
+    def _controller_states(self, n_obs: int) -> int:
+        """The FSC's number of states on data of ``n_obs`` observations."""
+        return self.n_states
+
     def _random_start(self, rng: np.random.Generator, n_obs: int, n_act: int):
         k = self.n_states
         initial = rng.dirichlet(np.ones(k), size=n_obs)
@@ -159,9 +170,9 @@ class BaumWelch:
         if isinstance(init, FSCModel):
             init = (init.initial, init.psi, init.eta)
         initial, psi, eta = validate_parameters("<init>", n_obs, n_act, *init)
-        if psi.shape[0] != self.n_states:
+        if psi.shape[0] != self._controller_states(n_obs):
             raise UserInputError(
-                f"<init>: the start has {psi.shape[0]} states, the learner {self.n_states}"
+                f"<init>: the start has {psi.shape[0]} states, the learner {self._controller_states(n_obs)}"
             )
         return initial.copy(), psi.copy(), eta.copy()
 
@@ -199,7 +210,7 @@ class BaumWelch:
         check_episode_set(data)
         self._check()
         n_obs, n_act = data.n_observations, data.n_actions
-        groups = prepare_groups(data, self.merge_duplicates, self.n_states)
+        groups = prepare_groups(data, self.merge_duplicates, self._controller_states(n_obs))
         n_steps = data.n_steps
         if self.init is not None:
             starts = [self._explicit_start(n_obs, n_act)]
@@ -229,3 +240,89 @@ def e_step_log_likelihood(model: FSCModel, data: EpisodeSet) -> float:
     """The forward pass's log-likelihood of ``data`` under ``model`` (the E-step's number)."""
     groups = prepare_groups(data, False, model.n_states)
     return forward_backward(model.initial, model.psi, model.eta, groups, stats=False).log_likelihood
+
+
+class ModeControllerEM(BaumWelch):
+    """Learn a controller with hidden modes that acts on what it perceives, by EM: ``fit(data)
+    -> self``.
+
+    In mode s, perceiving o, it acts a ~ pi[s, o] and moves to mode s' ~ T[s, o, a]; the first
+    mode is drawn from b0, before the first observation. This is the form of a teacher whose
+    memory is a few modes (flipped by its actions, by what it perceives, or at random), and it
+    has far fewer free parameters than a free FSC of as many states: |O| K (|A| - 1) + |O| |A| K (K - 1) +
+    K - 1 against K |O| states' K |O| (|A| - 1) + K |O|^2 |A| (K |O| - 1) + |O| (K |O| - 1).
+    It is written as an :class:`FSCModel` of K |O| states, state (s, o) at index s |O| + o,
+    which acts with pi[s, o] and moves to (s', o') with probability T[s, o, a, s'], o' being the
+    next observation; so the E-step is the baseline's forward-backward
+    (:mod:`learning.forward_backward`) and the EM loop, convergence and restarts are
+    :class:`BaumWelch`'s. The M-step ties the counts of each (s, o, a) -> s' over the next
+    observation, which the mode's move does not depend on; the layout's zeros (a state (s', o'')
+    reached when o' is perceived, o'' != o') get no mass and stay zero.
+
+    Parameters
+    ----------
+    n_modes : number of modes K.
+    n_restarts, max_iter, tol, smoothing, seed, init, merge_duplicates : as for
+        :class:`BaumWelch`; ``smoothing`` is added to the counts of pi, of T and of b0.
+
+    Attributes set by :meth:`fit`: those of :class:`BaumWelch`; ``model_`` has ``n_modes`` x
+    (observations) states.
+    """
+
+    def __init__(
+        self,
+        n_modes: int = 2,
+        n_restarts: int = 10,
+        max_iter: int = 1000,
+        tol: float = 1e-7,
+        smoothing: float = 1.0,
+        seed: int | None = None,
+        init=None,
+        merge_duplicates: bool = True,
+    ) -> None:
+        self.n_modes = n_modes
+        self.n_restarts = n_restarts
+        self.max_iter = max_iter
+        self.tol = tol
+        self.smoothing = smoothing
+        self.seed = seed
+        self.init = init
+        self.merge_duplicates = merge_duplicates
+
+    def _check_size(self) -> None:
+        if not isinstance(self.n_modes, (int, np.integer)) or self.n_modes < 1:
+            raise UserInputError(f"the number of modes must be a positive integer, got {self.n_modes!r}")
+
+    def _controller_states(self, n_obs: int) -> int:
+        return self.n_modes * n_obs
+
+    def _random_start(self, rng: np.random.Generator, n_obs: int, n_act: int):
+        k = self.n_modes
+        b0 = rng.dirichlet(np.ones(k))
+        pi = rng.dirichlet(np.ones(n_act), size=k * n_obs)  # (K O, A)
+        T = rng.dirichlet(np.ones(k), size=(k, n_obs, n_act))  # (K, O, A, K)
+        return self._layout(b0, pi, T)
+
+    def _layout(self, b0: np.ndarray, pi: np.ndarray, T: np.ndarray):
+        """(initial, psi, eta) of the FSC of modes x observations states."""
+        k, n_obs, n_act, _ = T.shape
+        initial = np.zeros((n_obs, k * n_obs))
+        for o in range(n_obs):
+            initial[o, o::n_obs] = b0
+        eta = np.zeros((k * n_obs, n_act, n_obs, k * n_obs))
+        moves = T.reshape(k * n_obs, n_act, k)
+        for o2 in range(n_obs):
+            eta[:, :, o2, o2::n_obs] = moves
+        return initial, pi, eta
+
+    def _m_step(self, s: Stats):
+        alpha = float(self.smoothing)
+        n_obs = s.initial.shape[0]
+        k = self.n_modes
+        n_act = s.psi.shape[1]
+        b0 = normalise_rows(sum(s.initial[o, o::n_obs] for o in range(n_obs)) + alpha)
+        pi = normalise_rows(s.psi + alpha)
+        # (s, o) a -> (s', o''): summed over the next observation o' and the target's o''
+        counts = s.eta.reshape(k, n_obs, n_act, n_obs, k, n_obs).sum(axis=(3, 5))
+        T = normalise_rows(counts + alpha)
+        return self._layout(b0, pi, T)

@@ -29,3 +29,20 @@ def fit_fsc_compact(learner, data: EpisodeSet) -> FSCModel:
     small, mapping = compact(data)
     model = learner.fit(small).model_
     return FSCModel(data.observations, data.actions, model.initial[mapping], model.psi, model.eta[:, :, mapping, :])
+
+
+def fit_fsc_seen(learner, data: EpisodeSet) -> FSCModel:
+    """``learner.fit`` on the episodes over the ids that occur, with no unseen id; the controller
+    in ``data``'s vocabulary, where an id the data never show gets uniform rows (what the unseen
+    id's rows are when no step has it). For a learner whose states grow with the observations it
+    is fitted on (the mode controller has K states per observation: an unseen id would add K
+    states that no step reaches, and EM's work grows with the square of the states)."""
+    used, mapping, episodes = data.compact_observations()
+    small = EpisodeSet([data.observations[i] for i in used], data.actions, episodes, dict(data.meta))
+    model = learner.fit(small).model_
+    seen = mapping < len(used)
+    at = np.where(seen, mapping, 0)
+    uniform = 1.0 / model.n_states
+    initial = np.where(seen[:, None], model.initial[at], uniform)
+    eta = np.where(seen[None, None, :, None], model.eta[:, :, at, :], uniform)
+    return FSCModel(data.observations, data.actions, initial, model.psi, eta)

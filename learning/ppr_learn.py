@@ -47,6 +47,8 @@ from learning.ppr_select import (
     choose,
     context_core_tests,
     context_parameters,
+    controller_fold_scores,
+    em_beats_choice,
     em_controller,
     em_over_counts,
     final_machine,
@@ -60,6 +62,7 @@ from learning.ppr_select import (
     select_rank,
     silent,
     strict_over_prefixes,
+    tests_fold_scores,
     within_one_se,
 )
 from learning.ppr_variants import ContextPPRLearner
@@ -90,12 +93,14 @@ class PPRLearner:
     and keeps it where it predicts the held-out fifth better than the choice among the others by
     more than one standard error. Where discovery proposes one core test (a reactive teacher's
     case; with ``context`` on) the machines, the controller and, with ``em`` (None: on with the
-    noise cutoff), the stochastic controller learned by EM
-    (:func:`learning.ppr_select.em_controller`: Baum-Welch with two states per observation seen,
-    written as a PPR) are scored against the per-observation counts, and the five folds must
-    confirm a gain by ``learning.ppr_select.ONE_TEST_MARGIN`` standard errors; of the machines
-    and the EM controller confirmed, the one with the largest five-fold gain is the choice, which
-    the context controller must exceed.
+    noise cutoff), the mode controller learned by EM
+    (:func:`learning.ppr_select.em_controller`: two hidden modes, acting on the current
+    observation, written as a PPR) are scored against the per-observation counts, and the five
+    folds must confirm a gain by ``learning.ppr_select.ONE_TEST_MARGIN`` standard errors; of the
+    machines and the EM controller confirmed, the one with the largest five-fold gain is the
+    choice, which the context controller must exceed. Where more core tests are kept, the mode
+    controller replaces the choice among the others where it predicts held-out episodes better by
+    more than one standard error over five folds (:func:`learning.ppr_select.em_beats_choice`).
     ``groups`` (None: on with the noise cutoff) first splits the episodes into groups whose
     observations never meet (:mod:`learning.ppr_components`), learns each group apart with these
     same parameters (``max_core_tests`` and the candidates' budgets then hold per group) and
@@ -353,6 +358,24 @@ class PPRLearner:
             over_folds = partial(beats_counts_over_folds, folds, machine_gain)
             lp, keep_context = (candidate.decide(best_scores, over_folds) if candidate is not None
                                 else (None, False))
+        elif (em_on and context_on and ranks is not None and len(tests) > 1 and best_scores is not None
+              and alpha_merge is None):
+            # more than one core test kept: the mode controller against the refined PPR, or the
+            # context controller where that is kept (docs/ppr.md, "The mode controller"). Beside
+            # the context controller, as where one test is proposed (context=False is the learner
+            # before both). Not against a machine, the estimator of a memory that is a function of
+            # the history: on folds of less data it is merged worse than on all of it (grid-flip
+            # at 1000 steps: a machine at the oracle's RMSD lost five folds to the mode controller
+            # at 2.6 times it).
+            progress("the mode controller by EM")
+            if keep_context:
+                choice_scores, choice_of_fold = lp, controller_fold_scores
+            else:
+                choice_scores = best_scores
+                choice_of_fold = partial(tests_fold_scores, tests, self.max_history, self.refit_iterations,
+                                         self.refine_iterations, refine_on)
+            if em_beats_choice(data, depth, split[1], choice_scores, choice_of_fold):
+                alpha_merge, keep_context, keep_em = None, False, True
         self.merge_alpha_ = alpha_merge
         if lp is not None:
             self.context_score_ = float((split[1].count * lp).sum())

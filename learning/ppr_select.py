@@ -23,8 +23,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from learning.baum_welch import BaumWelch
-from learning.compact import fit_fsc_compact
+from learning.baum_welch import ModeControllerEM
+from learning.compact import fit_fsc_seen
 from learning.counting import PrefixTree
 from learning.episodes import EpisodeSet
 from learning.policy_matrix import columns_for
@@ -63,13 +63,15 @@ ONE_TEST_MARGIN = 3.0
 
 def silent(stage: str) -> None:
     """The progress callable of a fit that nobody watches (``PPRLearner.fit(data, progress)``)."""
-#: Where discovery proposes one core test, the stochastic controller learned by EM (Baum-Welch,
-#: :mod:`learning.baum_welch`) with this many states per observation the episodes show is a
-#: candidate too (:func:`em_over_counts`): the smallest controller that can carry a hidden mode
-#: beside the current observation, what a mode that switches at random needs and a merged machine
-#: (deterministic in the history) cannot give. Its random starts, iteration cap and seed:
-EM_STATES_PER_OBSERVATION = 2
-#: ... and it is tried only up to this many states (six observations seen): EM's work grows with
+#: The EM candidate (:func:`em_controller`): the mode controller of :mod:`learning.baum_welch`
+#: (in mode s, perceiving o, a ~ pi[s, o] and s' ~ T[s, o, a]) with this many modes, learned by
+#: EM. It is the smallest controller that can carry a hidden mode beside the current observation,
+#: what a mode that switches at random needs and a merged machine (deterministic in the history)
+#: cannot give. Written as an FSC it has this many states per observation seen. A candidate where
+#: discovery proposes one core test (:func:`em_over_counts`) and where it proposes more
+#: (:func:`em_beats_choice`). Its random starts, iteration cap and seed are below.
+EM_MODES = 2
+#: ... and it is tried only up to this many FSC states (six observations seen): EM's work grows with
 #: the square of the states, and on a route segment (about ten observations seen, 20 to 22
 #: states) the candidate took 4 s of a 5 s fit, where it was refused (docs/ppr.md).
 EM_MAX_STATES = 12
@@ -85,10 +87,11 @@ EM_MAX_WORK = 500_000
 EM_RESTARTS = 3
 EM_MAX_ITER = 100
 #: EM stops when an iteration gains less than this log-likelihood per step (the baseline's default
-#: is 1e-7): the candidate must gain several standard errors over the folds to be kept (0.1 nats
-#: per iteration on 1000 steps moves its predictions far less than that), and on reactive data, where it is refused, EM creeps on for hundreds
-#: of iterations (obstacle 3000 steps: a fit 0.35 s at 1e-7 and 300 iterations, 0.15 s now)
-EM_TOL = 1e-4
+#: is 1e-7; the iteration cap bounds the cost on reactive data, where EM creeps on and the
+#: candidate is refused). At 1e-4 the mode controller stopped short on slow random switches at
+#: 10,000 steps (RMSD 0.0223 against 0.0204 at 1e-5 and 0.0191 run to 1e-7; docs/ppr.md, "The
+#: mode controller").
+EM_TOL = 1e-5
 EM_SEED = 0
 
 
@@ -452,7 +455,7 @@ def one_test_folds(data: EpisodeSet, depth, tests, max_history, refit_iterations
     return OtherFolds(data, depth, lambda split: one_test_scores(split, tests, max_history, refit_iterations))
 
 
-def _controller_scores(fit: EpisodeSet, split: tuple[PrefixTree, PrefixTree]) -> np.ndarray:
+def controller_fold_scores(fit: EpisodeSet, split: tuple[PrefixTree, PrefixTree]) -> np.ndarray:
     """The context controller's held-out scores per node, learned on ``fit``."""
     return _controller(fit, split[1])[1]
 
@@ -488,24 +491,40 @@ def machine_over_counts(val_tree: PrefixTree, counts_scores: np.ndarray, merged:
 
 
 def em_controller(fit: EpisodeSet):
-    """The EM candidate learned on ``fit``: Baum-Welch with ``EM_STATES_PER_OBSERVATION`` states
-    per observation seen (seeded: the same episodes give the same controller), written as a PPR
-    (:func:`learning.ppr_variants.fsc_to_ppr`, exact; the core tests searched over the observations
-    seen; an observation never seen gets zero parameters, as in the counting model: a uniform
-    prediction and eq. 4's restart, not the controller's guess from its states). Returns (PPR
-    model, number of states)."""
+    """The EM candidate learned on ``fit``: the mode controller with ``EM_MODES`` modes
+    (:class:`learning.baum_welch.ModeControllerEM`, seeded: the same episodes give the same
+    controller), written as a PPR (:func:`learning.ppr_variants.fsc_to_ppr`, exact; the core tests
+    searched over the observations seen; an observation never seen gets zero parameters, as in
+    the counting model: a uniform prediction and eq. 4's restart, not the controller's guess from
+    its modes). Returns (PPR model, number of FSC states)."""
     seen = np.unique(fit.steps()[:, 0])
-    k = EM_STATES_PER_OBSERVATION * len(seen)
-    # fitted on the ids that occur (a route segment shows about ten of 272), as the baseline is
-    em = fit_fsc_compact(BaumWelch(n_states=k, n_restarts=EM_RESTARTS, max_iter=EM_MAX_ITER, tol=EM_TOL,
-                                    seed=EM_SEED), fit)
+    # fitted on the ids that occur (a route segment shows about ten of 272)
+    em = fit_fsc_seen(ModeControllerEM(n_modes=EM_MODES, n_restarts=EM_RESTARTS, max_iter=EM_MAX_ITER,
+                                          tol=EM_TOL, seed=EM_SEED), fit)
     ppr = fsc_to_ppr(em, observations=[int(o) for o in seen])
     unseen = np.ones(fit.n_observations, bool)
     unseen[seen] = False
     m_oa, m_oaq = ppr.m_oa.copy(), ppr.m_oaq.copy()
     m_oa[unseen] = 0.0
     m_oaq[unseen] = 0.0
-    return PPRModel(ppr.observations, ppr.actions, ppr.core_tests, ppr.initial, m_oa, m_oaq), k
+    return PPRModel(ppr.observations, ppr.actions, ppr.core_tests, ppr.initial, m_oa, m_oaq), em.n_states
+
+
+def em_states(data: EpisodeSet) -> int:
+    """The EM candidate's number of FSC states on ``data``: ``EM_MODES`` per observation seen."""
+    return EM_MODES * len(np.unique(data.steps()[:, 0]))
+
+
+def em_tried(data: EpisodeSet) -> bool:
+    """Whether the EM candidate is learned on ``data``: some episode has a step after another (in
+    episodes of one step a mode carries nothing, and the mixture of the modes' actions is the
+    counts' prediction again, won by a smoothing's worth, a few standard errors of a difference
+    that small), at most ``EM_MAX_STATES`` FSC states and ``EM_MAX_WORK`` of work
+    (:func:`em_work`)."""
+    if max(len(e) for e in data.episodes) < 2:
+        return False
+    k = em_states(data)
+    return k <= EM_MAX_STATES and em_work(data, k) <= EM_MAX_WORK
 
 
 def em_work(data: EpisodeSet, n_states: int) -> int:
@@ -534,8 +553,7 @@ def em_over_counts(data: EpisodeSet, val_tree: PrefixTree, counts_scores: np.nda
     observation does on some training sets (3.4 and 3.6 standard errors over five folds where the
     counts predict at 0.14 and it at 0.08). On the family's reactive null it loses to the counts
     (its largest gain on 36 sets 0.86 standard errors; ``scripts/memory_evidence.py --null``)."""
-    k = EM_STATES_PER_OBSERVATION * len(np.unique(data.steps()[:, 0]))
-    if k > EM_MAX_STATES or em_work(data, k) > EM_MAX_WORK:
+    if not em_tried(data):
         return -np.inf
     fit = four_fifths(data)
     first = _gain(val_tree.count, _em_scores(fit, val_tree), counts_scores)
@@ -543,6 +561,50 @@ def em_over_counts(data: EpisodeSet, val_tree: PrefixTree, counts_scores: np.nda
         return -np.inf
     gain = folds.gain(first, lambda fit, split: _em_scores(fit, split[1]))
     return gain[0] if _confirmed(gain) else -np.inf
+
+
+def em_beats_choice(data: EpisodeSet, depth, val_tree: PrefixTree, choice_scores: np.ndarray,
+                    choice_of_fold: Callable[[EpisodeSet, tuple[PrefixTree, PrefixTree]], np.ndarray]) -> bool:
+    """Where discovery proposes more than one core test: whether the EM candidate
+    (:func:`em_controller`) predicts held-out episodes better than the choice among the others
+    (the refined PPR or the context controller; not a machine, see the learner) by more than one
+    standard error over five folds. ``choice_scores`` are the choice's held-out scores per node on the fixed fifth,
+    ``choice_of_fold(fit, split)`` the same choice learned on a fold's four fifths and scored on
+    its fifth. The fixed fifth screens first: the folds run only where it does not find the EM
+    candidate worse by more than one standard error. Not tried (False) where :func:`em_tried`
+    says no.
+
+    Why five folds and not the fifth alone: the fifth chose the number of core tests, so the
+    refined PPR's score on it is the best of several, and on slow random switches (3000 and
+    10,000 steps, four training sets) the fifth scored the mode controller below the PPR every
+    time (by 0.1 to 1.4, within 1.3 standard errors) while on fresh traversals it predicts at
+    0.017 to 0.038 against 0.020 to 0.063 (docs/ppr.md, "The mode controller").
+
+    Why a candidate here at all: a mode that switches at random leaves discovery several core
+    tests, and the refined PPR of them, a class with |O||A|N^2 parameters and no notion of a
+    mode, stays near 2.3 to 3 times the oracle, where the mode controller of two modes is at 1.6
+    to 2."""
+    if not em_tried(data):
+        return False
+    first = _gain(val_tree.count, _em_scores(four_fifths(data), val_tree), choice_scores)
+    if first[0] < -np.sqrt(first[1]):
+        return False
+    total, var = first
+    for fit, held in other_fold_sets(data):
+        split = PrefixTree.from_episodes(fit, depth), PrefixTree.from_episodes(held, depth)
+        g, v = _gain(split[1].count, _em_scores(fit, split[1]), choice_of_fold(fit, split))
+        total, var = total + g, var + v
+    return bool(total > np.sqrt(var))
+
+
+def tests_fold_scores(tests, max_history, refit_iterations: int, refine_iterations: int, refine_on: bool,
+                      fit: EpisodeSet, split: tuple[PrefixTree, PrefixTree]) -> np.ndarray:
+    """A fold's held-out scores per node of the PPR of ``tests`` (all of them) learned on its
+    four fifths as the rank selection learns it (:func:`select_rank`)."""
+    fit_tree, val_tree = split
+    initial, m_oa, m_oaq, _ = _rank_candidate(fit_tree, columns_for(fit_tree, tests), len(tests), max_history,
+                                              refit_iterations, refine_iterations, refine_on)
+    return held_out_scores(val_tree, initial, m_oa, m_oaq)
 
 
 def beats_counts_over_folds(folds: OtherFolds, to_beat: float, first: tuple[float, float]) -> bool:
@@ -557,7 +619,7 @@ def beats_counts_over_folds(folds: OtherFolds, to_beat: float, first: tuple[floa
     controller is the counts per observation, smoothed), so on a reactive teacher the fifth's
     gain is about as often positive as negative, and one standard error is passed in about one
     fit in six by chance (Figure 3's obstacle fits: 14 of 160)."""
-    gain = folds.gain(first, _controller_scores)
+    gain = folds.gain(first, controller_fold_scores)
     return _confirmed(gain) and gain[0] > to_beat
 
 
@@ -573,7 +635,7 @@ def beats_machine_over_folds(data: EpisodeSet, depth, alpha: float, first: tuple
     about 4 standard errors and that predicts 2 to 3 times worse on fresh traversals
     (docs/ppr.md, "The context candidate")."""
     folds = OtherFolds(data, depth, lambda split: _machine_scores(split, alpha))
-    total, var = folds.gain(first, _controller_scores)
+    total, var = folds.gain(first, controller_fold_scores)
     return bool(total > np.sqrt(var))
 
 

@@ -21,8 +21,8 @@ five-fold gain over the counts (the learner's held-out score, the quadratic scor
 the steps) and in standard errors. A gain below the margin is one the
 one-core-test rule cannot accept without accepting memory on reactive data by chance as often.
 
-``--null`` measures that chance: Baum-Welch with 2 x observations states (the states it is given
-on a 2-mode teacher) on the family's null, reactive teachers whose counts per observation are
+``--null`` measures that chance: the learner's own EM candidate (``learning.ppr_select.em_controller``,
+the mode controller of two modes) on the family's null, reactive teachers whose counts per observation are
 their oracle (three worlds, six policies, the ``--sizes``; the sets of
 ``tests/test_memory_teachers.py``), its five-fold gain over the counts in standard errors.
 
@@ -100,19 +100,17 @@ def measure(names, sizes, trials: int) -> list[dict]:
 
 
 def null_gains(sizes) -> list[float]:
-    """Baum-Welch's five-fold gains over the counts, in standard errors, on the reactive null."""
-    from learning.baum_welch import BaumWelch
-    from learning.ppr_variants import fsc_to_ppr
+    """The learner's EM candidate's five-fold gains over the counts, in standard errors, on the
+    reactive null."""
+    from learning.ppr_select import EM_MODES, em_controller
     from sim.memory_teachers import reactive_null
 
     out = []
     for world, seed, steps, data in reactive_null(sizes):
-        k = 2 * data.n_observations
-        gain, se = five_fold_gain(data, lambda fit, s=seed, k=k: fsc_to_ppr(
-            BaumWelch(n_states=k, n_restarts=3, max_iter=300, seed=s).fit(fit).model_))
+        gain, se = five_fold_gain(data, lambda fit: em_controller(fit)[0])
         out.append(gain / se)
         print(f"reactive {world:>8s} policy {seed} {steps:6d} steps: "
-              f"Baum-Welch ({k} states) {gain:+7.2f} = {gain / se:5.2f} se", flush=True)
+              f"mode controller ({EM_MODES} modes) {gain:+7.2f} = {gain / se:5.2f} se", flush=True)
     print(f"largest of {len(out)}: {max(out):.2f} se; above 2: {sum(g > 2 for g in out)}; "
           f"above 3: {sum(g > 3 for g in out)}")
     return out
@@ -124,7 +122,7 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     add_family_arguments(p, "random-switch", "1000", 4)
     p.add_argument("--null", action="store_true",
-                   help="Baum-Welch's chance gains on the reactive null instead of the teachers")
+                   help="the EM candidate's chance gains on the reactive null instead of the teachers")
     a = p.parse_args(argv)
     names, sizes, trials = family_arguments(p, a)
     if a.null:

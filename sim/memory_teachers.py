@@ -482,34 +482,14 @@ def teacher_as_fsc(teacher: MemoryTeacher, observations, actions):
 
 
 def em_controller_class(teacher, data, max_iter: int = 2000, tol: float = 1e-10):
-    """The maximum-likelihood controller of the family's form (K modes, pi[s, o, a] and
-    T[s, o, a, s'] free, the teacher's b0) on ``data``, by EM started at the teacher's own
-    (pi, T), as an ``fsc-model`` (``teacher_as_fsc``'s layout). Given the teacher's number of
-    modes and a start at the truth, it is the best a learner that knows no more of the teacher's
-    structure can expect (scripts/memory_bound.py). The E-step is the baseline's
-    forward-backward; the M-step ties the transition counts over the next observation, which
-    the mode's move does not depend on."""
-    from learning.forward_backward import forward_backward, prepare_groups
-    from learning.fsc import FSCModel
+    """The maximum-likelihood controller of the family's form (K modes, pi[s, o, a], T[s, o, a,
+    s'] and the first mode's b0 free) on ``data``, by EM started at the teacher's own (pi, T, b0):
+    the learner's mode controller (:class:`learning.baum_welch.ModeControllerEM`, no smoothing),
+    started at the truth, as an ``fsc-model`` (``teacher_as_fsc``'s layout). Given the teacher's
+    number of modes and a start at the truth, it is the best a learner that knows no more of the
+    teacher's structure can expect (scripts/memory_bound.py)."""
+    from learning.baum_welch import ModeControllerEM
 
-    K, n_obs, n_act = teacher.pi.shape
-    fsc = teacher_as_fsc(teacher, data.observations, data.actions)
-    groups = prepare_groups(data, True, fsc.n_states)
-    initial, psi, eta = fsc.initial, fsc.psi.copy(), fsc.eta.copy()
-    last = -np.inf
-    for _ in range(max_iter):
-        st = forward_backward(initial, psi, eta, groups)
-        tot = st.psi.sum(axis=1, keepdims=True)
-        psi = np.where(tot > 0, st.psi / np.where(tot > 0, tot, 1.0), psi)
-        # counts of (s, o) a -> s', summed over the next observation o'
-        c = st.eta.reshape(K, n_obs, n_act, n_obs, K, n_obs).sum(axis=(3, 5))
-        tot = c.sum(axis=3, keepdims=True)
-        old = eta.reshape(K, n_obs, n_act, n_obs, K, n_obs)[:, :, :, 0, :, 0]
-        T = np.where(tot > 0, c / np.where(tot > 0, tot, 1.0), old)
-        eta = np.zeros_like(eta)
-        for o2 in range(n_obs):
-            eta[:, :, o2, o2::n_obs] = T.reshape(K * n_obs, n_act, K)
-        if st.log_likelihood - last <= tol * abs(st.log_likelihood):
-            break
-        last = st.log_likelihood
-    return FSCModel(data.observations, data.actions, initial, psi, eta)
+    start = teacher_as_fsc(teacher, data.observations, data.actions)
+    return ModeControllerEM(n_modes=teacher.pi.shape[0], init=start, smoothing=0.0, max_iter=max_iter,
+                            tol=tol).fit(data).model_

@@ -15,6 +15,7 @@ from learning import (
     BehaviourFilter,
     ContextPPRLearner,
     EpisodeSet,
+    ModeControllerEM,
     PPRLearner,
     ReactivePolicy,
     UserInputError,
@@ -34,7 +35,8 @@ EMPTY = EpisodeSet(["o"], ["a", "b"], [np.zeros((0, 2), np.int64)])
 
 
 @pytest.mark.parametrize("learner", [PPRLearner(), PPRLearner(epsilon=2.0), PPRLearner(method="bogus"),
-                                     ContextPPRLearner(orders=[]), BaumWelch(n_states=2)])
+                                     ContextPPRLearner(orders=[]), BaumWelch(n_states=2),
+                                     ModeControllerEM(n_modes=2)])
 def test_learners_refuse_bad_input_with_user_input_error(learner):
     with pytest.raises(UserInputError):
         learner.fit(EMPTY)

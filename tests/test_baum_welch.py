@@ -378,3 +378,99 @@ def test_learn_fsc_arguments_and_fit():
         with pytest.raises(SystemExit) as info:
             parser.parse_args(bad)
         assert info.value.code == 2
+
+
+# ------------------------------------------------------------------ the mode controller
+def _mode_layout_errors(model, k: int) -> list[str]:
+    """What in an FSC of k modes x observations states breaks the mode controller's form."""
+    n_obs = model.initial.shape[0]
+    wrong = []
+    first = model.initial.reshape(n_obs, k, n_obs)
+    for o in range(n_obs):
+        if not np.allclose(np.delete(first[o], o, axis=1), 0.0):
+            wrong.append(f"the first state has another observation than o_1 = {o}")
+        if not np.allclose(first[o, :, o], first[0, :, 0]):
+            wrong.append("the first mode depends on the first observation")
+    eta = model.eta.reshape(k * n_obs, model.eta.shape[1], n_obs, k, n_obs)
+    for o2 in range(n_obs):
+        if not np.allclose(np.delete(eta[:, :, o2], o2, axis=3), 0.0):
+            wrong.append(f"perceiving {o2} leads to a state of another observation")
+        if not np.allclose(eta[:, :, o2, :, o2], eta[:, :, 0, :, 0]):
+            wrong.append("the mode's move depends on the next observation")
+    return wrong
+
+
+def test_mode_controller_keeps_its_form_and_its_likelihood_never_decreases():
+    """Random data, 3 observations, 2 and 3 modes: EM keeps the layout (a state's observation is
+    the one perceived, the move of the mode tied over the next observation, the first mode drawn
+    before the first observation) and, without smoothing, never lowers the likelihood."""
+    from learning.baum_welch import ModeControllerEM
+
+    rng = np.random.default_rng(11)
+    data = random_data(rng, 300, 6, 3, 3)
+    for k in (2, 3):
+        em = ModeControllerEM(n_modes=k, n_restarts=2, max_iter=80, tol=-np.inf, smoothing=0.0, seed=k).fit(data)
+        assert em.model_.n_states == k * 3
+        assert _mode_layout_errors(em.model_, k) == []
+        for run in em.restarts_:
+            h = np.array(run.history)
+            assert np.all(np.diff(h) >= -1e-9 * np.abs(h[1:]))
+            assert h[-1] > h[0] + 1.0
+        assert em.log_likelihood_ == pytest.approx(em.score(data), rel=1e-12)
+    assert (em.n_modes, em.n_restarts, em.max_iter, em.smoothing, em.seed) == (3, 2, 80, 0.0, 3)
+
+
+def test_mode_controller_has_fewer_parameters_and_learns_a_switching_mode_better():
+    """A teacher whose 2 modes switch at random (slow-switch, 3000 steps, the memory bench's two
+    training sets): the mode controller of 2 modes, whose FSC has as many states as Baum-Welch is
+    given here (2 x 3), predicts the teacher within 2 times the oracle where the free FSC, with the
+    same starts and iterations, does not come close (measured means: 1.70x against 3.93x)."""
+    from learning.baum_welch import ModeControllerEM
+    from learning.compact import fit_fsc_seen
+    from learning.metrics import evaluate
+    from sim.memory_teachers import bench_sets, oracle
+
+    ratios = {"modes": [], "free": []}
+    for teacher, _, trial, train, test in bench_sets("slow-switch", [3000], 2):
+        def score(model, test=test):
+            return evaluate(model, test.data.episodes, test.distributions)["rmsd"]
+
+        truth = score(oracle(teacher, train))
+        args = dict(n_restarts=3, max_iter=100, tol=1e-5, seed=trial)
+        modes = fit_fsc_seen(ModeControllerEM(n_modes=2, **args), train.data)
+        free = fit_fsc_seen(BaumWelch(n_states=2 * train.data.n_observations, **args), train.data)
+        assert modes.n_states == free.n_states == 6
+        ratios["modes"].append(score(modes) / truth)
+        ratios["free"].append(score(free) / truth)
+    assert np.mean(ratios["modes"]) < 2.0
+    assert np.mean(ratios["free"]) > 1.5 * np.mean(ratios["modes"])
+
+
+def test_mode_controller_bad_input_is_a_user_error():
+    from learning.baum_welch import ModeControllerEM
+
+    data = EpisodeSet(["o"], ["a", "b"], [np.array([[0, 1]])])
+    for kwargs, message in [(dict(n_modes=0), "modes"), (dict(n_modes=1.5), "modes"), (dict(n_restarts=0), "restarts")]:
+        with pytest.raises(UserInputError, match=message):
+            ModeControllerEM(**kwargs).fit(data)
+
+
+def test_fit_on_the_observations_seen_gives_the_same_controller_in_the_full_vocabulary():
+    """``fit_fsc_seen``: fitted on the ids that occur with no unseen id (the mode controller's
+    states grow with the observations), the controller in the full vocabulary has the same
+    likelihood on the data, and an id never seen gets uniform rows."""
+    from learning.baum_welch import ModeControllerEM
+    from learning.compact import fit_fsc_seen
+
+    rng = np.random.default_rng(12)
+    small = random_data(rng, 200, 5, 3, 3)
+    to_full = np.array([0, 1, 3])  # id 2 of four never occurs
+    data = EpisodeSet(["o0", "o1", "o2", "o3"], small.actions,
+                      [np.column_stack([to_full[e[:, 0]], e[:, 1]]) for e in small.episodes])
+    args = dict(n_modes=2, n_restarts=1, max_iter=20, seed=0)
+    full = fit_fsc_seen(ModeControllerEM(**args), data)
+    alone = ModeControllerEM(**args).fit(small)
+    assert full.n_states == 2 * 3
+    np.testing.assert_allclose(full.initial[2], 1.0 / 6)
+    np.testing.assert_allclose(full.eta[:, :, 2, :], 1.0 / 6)
+    assert e_step_log_likelihood(full, data) == pytest.approx(alone.log_likelihood_, rel=1e-12)

@@ -291,8 +291,9 @@ def test_one_core_test_keeps_memory_where_the_teacher_has_it():
     """three-mode at 1000 steps: discovery proposes one core test, yet candidates with memory
     beat the counts beyond the margin over five folds. Without the EM candidate the context
     controller is kept and predicts better than the counts (measured: 0.200 -> 0.177,
-    Baum-Welch with the teacher's states 0.178); by default the EM controller's five-fold gain
-    is the larger, it is kept and predicts better still (0.162)."""
+    Baum-Welch with the teacher's states 0.178); by default the EM candidate's five-fold gain
+    is the larger, it is kept and predicts better still (0.168 with the mode controller of two
+    modes, one fewer than the teacher's; 0.162 with the free FSC of 6 states it replaced)."""
     from learning.ppr_learn import PPRLearner
 
     teacher = FAMILY["three-mode"]()
@@ -303,16 +304,16 @@ def test_one_core_test_keeps_memory_where_the_teacher_has_it():
     assert counts.rank_ == 1 and no_em.kept_ == "context" and no_em.rank_ > 1
     assert default.kept_ == "em" and default.n_states_ == 2 * 3
     rmsd = [evaluate(m.model_, test.data.episodes, test.distributions)["rmsd"] for m in (default, no_em, counts)]
-    assert rmsd[1] < 0.95 * rmsd[2] and rmsd[0] < 0.95 * rmsd[1]
+    assert rmsd[1] < 0.95 * rmsd[2] and rmsd[0] < rmsd[1]
 
 
 def test_one_core_test_keeps_the_em_controller_where_the_mode_switches_at_random():
     """random-switch at 1000 steps (the bench's second training set): discovery proposes one core
     test, no merged machine (deterministic in the history) beats the counts by the margin, and
-    EM's controller of two states per observation does, by more than the context controller
-    (which the quadratic score also confirms here): kept, it predicts at 0.084 where the counts
-    do at 0.145 (Baum-Welch told the teacher's states: 0.074). It is seeded: a second fit gives
-    the same model."""
+    EM's mode controller of two modes does, by more than the context controller (which the
+    quadratic score also confirms here): kept, it predicts at 0.046 where the counts do at 0.145
+    (Baum-Welch told the teacher's states: 0.074; the free FSC of 6 states this candidate was
+    before: 0.084). It is seeded: a second fit gives the same model."""
     from learning.ppr_learn import PPRLearner
 
     teacher = FAMILY["random-switch"]()
@@ -324,7 +325,7 @@ def test_one_core_test_keeps_the_em_controller_where_the_mode_switches_at_random
     assert counts.kept_ == "ppr" and counts.rank_ == 1
     assert default.kept_ == "em"
     rmsd = [evaluate(m.model_, test.data.episodes, test.distributions)["rmsd"] for m in (default, counts)]
-    assert rmsd[0] < 0.6 * rmsd[1]
+    assert rmsd[0] < 0.4 * rmsd[1]
     np.testing.assert_array_equal(PPRLearner().fit(data).model_.m_oaq, default.model_.m_oaq)
 
 
@@ -355,7 +356,8 @@ def test_slow_random_switches_at_3000_steps_are_learned_as_baum_welch_learns_the
     mode. Under the EM candidate's old work cap (100,000; these data are 108,000) it was never
     tried and the default kept the context controller, worse than Baum-Welch told the teacher's
     states (measured means: 0.0955 and 0.0891 against 0.0701 and 0.0604); with the cap at
-    500,000 the candidate is kept and the default is Baum-Welch's equal (0.0700, 0.0603)."""
+    500,000 the candidate is kept and the default is Baum-Welch's equal (0.0700, 0.0603, with the
+    free FSC of 6 states that the mode controller replaced)."""
     import learning.ppr_select as ps
     from learning.baum_welch import BaumWelch
     from learning.ppr_learn import PPRLearner
@@ -471,3 +473,28 @@ def test_the_scripts_name_teachers_and_sizes_or_say_what_is_wrong():
     for bad, call in (("flip,nope", family_names), ("1000,x", step_counts), ("0", step_counts)):
         with pytest.raises(UserInputError, match="nope|integers|at least 1"):
             call(bad)
+
+
+@pytest.mark.slow
+def test_the_mode_controller_replaces_the_refined_ppr_where_the_mode_switches_at_random():
+    """slow-switch at 3000 steps (the bench's first set): discovery keeps two core tests and the
+    refined PPR predicts at 0.035, 2.6 times the oracle, at its class's bound (docs/ppr.md, "The
+    mode controller"). The mode controller of two modes beats it over five folds and is kept:
+    0.023, 1.7 times the oracle. On grid-flip at 1000 steps (first set), whose mode is a function
+    of the history, the machine at the oracle's RMSD is kept: the mode controller is not judged
+    against machines (merged on a fold's four fifths, this one lost five folds to it)."""
+    from learning.ppr_learn import PPRLearner
+    from sim.memory_teachers import bench_sets
+
+    (teacher, _, _, train, test), = [s for s in bench_sets("slow-switch", [3000], 1)]
+    default, without = PPRLearner().fit(train.data), PPRLearner(em=False).fit(train.data)
+    assert default.kept_ == "em" and without.kept_ == "ppr" and without.rank_ == 2
+    got = [evaluate(m, test.data.episodes, test.distributions)["rmsd"]
+           for m in (default.model_, without.model_, oracle(teacher, train))]
+    assert got[0] < 0.75 * got[1] and got[0] < 2.0 * got[2]
+
+    (teacher, _, _, train, test), = [s for s in bench_sets("grid-flip", [1000], 1)]
+    default = PPRLearner().fit(train.data)
+    assert default.kept_ == "machine"
+    got = [evaluate(m, test.data.episodes, test.distributions)["rmsd"] for m in (default.model_, oracle(teacher, train))]
+    assert got[0] <= 1.01 * got[1]

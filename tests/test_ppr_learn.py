@@ -717,9 +717,11 @@ def test_the_em_candidate_is_not_tried_beyond_its_states_or_its_work(monkeypatch
     import learning.ppr_select as ps
 
     data = _reactive_stream(n_obs, steps, length, seed=3)
-    k = ps.EM_STATES_PER_OBSERVATION * n_obs
+    k = ps.em_states(data)
+    assert k == ps.EM_MODES * n_obs
     assert (k > ps.EM_MAX_STATES) == (reason == "states")
     assert (ps.em_work(data, k) > ps.EM_MAX_WORK) == (reason == "work")
+    assert not ps.em_tried(data)
 
     def never(fit):
         raise AssertionError("the EM candidate was learned")
