@@ -482,7 +482,10 @@ def test_the_mode_controller_replaces_the_refined_ppr_where_the_mode_switches_at
     mode controller"). The mode controller of two modes beats it over five folds and is kept:
     0.023, 1.7 times the oracle. On grid-flip at 1000 steps (first set), whose mode is a function
     of the history, the machine at the oracle's RMSD is kept: the mode controller is not judged
-    against machines (merged on a fold's four fifths, this one lost five folds to it)."""
+    against machines (merged on a fold's four fifths, this one lost five folds to it); nor where
+    one core test is proposed and a machine is confirmed (grid-observation-flip at 1000 steps,
+    first set: the mode controller's five-fold gain was the larger, and it predicts at 0.066
+    where the machine is at the oracle's 0.029)."""
     from learning.ppr_learn import PPRLearner
     from sim.memory_teachers import bench_sets
 
@@ -493,8 +496,10 @@ def test_the_mode_controller_replaces_the_refined_ppr_where_the_mode_switches_at
            for m in (default.model_, without.model_, oracle(teacher, train))]
     assert got[0] < 0.75 * got[1] and got[0] < 2.0 * got[2]
 
-    (teacher, _, _, train, test), = [s for s in bench_sets("grid-flip", [1000], 1)]
-    default = PPRLearner().fit(train.data)
-    assert default.kept_ == "machine"
-    got = [evaluate(m, test.data.episodes, test.distributions)["rmsd"] for m in (default.model_, oracle(teacher, train))]
-    assert got[0] <= 1.01 * got[1]
+    for name in ("grid-flip", "grid-observation-flip"):
+        (teacher, _, _, train, test), = [s for s in bench_sets(name, [1000], 1)]
+        default = PPRLearner().fit(train.data)
+        assert default.kept_ == "machine", name
+        got = [evaluate(m, test.data.episodes, test.distributions)["rmsd"]
+               for m in (default.model_, oracle(teacher, train))]
+        assert got[0] <= 1.01 * got[1], name
