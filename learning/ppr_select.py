@@ -93,6 +93,12 @@ EM_MAX_ITER = 100
 #: mode controller").
 EM_TOL = 1e-5
 EM_SEED = 0
+#: Pseudo-count added to every count of the mode controller's M-step (a tenth of a step): it keeps
+#: every probability positive without the prior deciding the comparison with the counts, which are
+#: unsmoothed. With the baseline's 1.0 the candidate won five folds by 3.2 standard errors on a
+#: reactive teacher's 60 steps (Figure 5, one training set of 80 at 60 and 120 steps), by its
+#: prior: it shrinks tiny counts better than the counts do. With 0.1 and with 0 none of the 80.
+EM_SMOOTHING = 0.1
 
 
 def context_core_tests(data: EpisodeSet, budget: int | None = None) -> int:
@@ -500,7 +506,7 @@ def em_controller(fit: EpisodeSet):
     seen = np.unique(fit.steps()[:, 0])
     # fitted on the ids that occur (a route segment shows about ten of 272)
     em = fit_fsc_seen(ModeControllerEM(n_modes=EM_MODES, n_restarts=EM_RESTARTS, max_iter=EM_MAX_ITER,
-                                          tol=EM_TOL, seed=EM_SEED), fit)
+                                          tol=EM_TOL, smoothing=EM_SMOOTHING, seed=EM_SEED), fit)
     ppr = fsc_to_ppr(em, observations=[int(o) for o in seen])
     unseen = np.ones(fit.n_observations, bool)
     unseen[seen] = False

@@ -292,7 +292,7 @@ def test_one_core_test_keeps_memory_where_the_teacher_has_it():
     beat the counts beyond the margin over five folds. Without the EM candidate the context
     controller is kept and predicts better than the counts (measured: 0.200 -> 0.177,
     Baum-Welch with the teacher's states 0.178); by default the EM candidate's five-fold gain
-    is the larger, it is kept and predicts better still (0.168 with the mode controller of two
+    is the larger, it is kept and predicts better still (0.169 with the mode controller of two
     modes, one fewer than the teacher's; 0.162 with the free FSC of 6 states it replaced)."""
     from learning.ppr_learn import PPRLearner
 
@@ -311,7 +311,7 @@ def test_one_core_test_keeps_the_em_controller_where_the_mode_switches_at_random
     """random-switch at 1000 steps (the bench's second training set): discovery proposes one core
     test, no merged machine (deterministic in the history) beats the counts by the margin, and
     EM's mode controller of two modes does, by more than the context controller (which the
-    quadratic score also confirms here): kept, it predicts at 0.046 where the counts do at 0.145
+    quadratic score also confirms here): kept, it predicts at 0.052 where the counts do at 0.145
     (Baum-Welch told the teacher's states: 0.074; the free FSC of 6 states this candidate was
     before: 0.084). It is seeded: a second fit gives the same model."""
     from learning.ppr_learn import PPRLearner
@@ -480,7 +480,7 @@ def test_the_mode_controller_replaces_the_refined_ppr_where_the_mode_switches_at
     """slow-switch at 3000 steps (the bench's first set): discovery keeps two core tests and the
     refined PPR predicts at 0.035, 2.6 times the oracle, at its class's bound (docs/ppr.md, "The
     mode controller"). The mode controller of two modes beats it over five folds and is kept:
-    0.023, 1.7 times the oracle. On grid-flip at 1000 steps (first set), whose mode is a function
+    0.024, 1.8 times the oracle. On grid-flip at 1000 steps (first set), whose mode is a function
     of the history, the machine at the oracle's RMSD is kept: the mode controller is not judged
     against machines (merged on a fold's four fifths, this one lost five folds to it); nor where
     one core test is proposed and a machine is confirmed (grid-observation-flip at 1000 steps,
