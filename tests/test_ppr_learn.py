@@ -774,3 +774,18 @@ def test_progress_is_told_each_stage_and_changes_nothing():
     assert stages[-1].startswith("group 2 of 2: the final fit on all episodes")
     assert not hasattr(told, "_progress")
     pickle.dumps(told)
+
+
+def test_the_mode_controller_does_not_win_by_its_prior_on_a_small_reactive_stream(monkeypatch):
+    """The abnormal obstacle teacher's 60 steps of Figure 5, trial 19 (a reactive teacher): with
+    the baseline's add-one smoothing in its M-step, the mode controller beat the unsmoothed counts
+    over five folds by 3.2 standard errors, by shrinking tiny counts, and was kept; with
+    EM_SMOOTHING the counts are kept."""
+    import learning.ppr_select as ps
+    from sim.rollout import obstacle_protocol
+    from wheelchair_ppr.experiments.common import default_world, rng, seed_of
+
+    data = obstacle_protocol(60, rng(seed_of(5, 60, 19), 2), abnormal=True, world=default_world()).data
+    assert PPRLearner().fit(data).kept_ == "ppr"
+    monkeypatch.setattr(ps, "EM_SMOOTHING", 1.0)
+    assert PPRLearner().fit(data).kept_ == "em"
