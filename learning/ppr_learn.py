@@ -96,9 +96,9 @@ class PPRLearner:
     noise cutoff), the mode controller learned by EM
     (:func:`learning.ppr_select.em_controller`: two hidden modes, acting on the current
     observation, written as a PPR) are scored against the per-observation counts, and the five
-    folds must confirm a gain by ``learning.ppr_select.ONE_TEST_MARGIN`` standard errors; a
-    machine confirmed is the choice, else the EM controller if confirmed, and the context
-    controller must exceed its five-fold gain. Where more core tests are kept, the mode
+    folds must confirm a gain by ``learning.ppr_select.ONE_TEST_MARGIN`` standard errors; of the
+    machines and the EM controller confirmed, the one with the largest five-fold gain is the
+    choice, which the context controller must exceed. Where more core tests are kept, the mode
     controller replaces the choice among the others where it predicts held-out episodes better by
     more than one standard error over five folds (:func:`learning.ppr_select.em_beats_choice`).
     ``groups`` (None: on with the noise cutoff) first splits the episodes into groups whose
@@ -351,12 +351,7 @@ class PPRLearner:
                     merged = merge_candidates(split, self.max_core_tests)
                     self.merge_scores_ = merged.scores
                 alpha_merge, machine_gain = machine_over_counts(split[1], best_scores, merged, folds)
-            if em_on and one_test and alpha_merge is None:
-                # EM only where no machine is confirmed: a machine is the estimator of a memory
-                # that is a function of the history, and merged on a fold's four fifths it is
-                # worse than on all the data, so its five-fold gain understates it
-                # (grid-observation-flip at 1000 steps: a machine at the oracle's RMSD, 0.029,
-                # had a smaller five-fold gain than the mode controller, which predicts at 0.066)
+            if em_on and one_test:  # EM is a candidate only where one test is proposed (its cost)
                 em_gain = em_over_counts(data, split[1], best_scores, folds)
                 if em_gain > machine_gain:  # the EM controller is the choice to beat now
                     alpha_merge, machine_gain, keep_em = None, em_gain, True

@@ -86,7 +86,8 @@ def test_default_keeps_the_machine_only_when_held_out_episodes_prefer_it():
     the oracle's: the same counts per state) in most training sets, or cannot tell it from the
     refined PPR (within one standard error), and then the machine, with fewer free parameters,
     is kept (``learning.ppr_select.choose``); on random-switch (a mode that is not a function of
-    the history) it keeps the refined PPR. ``merge=False`` and a fixed epsilon never merge."""
+    the history) it keeps the refined PPR or the mode controller, not a machine. ``merge=False``
+    and a fixed epsilon never merge."""
     from learning.ppr_learn import PPRLearner
     from learning.ppr_select import held_out_split, merge_candidates, select_rank, within_one_se
 
@@ -104,11 +105,11 @@ def test_default_keeps_the_machine_only_when_held_out_episodes_prefer_it():
             ppr = ranks.node_scores[int(np.argmax(ranks.scores)) + 1]
             assert within_one_se(split[1].count, ppr, machine)  # the fifth cannot tell: the simpler
     assert sum(kept) >= 3
-    assert PPRLearner(merge=False).fit(flip).n_states_ is None
+    assert PPRLearner(merge=False).fit(flip).kept_ != "machine"
     assert PPRLearner(epsilon=0.9).fit(flip).n_states_ is None
-    switched = [PPRLearner().fit(sample(FAMILY["random-switch"](), 6000, seed=seed).data).n_states_
+    switched = [PPRLearner().fit(sample(FAMILY["random-switch"](), 6000, seed=seed).data).kept_
                 for seed in range(4)]
-    assert switched.count(None) >= 3
+    assert switched.count("machine") <= 1, switched
 
 
 def test_merging_cannot_learn_a_mode_that_is_not_a_function_of_the_history():
