@@ -187,8 +187,10 @@ def test_an_ending_signal_during_a_run_leaves_no_temporary_file(tmp_path, signum
         from wheelchair_ppr.cli import main
         sys.exit(main(["rollout", "--task", "obstacle", "--steps", "20", "--out", {str(out)!r}]))
     """)
+    # the signal's default disposition in the child, whatever this run inherited: under `nohup`
+    # SIGHUP arrives ignored, and an inherited "ignore" is kept on purpose (the test below)
     proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+                            text=True, preexec_fn=lambda: signal.signal(signum, signal.SIG_DFL))
     assert proc.stdout.readline().strip() == "staged"
     assert any(p.name.endswith(".tmp") for p in tmp_path.iterdir())
     proc.send_signal(signum)
