@@ -62,7 +62,7 @@ from learning.ppr_select import (
     select_rank,
     silent,
     strict_over_prefixes,
-    tests_fold_scores,
+    tests_scores,
     within_one_se,
 )
 from learning.ppr_variants import ContextPPRLearner
@@ -369,12 +369,11 @@ class PPRLearner:
             # at 2.6 times it).
             progress("the mode controller by EM")
             if keep_context:
-                choice_scores, choice_of_fold = lp, controller_fold_scores
+                em_won = em_beats_choice(data, depth, split[1], lp, controller_fold_scores)
             else:
-                choice_scores = best_scores
-                choice_of_fold = partial(tests_fold_scores, tests, self.max_history, self.refit_iterations,
-                                         self.refine_iterations, refine_on)
-            if em_beats_choice(data, depth, split[1], choice_scores, choice_of_fold):
+                em_won = em_beats_choice(data, depth, split[1], best_scores, lambda fit, fold: tests_scores(
+                    fold, tests, self.max_history, self.refit_iterations, self.refine_iterations, refine_on))
+            if em_won:
                 alpha_merge, keep_context, keep_em = None, False, True
         self.merge_alpha_ = alpha_merge
         if lp is not None:

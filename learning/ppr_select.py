@@ -425,11 +425,13 @@ def _machine_scores(split: tuple[PrefixTree, PrefixTree], alpha: float) -> np.nd
 class OtherFolds:
     """Folds 1 to 4 beside the fixed fifth, for judging candidates against one baseline model
     over five folds: each fold's episodes learned on, its (learned on, held out) trees and the
-    baseline's held-out scores per node (``base(split)``, learned on the fold's four fifths),
-    built on first use and shared by the candidates judged against that baseline. Where
+    baseline's held-out scores per node (``base(fit, split)``, learned on the fold's four
+    fifths), built on first use and shared by the candidates judged against that baseline. Where
     discovery proposes one core test the baseline is the counts (:func:`one_test_scores`) and
     the candidates the machines and the context controller; where the fifth cannot tell the
-    controller from a machine, the baseline is the machine (:func:`beats_machine_over_folds`)."""
+    controller from a machine, the baseline is the machine (:func:`beats_machine_over_folds`);
+    where the EM candidate is judged against several core tests, the choice among the others
+    (:func:`em_beats_choice`)."""
 
     def __init__(self, data: EpisodeSet, depth, base) -> None:
         self.data, self.depth, self.base = data, depth, base
@@ -441,7 +443,7 @@ class OtherFolds:
             self._splits = []
             for fit, held in other_fold_sets(self.data):
                 split = PrefixTree.from_episodes(fit, self.depth), PrefixTree.from_episodes(held, self.depth)
-                self._splits.append((fit, split, self.base(split)))
+                self._splits.append((fit, split, self.base(fit, split)))
         return self._splits
 
     def gain(self, first: tuple[float, float], node_scores_of) -> tuple[float, float]:
@@ -458,7 +460,7 @@ class OtherFolds:
 def one_test_folds(data: EpisodeSet, depth, tests, max_history, refit_iterations: int) -> OtherFolds:
     """The five folds where discovery proposes one core test: the counts, the PPR of that test,
     are the baseline the machines and the context controller must beat."""
-    return OtherFolds(data, depth, lambda split: one_test_scores(split, tests, max_history, refit_iterations))
+    return OtherFolds(data, depth, lambda fit, split: one_test_scores(split, tests, max_history, refit_iterations))
 
 
 def controller_fold_scores(fit: EpisodeSet, split: tuple[PrefixTree, PrefixTree]) -> np.ndarray:
@@ -595,18 +597,15 @@ def em_beats_choice(data: EpisodeSet, depth, val_tree: PrefixTree, choice_scores
     first = _gain(val_tree.count, _em_scores(four_fifths(data), val_tree), choice_scores)
     if first[0] < -np.sqrt(first[1]):
         return False
-    total, var = first
-    for fit, held in other_fold_sets(data):
-        split = PrefixTree.from_episodes(fit, depth), PrefixTree.from_episodes(held, depth)
-        g, v = _gain(split[1].count, _em_scores(fit, split[1]), choice_of_fold(fit, split))
-        total, var = total + g, var + v
+    total, var = OtherFolds(data, depth, choice_of_fold).gain(first, lambda fit, split: _em_scores(fit, split[1]))
     return bool(total > np.sqrt(var))
 
 
-def tests_fold_scores(tests, max_history, refit_iterations: int, refine_iterations: int, refine_on: bool,
-                      fit: EpisodeSet, split: tuple[PrefixTree, PrefixTree]) -> np.ndarray:
-    """A fold's held-out scores per node of the PPR of ``tests`` (all of them) learned on its
-    four fifths as the rank selection learns it (:func:`select_rank`)."""
+def tests_scores(split: tuple[PrefixTree, PrefixTree], tests, max_history, refit_iterations: int,
+                 refine_iterations: int = 0, refine_on: bool = False) -> np.ndarray:
+    """The held-out scores per node of the PPR of ``tests`` (all of them) learned on the split's
+    four fifths as the rank selection learns it (:func:`select_rank`), refined with
+    ``refine_on``."""
     fit_tree, val_tree = split
     initial, m_oa, m_oaq, _ = _rank_candidate(fit_tree, columns_for(fit_tree, tests), len(tests), max_history,
                                               refit_iterations, refine_iterations, refine_on)
@@ -640,7 +639,7 @@ def beats_machine_over_folds(data: EpisodeSet, depth, alpha: float, first: tuple
     chose the machine in two training sets of ten (one by 10 nats of the log score) that five folds reject by
     about 4 standard errors and that predicts 2 to 3 times worse on fresh traversals
     (docs/ppr.md, "The context candidate")."""
-    folds = OtherFolds(data, depth, lambda split: _machine_scores(split, alpha))
+    folds = OtherFolds(data, depth, lambda fit, split: _machine_scores(split, alpha))
     total, var = folds.gain(first, controller_fold_scores)
     return bool(total > np.sqrt(var))
 
@@ -649,10 +648,7 @@ def one_test_scores(split: tuple[PrefixTree, PrefixTree], tests, max_history,
                     refit_iterations: int) -> np.ndarray:
     """The held-out scores per node of the PPR of the one core test proposed, learned
     on the four fifths: what the context controller has to beat when no rank is selected."""
-    fit_tree, val_tree = split
-    initial, m_oa, m_oaq, _ = _rank_candidate(fit_tree, columns_for(fit_tree, tests), 1, max_history,
-                                              refit_iterations, 0, False)
-    return held_out_scores(val_tree, initial, m_oa, m_oaq)
+    return tests_scores(split, tests[:1], max_history, refit_iterations)
 
 
 def _higher(counts: np.ndarray, node_scores: np.ndarray, best: np.ndarray) -> bool:
