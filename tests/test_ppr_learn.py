@@ -330,11 +330,13 @@ def _valid(p: np.ndarray, n: int) -> bool:
 @pytest.mark.parametrize("method", FAST_LOOP_METHODS)
 def test_learned_model_survives_unseen_pairs_and_long_runs(method):
     # Observation 2 and the pair (1, 2) never occur in the data; episodes of length 1 mixed in.
-    data, _ = sample_stream(persistence_teacher(), 20_000, 10, seed=8)
+    # 8000 steps give a model of memory (2 core tests) as 20,000 did, in under half the time
+    data, _ = sample_stream(persistence_teacher(), 8000, 10, seed=8)
     episodes = [e[(e[:, 0] != 1) | (e[:, 1] != 2)] for e in data.episodes]
     episodes += [np.array([[0, 1]]), np.array([[1, 0]])]
     data = EpisodeSet(["open", "wall", "never"], data.actions, episodes)
     model = PPRLearner(method=method).fit(data).model_
+    assert model.n_core_tests >= 2  # a state to carry over the long run
     rng = np.random.default_rng(0)
     model.reset()
     steps = rng.integers(3, size=(10_000, 2))  # any action, possible or not
