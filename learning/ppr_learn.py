@@ -55,6 +55,7 @@ from learning.ppr_select import (
     held_out_scores,
     held_out_split,
     machine_over_counts,
+    machine_over_ppr,
     merge_candidates,
     one_test_folds,
     one_test_scores,
@@ -375,6 +376,13 @@ class PPRLearner:
                     fold, tests, self.max_history, self.refit_iterations, self.refine_iterations, refine_on))
             if em_won:
                 alpha_merge, keep_context, keep_em = None, False, True
+        if (ranks is not None and len(tests) > 1 and alpha_merge is None and not keep_context and not keep_em
+                and merged is not None and best_scores is not None):
+            # the refined PPR the fifth chose over the machines (and the mode controller did not
+            # replace): where the fifth is not sure, five folds judge it against the best machine,
+            # since the PPR's rank was chosen on that same fifth (docs/ppr.md)
+            alpha_merge = machine_over_ppr(data, depth, split, best_scores, merged, tests, self.max_history,
+                                           self.refit_iterations, self.refine_iterations, refine_on, self.max_test)
         self.merge_alpha_ = alpha_merge
         if lp is not None:
             self.context_score_ = float((split[1].count * lp).sum())

@@ -644,6 +644,40 @@ def beats_machine_over_folds(data: EpisodeSet, depth, alpha: float, first: tuple
     return bool(total > np.sqrt(var))
 
 
+def machine_over_ppr(data: EpisodeSet, depth, split: tuple[PrefixTree, PrefixTree], ppr_scores: np.ndarray,
+                     merged: MergeCandidates, tests, max_history, refit_iterations: int, refine_iterations: int,
+                     refine_on: bool, max_test: int | None = None) -> float | None:
+    """The merge level whose machine replaces the refined PPR of ``tests`` that the fifth chose
+    over it (:func:`choose`), or None to keep the PPR. Asked of the machine the fifth scores best:
+    where the PPR's gain over it on the fifth is within ``ONE_TEST_MARGIN`` standard errors, the
+    two are compared over five folds (each learned on its fold's four fifths, the PPR refined as
+    the rank selection refines it) and :func:`choose`'s rule is applied to the five folds' sums:
+    the simpler (the machine, of fewer free parameters) where it is within one standard error of
+    the PPR or above it. A machine whose PPR needs a core test longer than ``max_test`` is not
+    asked (the learner's bound on the length of core tests).
+
+    Why: the PPR's score on the fifth is the best of the numbers of core tests scored there,
+    which biases that fifth toward it. On two-back at 30,000 steps the fifth preferred the PPR of
+    3 core tests by 2.7 standard errors, five folds the machine of two-back's memory by 1.7, and
+    the machine predicts fresh steps at 0.0050 RMSD against the PPR's 0.0114 (docs/ppr.md,
+    "The machine against the PPR over five folds")."""
+    if not merged.scores:
+        return None
+    alpha = max(merged.scores, key=merged.scores.get)
+    machine = merged.node_scores[alpha]
+    first = _gain(split[1].count, ppr_scores, machine)
+    if first[0] > ONE_TEST_MARGIN * float(np.sqrt(first[1])):
+        return None  # the fifth is sure
+    if max_test is not None and max(map(len, machine_to_ppr(merge_states(split[0], alpha))[0])) > max_test:
+        return None
+    folds = OtherFolds(data, depth, lambda fit, fold: _machine_scores(fold, alpha))
+    total, var = folds.gain(first, lambda fit, fold: tests_scores(fold, tests, max_history, refit_iterations,
+                                                                   refine_iterations, refine_on))
+    n_obs, n_act = split[1].n_observations, split[1].n_actions
+    simpler = merged.sizes[alpha] * n_obs * (n_act - 1) < n_obs * n_act * len(tests) ** 2
+    return alpha if simpler and total <= float(np.sqrt(var)) else None
+
+
 def one_test_scores(split: tuple[PrefixTree, PrefixTree], tests, max_history,
                     refit_iterations: int) -> np.ndarray:
     """The held-out scores per node of the PPR of the one core test proposed, learned

@@ -188,11 +188,13 @@ def test_ratio_to_the_oracle_does_not_grow_with_data(name):
 
 @pytest.mark.slow
 def test_two_back_choice_at_30000_is_beyond_any_held_out_criterion():
-    """Why two-back's ratio grows to 1.57 at 30000 steps: in the bench's first training set the
+    """Why two-back's ratio grew to 1.57 at 30000 steps: in the bench's first training set the
     refined PPR of rank 3 learned on the four fifths is more likely on the held-out fifth than
     the teacher itself (-4852.1 against -4854.7 nats; the machine, which is the oracle there,
     -4856.4), so no criterion judged on that fifth can prefer the machine; on fresh steps the
-    PPR is 2.3 times the oracle's RMSD (parameter variance: 54 free parameters against 16)."""
+    PPR is 2.3 times the oracle's RMSD (parameter variance: 54 free parameters against 16).
+    Five folds can: the fifth's preference is within ONE_TEST_MARGIN standard errors, the folds
+    prefer the machine, and the default keeps it (learning.ppr_select.machine_over_ppr)."""
     from learning.episodes import EpisodeSet
     from learning.ppr_learn import PPRLearner
     from learning.ppr_select import _folds
@@ -207,8 +209,9 @@ def test_two_back_choice_at_30000_is_beyond_any_held_out_criterion():
     truth = BeliefPolicy(data.observations, data.actions, teacher.pi, teacher.T, teacher.b0)
     ppr = PPRLearner(merge=False, context=False, select_rank=False, max_core_tests=3).fit(fit).model_
     default = PPRLearner().fit(data)
-    assert default.kept_ == "ppr" and len(default.core_tests_) == 3  # the refined PPR was kept
     assert ppr.log_likelihood(held, floor=1e-6) > truth.log_likelihood(held, floor=1e-6)
+    assert default.validation_scores_[2] > max(default.merge_scores_.values())  # the fifth: rank 3's PPR
+    assert default.kept_ == "machine" and default.n_states_ == 4  # five folds: two-back's four states
 
 
 def test_refinement_gradient_is_the_derivative_of_the_likelihood():

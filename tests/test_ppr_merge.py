@@ -195,3 +195,57 @@ def test_refined_transitions_fix_grid_flips_wrong_merge():
     assert merged.n_states == refined.n_states == 2
     assert rmsd(merged) > 2 * best
     assert rmsd(refined) == pytest.approx(best, rel=1e-6)
+
+
+@pytest.mark.slow  # 10 to 20 s: a fit of 30,000 steps and five folds of it
+def test_five_folds_keep_the_machine_the_fifth_put_below_the_refined_ppr():
+    """Two-back at 30,000 steps (the memory bench's first set): the fifth, on which the number of
+    core tests was chosen, prefers the refined PPR of 3 core tests to the machine by about 2.7
+    standard errors, within ONE_TEST_MARGIN; five folds prefer the machine, which is kept and
+    predicts fresh steps at the oracle's RMSD (the PPR kept before: twice it)."""
+    from learning.metrics import evaluate
+    from learning.ppr_learn import PPRLearner
+    from sim.memory_teachers import bench_sets, oracle
+
+    teacher, _, _, train, test = next(iter(bench_sets("two-back", [30_000], 1)))
+    learner = PPRLearner().fit(train.data)
+    assert learner.kept_ == "machine" and len(learner.discovered_tests_) > 1
+    assert learner.validation_scores_[learner.rank_ - 1] > max(learner.merge_scores_.values())  # the fifth: the PPR
+    rmsd = evaluate(learner.model_, test.data.episodes, test.distributions)["rmsd"]
+    best = evaluate(oracle(teacher, train), test.data.episodes, test.distributions)["rmsd"]
+    assert rmsd < 1.2 * best
+
+
+def test_the_machine_is_judged_over_folds_only_where_the_fifth_is_not_sure(monkeypatch):
+    """:func:`machine_over_ppr`: beyond ONE_TEST_MARGIN standard errors on the fifth the PPR is
+    kept and no fold is run; within it the five folds' sums decide, the machine (the simpler)
+    kept where it is within one standard error of the PPR or above it."""
+    import learning.ppr_select as sel
+
+    data = sample(FAMILY["flip"](), 1000, seed=3).data
+    split = sel.held_out_split(data, None)
+    n = len(split[1].count)
+    merged = sel.MergeCandidates()
+    merged.scores, merged.node_scores, merged.sizes = {0.01: -1.0}, {0.01: np.zeros(n)}, {0.01: 2}
+    tests = [((0, 0),), ((1, 0),)]
+    asked = []
+
+    class Folds:  # what five folds would sum to, without learning them
+        def __init__(self, *args):
+            pass
+
+        def gain(self, first, node_scores_of):
+            asked.append(first)
+            return verdict
+
+    monkeypatch.setattr(sel, "OtherFolds", Folds)
+    verdict = (100.0, 1.0)  # the five folds' sum of the PPR's gain over the machine, its variance
+    assert sel.machine_over_ppr(data, None, split, np.ones(n), merged, tests, None, 20, 300, True) is None
+    assert asked == []  # the PPR ahead at every node by a whole point: the fifth is sure
+    ppr = np.random.default_rng(0).normal(0.0, 0.1, n)  # as often ahead as behind: not sure
+    total, var = sel._gain(split[1].count, ppr, merged.node_scores[0.01])
+    assert abs(total) < sel.ONE_TEST_MARGIN * np.sqrt(var)
+    assert sel.machine_over_ppr(data, None, split, ppr, merged, tests, None, 20, 300, True) is None
+    assert len(asked) == 1  # ... the folds ran, and their sums keep the PPR (ahead by 100 SE)
+    verdict = (0.5, 1.0)  # the PPR ahead by half a standard error over five folds: the simpler
+    assert sel.machine_over_ppr(data, None, split, ppr, merged, tests, None, 20, 300, True) == 0.01
