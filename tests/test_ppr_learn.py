@@ -740,7 +740,9 @@ def test_a_refit_that_predicts_its_own_episodes_worse_than_the_judged_model_is_n
     episodes, from the same starts, ends in a worse optimum (0.41, its quadratic score on the
     fifth -102 against the judged model's -28 though the fifth is now its own training data).
     A refit that predicts its own episodes worse than the judged model by more than one standard
-    error is not kept."""
+    error is not kept. (Since five folds judge the machine against the refined PPR where the
+    fifth is not sure, the default keeps the machine of 6 states there, 0.203 on these traversals
+    against the judged PPR's 0.224; the safeguard is pinned with that judgement off.)"""
     import learning.ppr_learn as ppr_learn
     from learning.metrics import evaluate
     from sim.rollout import pathfinding_protocol
@@ -751,8 +753,12 @@ def test_a_refit_that_predicts_its_own_episodes_worse_than_the_judged_model_is_n
     route = pathfinding_setup()[0]
     data = select(pathfinding_protocol(40, rng(seed_of(7, 40, 1), 0), world, route).data, "B-C")
     episodes, truth = segment_test(pathfinding_protocol(20, 99, world, route), "B-C")
+    machine = PPRLearner().fit(data)
+    monkeypatch.setattr(ppr_learn, "machine_over_ppr", lambda *args, **kwargs: None)
     default = PPRLearner().fit(data)
     assert default.kept_ == "ppr" and default.judged_model_kept_
+    assert machine.kept_ == "machine"
+    assert evaluate(machine.model_, episodes, truth)["rmsd"] < evaluate(default.model_, episodes, truth)["rmsd"]
     monkeypatch.setattr(ppr_learn, "_in_sample_worse", lambda tree, judged, refit: False)
     refit = PPRLearner().fit(data)
     assert refit.rank_ == default.rank_ and not refit.judged_model_kept_
