@@ -352,12 +352,13 @@ def ranks_over_folds(selection: RankSelection, val_tree: PrefixTree, data: Episo
 
 @dataclass
 class MergeCandidates:
-    """Per level of the merge test scored: the held-out score, the scores per node and the
-    machine's number of states."""
+    """Per level of the merge test scored: the held-out score, the scores per node, the
+    machine's number of states and the length of its PPR's longest core test."""
 
     scores: dict[float, float] = field(default_factory=dict)
     node_scores: dict[float, np.ndarray] = field(default_factory=dict)
     sizes: dict[float, int] = field(default_factory=dict)
+    longest_tests: dict[float, int] = field(default_factory=dict)  # its PPR's longest core test
 
 
 def merge_candidates(split: tuple[PrefixTree, PrefixTree], max_core_tests: int) -> MergeCandidates:
@@ -379,12 +380,21 @@ def merge_candidates(split: tuple[PrefixTree, PrefixTree], max_core_tests: int) 
             continue  # one state is the PPR of rank 1, which the rank selection scored
         if K > max_core_tests or fit_tree.n_observations * fit_tree.n_actions * K * K > MAX_MERGED_PARAMETERS:
             continue
-        _, initial, m_oa, m_oaq = machine_to_ppr(machine)
+        tests, initial, m_oa, m_oaq = machine_to_ppr(machine)
         lp = held_out_scores(val_tree, initial, m_oa, m_oaq)
         out.scores[a] = float((val_tree.count * lp).sum())
         out.node_scores[a] = lp
         out.sizes[a] = K
+        out.longest_tests[a] = max(map(len, tests))
     return out
+
+
+def _free_parameters(n_obs: int, n_act: int, ppr_rank: int | None = None, machine_states: int | None = None) -> int:
+    """What :func:`choose` counts as a candidate's free parameters: |O| |A| N^2 for the PPR of N
+    core tests, K |O| (|A| - 1) for a machine of K states."""
+    if machine_states is not None:
+        return machine_states * n_obs * (n_act - 1)
+    return n_obs * n_act * ppr_rank * ppr_rank
 
 
 def choose(val_tree: PrefixTree, ppr_scores: np.ndarray | None, merged: MergeCandidates,
@@ -400,10 +410,11 @@ def choose(val_tree: PrefixTree, ppr_scores: np.ndarray | None, merged: MergeCan
     if ppr_scores is None:
         return None
     n_obs, n_act = val_tree.n_observations, val_tree.n_actions
-    cands = [(float((val_tree.count * ppr_scores).sum()), -n_obs * n_act * rank * rank, None, ppr_scores)]
+    cands = [(float((val_tree.count * ppr_scores).sum()), -_free_parameters(n_obs, n_act, ppr_rank=rank), None,
+              ppr_scores)]
     for a, K in merged.sizes.items():
         lp = merged.node_scores[a]
-        cands.append((float((val_tree.count * lp).sum()), -K * n_obs * (n_act - 1), a, lp))
+        cands.append((float((val_tree.count * lp).sum()), -_free_parameters(n_obs, n_act, machine_states=K), a, lp))
     best = max(cands, key=lambda c: c[:2])
     close = [c for c in cands if c is best or within_one_se(val_tree.count, best[3], c[3])]
     return max(close, key=lambda c: (c[1], c[0]))[2]
@@ -660,7 +671,7 @@ def machine_over_ppr(data: EpisodeSet, depth, split: tuple[PrefixTree, PrefixTre
     which biases that fifth toward it. On two-back at 30,000 steps the fifth preferred the PPR of
     3 core tests by 2.7 standard errors, five folds the machine of two-back's memory by 1.7, and
     the machine predicts fresh steps at 0.0050 RMSD against the PPR's 0.0114 (docs/ppr.md,
-    "The machine against the PPR over five folds")."""
+    "The machine against the refined PPR over five folds")."""
     if not merged.scores:
         return None
     alpha = max(merged.scores, key=merged.scores.get)
@@ -668,13 +679,14 @@ def machine_over_ppr(data: EpisodeSet, depth, split: tuple[PrefixTree, PrefixTre
     first = _gain(split[1].count, ppr_scores, machine)
     if first[0] > ONE_TEST_MARGIN * float(np.sqrt(first[1])):
         return None  # the fifth is sure
-    if max_test is not None and max(map(len, machine_to_ppr(merge_states(split[0], alpha))[0])) > max_test:
+    if max_test is not None and merged.longest_tests[alpha] > max_test:
         return None
     folds = OtherFolds(data, depth, lambda fit, fold: _machine_scores(fold, alpha))
     total, var = folds.gain(first, lambda fit, fold: tests_scores(fold, tests, max_history, refit_iterations,
                                                                    refine_iterations, refine_on))
     n_obs, n_act = split[1].n_observations, split[1].n_actions
-    simpler = merged.sizes[alpha] * n_obs * (n_act - 1) < n_obs * n_act * len(tests) ** 2
+    simpler = (_free_parameters(n_obs, n_act, machine_states=merged.sizes[alpha])
+               < _free_parameters(n_obs, n_act, ppr_rank=len(tests)))
     return alpha if simpler and total <= float(np.sqrt(var)) else None
 
 
