@@ -52,6 +52,7 @@ from learning.ppr_select import (
     em_controller,
     em_over_counts,
     final_machine,
+    free_parameters,
     held_out_scores,
     held_out_split,
     machine_over_counts,
@@ -369,11 +370,14 @@ class PPRLearner:
             # at 1000 steps: a machine at the oracle's RMSD lost five folds to the mode controller
             # at 2.6 times it).
             progress("the mode controller by EM")
-            if keep_context:
-                em_won = em_beats_choice(data, depth, split[1], lp, controller_fold_scores)
+            n_obs, n_act = split[1].n_observations, split[1].n_actions
+            if keep_context:  # the controller as the PPR it is kept as (context_core_tests)
+                em_won = em_beats_choice(data, depth, split[1], lp, controller_fold_scores, free_parameters(
+                    n_obs, n_act, ppr_rank=context_core_tests(data, self.max_context_parameters)))
             else:
                 em_won = em_beats_choice(data, depth, split[1], best_scores, lambda fit, fold: tests_scores(
-                    fold, tests, self.max_history, self.refit_iterations, self.refine_iterations, refine_on))
+                    fold, tests, self.max_history, self.refit_iterations, self.refine_iterations, refine_on),
+                    free_parameters(n_obs, n_act, ppr_rank=len(tests)))
             if em_won:
                 alpha_merge, keep_context, keep_em = None, False, True
         if (ranks is not None and len(tests) > 1 and alpha_merge is None and not keep_context and not keep_em

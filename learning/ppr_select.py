@@ -389,11 +389,16 @@ def merge_candidates(split: tuple[PrefixTree, PrefixTree], max_core_tests: int) 
     return out
 
 
-def _free_parameters(n_obs: int, n_act: int, ppr_rank: int | None = None, machine_states: int | None = None) -> int:
+def free_parameters(n_obs: int, n_act: int, ppr_rank: int | None = None, machine_states: int | None = None,
+                     modes: int | None = None) -> int:
     """What :func:`choose` counts as a candidate's free parameters: |O| |A| N^2 for the PPR of N
-    core tests, K |O| (|A| - 1) for a machine of K states."""
+    core tests, K |O| (|A| - 1) for a machine of K states, and for the mode controller of M modes
+    its action distributions, mode transitions and first mode, M |O| (|A| - 1) + M |O| |A| (M - 1)
+    + M - 1."""
     if machine_states is not None:
         return machine_states * n_obs * (n_act - 1)
+    if modes is not None:
+        return modes * n_obs * (n_act - 1) + modes * n_obs * n_act * (modes - 1) + modes - 1
     return n_obs * n_act * ppr_rank * ppr_rank
 
 
@@ -410,11 +415,11 @@ def choose(val_tree: PrefixTree, ppr_scores: np.ndarray | None, merged: MergeCan
     if ppr_scores is None:
         return None
     n_obs, n_act = val_tree.n_observations, val_tree.n_actions
-    cands = [(float((val_tree.count * ppr_scores).sum()), -_free_parameters(n_obs, n_act, ppr_rank=rank), None,
+    cands = [(float((val_tree.count * ppr_scores).sum()), -free_parameters(n_obs, n_act, ppr_rank=rank), None,
               ppr_scores)]
     for a, K in merged.sizes.items():
         lp = merged.node_scores[a]
-        cands.append((float((val_tree.count * lp).sum()), -_free_parameters(n_obs, n_act, machine_states=K), a, lp))
+        cands.append((float((val_tree.count * lp).sum()), -free_parameters(n_obs, n_act, machine_states=K), a, lp))
     best = max(cands, key=lambda c: c[:2])
     close = [c for c in cands if c is best or within_one_se(val_tree.count, best[3], c[3])]
     return max(close, key=lambda c: (c[1], c[0]))[2]
@@ -583,15 +588,19 @@ def em_over_counts(data: EpisodeSet, val_tree: PrefixTree, counts_scores: np.nda
 
 
 def em_beats_choice(data: EpisodeSet, depth, val_tree: PrefixTree, choice_scores: np.ndarray,
-                    choice_of_fold: Callable[[EpisodeSet, tuple[PrefixTree, PrefixTree]], np.ndarray]) -> bool:
+                    choice_of_fold: Callable[[EpisodeSet, tuple[PrefixTree, PrefixTree]], np.ndarray],
+                    choice_parameters: int) -> bool:
     """Where discovery proposes more than one core test: whether the EM candidate
-    (:func:`em_controller`) predicts held-out episodes better than the choice among the others
-    (the refined PPR or the context controller; not a machine, see the learner) by more than one
-    standard error over five folds. ``choice_scores`` are the choice's held-out scores per node on the fixed fifth,
-    ``choice_of_fold(fit, split)`` the same choice learned on a fold's four fifths and scored on
-    its fifth. The fixed fifth screens first: the folds run only where it does not find the EM
-    candidate worse by more than one standard error. Not tried (False) where :func:`em_tried`
-    says no.
+    (:func:`em_controller`) is kept instead of the choice among the others (the refined PPR or
+    the context controller; not a machine, see the learner), by :func:`choose`'s rule applied to
+    the sums over five folds: where it predicts held-out episodes better by more than one
+    standard error, or where it is the simpler model (fewer free parameters than the choice's
+    ``choice_parameters``, :func:`free_parameters`) and the choice is not better by more than
+    one standard error. ``choice_scores`` are the choice's held-out scores per node on the fixed
+    fifth, ``choice_of_fold(fit, split)`` the same choice learned on a fold's four fifths and
+    scored on its fifth. The fixed fifth screens first: the folds run only where it does not find
+    the EM candidate worse by more than ``ONE_TEST_MARGIN`` standard errors (where it is sure, as
+    in :func:`machine_over_ppr`). Not tried (False) where :func:`em_tried` says no.
 
     Why five folds and not the fifth alone: the fifth chose the number of core tests, so the
     refined PPR's score on it is the best of several, and on slow random switches (3000 and
@@ -602,14 +611,24 @@ def em_beats_choice(data: EpisodeSet, depth, val_tree: PrefixTree, choice_scores
     Why a candidate here at all: a mode that switches at random leaves discovery several core
     tests, and the refined PPR of them, a class with |O||A|N^2 parameters and no notion of a
     mode, stays near 2.3 to 3 times the oracle, where the mode controller of two modes is at 1.6
-    to 2."""
+    to 2.
+
+    Why the simpler model where five folds cannot tell: the rule :func:`choose` and
+    :func:`machine_over_ppr` apply. Asking the simpler mode controller to win by a standard error
+    kept the refined PPR on slow-switch at 3000 steps (second set: the mode controller ahead by
+    0.6 nats with a standard error of 3.8) at 0.055 RMSD, where the mode controller predicts at
+    0.027 (docs/ppr.md, "The mode controller"). And why the fifth screens only where it is sure:
+    it is the fifth the choice's rank was chosen on, and at one standard error it refused the mode
+    controller on slow-switch at 10,000 steps (first set: behind by 1.1), which five folds then
+    keep (ahead by 0.7) at 0.019 RMSD, where the refined PPR predicts at 0.024."""
     if not em_tried(data):
         return False
     first = _gain(val_tree.count, _em_scores(four_fifths(data), val_tree), choice_scores)
-    if first[0] < -np.sqrt(first[1]):
-        return False
+    if first[0] < -ONE_TEST_MARGIN * np.sqrt(first[1]):
+        return False  # the fifth is sure
     total, var = OtherFolds(data, depth, choice_of_fold).gain(first, lambda fit, split: _em_scores(fit, split[1]))
-    return bool(total > np.sqrt(var))
+    simpler = free_parameters(val_tree.n_observations, val_tree.n_actions, modes=EM_MODES) < choice_parameters
+    return bool(total > np.sqrt(var) or (simpler and total >= -np.sqrt(var)))
 
 
 def tests_scores(split: tuple[PrefixTree, PrefixTree], tests, max_history, refit_iterations: int,
@@ -685,8 +704,8 @@ def machine_over_ppr(data: EpisodeSet, depth, split: tuple[PrefixTree, PrefixTre
     total, var = folds.gain(first, lambda fit, fold: tests_scores(fold, tests, max_history, refit_iterations,
                                                                    refine_iterations, refine_on))
     n_obs, n_act = split[1].n_observations, split[1].n_actions
-    simpler = (_free_parameters(n_obs, n_act, machine_states=merged.sizes[alpha])
-               < _free_parameters(n_obs, n_act, ppr_rank=len(tests)))
+    simpler = (free_parameters(n_obs, n_act, machine_states=merged.sizes[alpha])
+               < free_parameters(n_obs, n_act, ppr_rank=len(tests)))
     return alpha if simpler and total <= float(np.sqrt(var)) else None
 
 

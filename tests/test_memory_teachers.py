@@ -482,22 +482,37 @@ def test_the_scripts_name_teachers_and_sizes_or_say_what_is_wrong():
 
 @pytest.mark.slow
 def test_the_mode_controller_replaces_the_refined_ppr_where_the_mode_switches_at_random():
-    """slow-switch at 3000 steps (the bench's first set): discovery keeps two core tests and the
-    refined PPR predicts at 0.035, 2.6 times the oracle, at its class's bound (docs/ppr.md, "The
-    mode controller"). The mode controller of two modes beats it over five folds and is kept:
-    0.024, 1.8 times the oracle. On grid-flip at 1000 steps (first set), whose mode is a function
-    of the history, the machine at the oracle's RMSD is kept: the mode controller is not judged
-    against machines where several core tests are kept (merged on a fold's four fifths, this one
-    lost five folds to it)."""
+    """slow-switch at 3000 steps (the bench's two sets): discovery keeps two core tests and the
+    refined PPR predicts at 0.035 and 0.055, 2.6 and 2.9 times the oracle, near its class's
+    bound (docs/ppr.md, "The mode controller"). The mode controller of two modes is kept on both:
+    on the first it beats the PPR over five folds by 3.2 standard errors, on the second five
+    folds cannot tell them (0.2 standard errors) and it is the simpler. Mean over the two sets:
+    0.026, 1.6 times the oracle (issue 11's 2x; 2.46 when the second kept the PPR). At 10,000
+    steps it is kept on both sets too (the first's fifth had the PPR ahead by 1.1 standard
+    errors, not sure enough to refuse it without the folds): 1.9 times the oracle, 2.3 with the
+    PPR. On grid-flip at 1000 steps (first set), whose mode is a function of the history, the
+    machine at the oracle's RMSD is kept: the mode controller is not judged against machines
+    where several core tests are kept (merged on a fold's four fifths, this one lost five folds
+    to it)."""
     from learning.ppr_learn import PPRLearner
     from sim.memory_teachers import bench_sets
 
-    (teacher, _, _, train, test), = [s for s in bench_sets("slow-switch", [3000], 1)]
-    default, without = PPRLearner().fit(train.data), PPRLearner(em=False).fit(train.data)
-    assert default.kept_ == "em" and without.kept_ == "ppr" and without.rank_ == 2
-    got = [evaluate(m, test.data.episodes, test.distributions)["rmsd"]
-           for m in (default.model_, without.model_, oracle(teacher, train))]
+    got = []
+    for teacher, _, _, train, test in bench_sets("slow-switch", [3000], 2):
+        default, without = PPRLearner().fit(train.data), PPRLearner(em=False).fit(train.data)
+        assert default.kept_ == "em" and without.kept_ == "ppr" and without.rank_ == 2
+        got.append([evaluate(m, test.data.episodes, test.distributions)["rmsd"]
+                    for m in (default.model_, without.model_, oracle(teacher, train))])
+    got = np.mean(got, axis=0)
     assert got[0] < 0.75 * got[1] and got[0] < 2.0 * got[2]
+    got = []
+    for teacher, _, _, train, test in bench_sets("slow-switch", [10000], 2):
+        default = PPRLearner().fit(train.data)
+        assert default.kept_ == "em"
+        got.append([evaluate(m, test.data.episodes, test.distributions)["rmsd"]
+                    for m in (default.model_, oracle(teacher, train))])
+    got = np.mean(got, axis=0)
+    assert got[0] < 2.0 * got[1]
 
     (teacher, _, _, train, test), = [s for s in bench_sets("grid-flip", [1000], 1)]
     default = PPRLearner().fit(train.data)

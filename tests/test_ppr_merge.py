@@ -250,3 +250,52 @@ def test_the_machine_is_judged_over_folds_only_where_the_fifth_is_not_sure(monke
     assert len(asked) == 1  # ... the folds ran, and their sums keep the PPR (ahead by 100 SE)
     verdict = (0.5, 1.0)  # the PPR ahead by half a standard error over five folds: the simpler
     assert sel.machine_over_ppr(data, None, split, ppr, merged, tests, None, 20, 300, True) == 0.01
+
+
+def test_the_mode_controller_is_kept_by_the_one_standard_error_rule_over_five_folds(monkeypatch):
+    """:func:`em_beats_choice`: where the fixed fifth finds the mode controller worse than the
+    choice (the refined PPR or the context controller) by more than ONE_TEST_MARGIN standard
+    errors, no fold is run; otherwise the five folds' sums decide by :func:`choose`'s rule: the mode controller
+    is kept where it is ahead by more than one standard error, or where it has fewer free
+    parameters than the choice and is not behind by more than one."""
+    import learning.ppr_select as sel
+
+    data = sample(FAMILY["flip"](), 1000, seed=3).data
+    split = sel.held_out_split(data, None)
+    n = len(split[1].count)
+    em = np.random.default_rng(1).normal(0.0, 0.1, n)
+    monkeypatch.setattr(sel, "_em_scores", lambda fit, val_tree: em)
+    asked = []
+
+    class Folds:  # what five folds would sum to, without learning them
+        def __init__(self, *args):
+            pass
+
+        def gain(self, first, node_scores_of):
+            asked.append(first)
+            return verdict
+
+    monkeypatch.setattr(sel, "OtherFolds", Folds)
+    n_obs, n_act = split[1].n_observations, split[1].n_actions
+    modes = sel.free_parameters(n_obs, n_act, modes=sel.EM_MODES)
+    ppr = sel.free_parameters(n_obs, n_act, ppr_rank=2)
+    assert modes == 2 * n_obs * (n_act - 1) + 2 * n_obs * n_act + 1 < ppr  # simpler than 2 core tests
+
+    def kept(choice_scores, parameters):
+        return sel.em_beats_choice(data, None, split[1], choice_scores, None, parameters)
+
+    verdict = (100.0, 1.0)
+    assert not kept(em + 1.0, ppr) and asked == []  # the choice a whole point ahead at every node
+    close = np.random.default_rng(2).normal(0.0, 0.1, n)  # as often ahead as behind
+    for total, simpler_kept, larger_kept in ((2.0, True, True), (0.5, True, False), (-0.5, True, False),
+                                             (-2.0, False, False)):
+        verdict = (total, 1.0)  # the mode controller's gain over the choice in standard errors
+        assert kept(close, ppr) is simpler_kept
+        assert kept(close, modes - 1) is larger_kept  # a choice with fewer parameters than it
+    assert len(asked) == 8
+    w = split[1].count.astype(float)
+    g0, var = sel._gain(split[1].count, em, close)
+    behind = close + (g0 + 2.0 * np.sqrt(var)) / w.sum()  # the fifth: behind by 2 standard errors
+    assert sel._gain(split[1].count, em, behind)[0] == pytest.approx(-2.0 * np.sqrt(var))
+    verdict = (0.5, 1.0)
+    assert kept(behind, ppr) and len(asked) == 9  # not sure on the fifth: the folds decide
