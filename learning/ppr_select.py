@@ -616,11 +616,12 @@ def em_beats_choice(data: EpisodeSet, depth, val_tree: PrefixTree, choice_scores
     Why the simpler model where five folds cannot tell: the rule :func:`choose` and
     :func:`machine_over_ppr` apply. Asking the simpler mode controller to win by a standard error
     kept the refined PPR on slow-switch at 3000 steps (second set: the mode controller ahead by
-    0.6 nats with a standard error of 3.8) at 0.055 RMSD, where the mode controller predicts at
-    0.027 (docs/ppr.md, "The mode controller"). And why the fifth screens only where it is sure:
-    it is the fifth the choice's rank was chosen on, and at one standard error it refused the mode
-    controller on slow-switch at 10,000 steps (first set: behind by 1.1), which five folds then
-    keep (ahead by 0.7) at 0.019 RMSD, where the refined PPR predicts at 0.024."""
+    0.6 with a standard error of 3.8) at 0.055 RMSD, where the mode controller predicts at 0.027
+    (docs/ppr.md, "The simpler model where five folds cannot tell"). And why the fifth screens
+    only where it is sure: it is the fifth the choice's rank was chosen on, and at one standard
+    error it refused the mode controller on slow-switch at 10,000 steps (first set: behind by 1.1
+    standard errors), which five folds then keep (ahead by 0.7) at 0.019 RMSD, where the refined
+    PPR predicts at 0.024."""
     if not em_tried(data):
         return False
     first = _gain(val_tree.count, _em_scores(four_fifths(data), val_tree), choice_scores)
