@@ -216,7 +216,29 @@ def test_five_folds_keep_the_machine_the_fifth_put_below_the_refined_ppr():
     assert rmsd < 1.2 * best
 
 
-def test_the_machine_is_judged_over_folds_only_where_the_fifth_is_not_sure(monkeypatch):
+@pytest.fixture
+def faked_folds(monkeypatch):
+    """``learning.ppr_select.OtherFolds`` replaced by what five folds would sum to (the fixture's
+    ``verdict``, set by the test), without learning them; the fixed fifth's gains they were asked
+    with are in its ``asked``."""
+    import learning.ppr_select as sel
+
+    class Folds:
+        verdict: tuple[float, float] = (0.0, 1.0)
+        asked: list = []
+
+        def __init__(self, *args):
+            pass
+
+        def gain(self, first, node_scores_of):
+            Folds.asked.append(first)
+            return Folds.verdict
+
+    monkeypatch.setattr(sel, "OtherFolds", Folds)
+    return Folds
+
+
+def test_the_machine_is_judged_over_folds_only_where_the_fifth_is_not_sure(faked_folds):
     """:func:`machine_over_ppr`: beyond ONE_TEST_MARGIN standard errors on the fifth the PPR is
     kept and no fold is run; within it the five folds' sums decide, the machine (the simpler)
     kept where it is within one standard error of the PPR or above it."""
@@ -229,18 +251,8 @@ def test_the_machine_is_judged_over_folds_only_where_the_fifth_is_not_sure(monke
     merged.scores, merged.node_scores, merged.sizes = {0.01: -1.0}, {0.01: np.zeros(n)}, {0.01: 2}
     merged.longest_tests = {0.01: 1}
     tests = [((0, 0),), ((1, 0),)]
-    asked = []
-
-    class Folds:  # what five folds would sum to, without learning them
-        def __init__(self, *args):
-            pass
-
-        def gain(self, first, node_scores_of):
-            asked.append(first)
-            return verdict
-
-    monkeypatch.setattr(sel, "OtherFolds", Folds)
-    verdict = (100.0, 1.0)  # the five folds' sum of the PPR's gain over the machine, its variance
+    asked = faked_folds.asked
+    faked_folds.verdict = (100.0, 1.0)  # the five folds' sum of the PPR's gain over the machine, its variance
     assert sel.machine_over_ppr(data, None, split, np.ones(n), merged, tests, None, 20, 300, True) is None
     assert asked == []  # the PPR ahead at every node by a whole point: the fifth is sure
     ppr = np.random.default_rng(0).normal(0.0, 0.1, n)  # as often ahead as behind: not sure
@@ -248,11 +260,11 @@ def test_the_machine_is_judged_over_folds_only_where_the_fifth_is_not_sure(monke
     assert abs(total) < sel.ONE_TEST_MARGIN * np.sqrt(var)
     assert sel.machine_over_ppr(data, None, split, ppr, merged, tests, None, 20, 300, True) is None
     assert len(asked) == 1  # ... the folds ran, and their sums keep the PPR (ahead by 100 SE)
-    verdict = (0.5, 1.0)  # the PPR ahead by half a standard error over five folds: the simpler
+    faked_folds.verdict = (0.5, 1.0)  # the PPR ahead by half a standard error over five folds: the simpler
     assert sel.machine_over_ppr(data, None, split, ppr, merged, tests, None, 20, 300, True) == 0.01
 
 
-def test_the_mode_controller_is_kept_by_the_one_standard_error_rule_over_five_folds(monkeypatch):
+def test_the_mode_controller_is_kept_by_the_one_standard_error_rule_over_five_folds(monkeypatch, faked_folds):
     """:func:`em_beats_choice`: where the fixed fifth finds the mode controller worse than the
     choice (the refined PPR or the context controller) by more than ONE_TEST_MARGIN standard
     errors, no fold is run; otherwise the five folds' sums decide by :func:`choose`'s rule: the mode controller
@@ -265,17 +277,7 @@ def test_the_mode_controller_is_kept_by_the_one_standard_error_rule_over_five_fo
     n = len(split[1].count)
     em = np.random.default_rng(1).normal(0.0, 0.1, n)
     monkeypatch.setattr(sel, "_em_scores", lambda fit, val_tree: em)
-    asked = []
-
-    class Folds:  # what five folds would sum to, without learning them
-        def __init__(self, *args):
-            pass
-
-        def gain(self, first, node_scores_of):
-            asked.append(first)
-            return verdict
-
-    monkeypatch.setattr(sel, "OtherFolds", Folds)
+    asked = faked_folds.asked
     n_obs, n_act = split[1].n_observations, split[1].n_actions
     modes = sel.free_parameters(n_obs, n_act, modes=sel.EM_MODES)
     ppr = sel.free_parameters(n_obs, n_act, ppr_rank=2)
@@ -284,12 +286,12 @@ def test_the_mode_controller_is_kept_by_the_one_standard_error_rule_over_five_fo
     def kept(choice_scores, parameters):
         return sel.em_beats_choice(data, None, split[1], choice_scores, None, parameters)
 
-    verdict = (100.0, 1.0)
+    faked_folds.verdict = (100.0, 1.0)
     assert not kept(em + 1.0, ppr) and asked == []  # the choice a whole point ahead at every node
     close = np.random.default_rng(2).normal(0.0, 0.1, n)  # as often ahead as behind
     for total, simpler_kept, larger_kept in ((2.0, True, True), (0.5, True, False), (-0.5, True, False),
                                              (-2.0, False, False)):
-        verdict = (total, 1.0)  # the mode controller's gain over the choice in standard errors
+        faked_folds.verdict = (total, 1.0)  # the mode controller's gain over the choice in standard errors
         assert kept(close, ppr) is simpler_kept
         assert kept(close, modes - 1) is larger_kept  # a choice with fewer parameters than it
     assert len(asked) == 8
@@ -297,5 +299,5 @@ def test_the_mode_controller_is_kept_by_the_one_standard_error_rule_over_five_fo
     g0, var = sel._gain(split[1].count, em, close)
     behind = close + (g0 + 2.0 * np.sqrt(var)) / w.sum()  # the fifth: behind by 2 standard errors
     assert sel._gain(split[1].count, em, behind)[0] == pytest.approx(-2.0 * np.sqrt(var))
-    verdict = (0.5, 1.0)
+    faked_folds.verdict = (0.5, 1.0)
     assert kept(behind, ppr) and len(asked) == 9  # not sure on the fifth: the folds decide
