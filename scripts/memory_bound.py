@@ -20,6 +20,11 @@ has, the teacher's number of states and a start at the truth (so no local optimu
   small ridge ``--ridge`` towards the start) from there: the best of the PPRs of the truth's
   rank, the class of the default learner's refined PPR.
 
+With ``--random-starts R`` a third column fits the family's form with the teacher's number of
+modes as a learner would, from R random starts (``learning.baum_welch.ModeControllerEM``, the
+default learner's EM smoothing, tolerance and seed, at most 300 iterations): what stands between
+it and ``controller class`` is EM's local optima, not the data.
+
 Both are scored as scripts/bench_memory_teachers.py scores the default learner (RMSD on 3000
 fresh steps, the bench's training seeds, mean over ``--trials``), with the ratio to the oracle.
 On the deterministic teachers EM from the truth keeps the truth's zeros, so the controller class
@@ -27,6 +32,7 @@ is the oracle there (the merged machine's case); the bound says something on ``r
 
     .venv/bin/python scripts/memory_bound.py                          # random-switch and flip
     .venv/bin/python scripts/memory_bound.py --teachers random-switch --sizes 3000,30000
+    .venv/bin/python scripts/memory_bound.py --teachers three-back --sizes 3000 --random-starts 10
 """
 
 from __future__ import annotations
@@ -50,12 +56,16 @@ def truth_as_ppr(teacher):
     return linear_to_ppr(LinearPolicy(n_obs, n_act, teacher.b0, apply_t))
 
 
-def bounds(teacher, train, test, ridge: float) -> dict[str, float]:
-    """RMSD on ``test`` of the oracle and of the two estimators started at the truth."""
+def bounds(teacher, train, test, ridge: float, random_starts: int = 0) -> dict[str, float]:
+    """RMSD on ``test`` of the oracle and of the two estimators started at the truth, and with
+    ``random_starts`` of the family's form from that many random starts."""
+    from learning.baum_welch import ModeControllerEM
+    from learning.compact import fit_fsc_seen
     from learning.counting import PrefixTree
     from learning.metrics import evaluate
     from learning.ppr import PPRModel
     from learning.ppr_refine import refine
+    from learning.ppr_select import EM_SEED, EM_SMOOTHING, EM_TOL
     from sim.memory_teachers import em_controller_class, oracle
 
     d = train.data
@@ -67,11 +77,16 @@ def bounds(teacher, train, test, ridge: float) -> dict[str, float]:
     r = refine(PrefixTree.from_episodes(d), initial, m_oaq, max_iter=500, ridge=ridge)
     ppr = PPRModel(d.observations, d.actions, [list(t) for t in tests], r.initial,
                    r.m_oaq[:, :, 0].copy(), r.m_oaq)
-    return {"oracle": score(oracle(teacher, train)), "controller class": score(em_controller_class(teacher, d)),
-            "PPR class": score(ppr), "rank": len(tests)}
+    got = {"oracle": score(oracle(teacher, train)), "controller class": score(em_controller_class(teacher, d)),
+           "PPR class": score(ppr), "rank": len(tests)}
+    if random_starts:
+        em = ModeControllerEM(n_modes=teacher.pi.shape[0], n_restarts=random_starts, max_iter=300, tol=EM_TOL,
+                              smoothing=EM_SMOOTHING, seed=EM_SEED)
+        got["from random starts"] = score(fit_fsc_seen(em, d))
+    return got
 
 
-def measure(names, sizes, trials: int, ridge: float) -> list[dict]:
+def measure(names, sizes, trials: int, ridge: float, random_starts: int = 0) -> list[dict]:
     from itertools import groupby
 
     from sim.memory_teachers import bench_sets
@@ -79,12 +94,12 @@ def measure(names, sizes, trials: int, ridge: float) -> list[dict]:
     rows = []
     for name in names:  # the sets of one size follow each other
         for steps, sets in groupby(bench_sets(name, sizes, trials), key=lambda s: s[1]):
-            got = [bounds(teacher, train, test, ridge) for teacher, _, _, train, test in sets]
+            got = [bounds(teacher, train, test, ridge, random_starts) for teacher, _, _, train, test in sets]
             row = {"teacher": name, "steps": steps}
             row.update({k: float(np.mean([g[k] for g in got])) for k in got[0]})
             rows.append(row)
             parts = "  ".join(f"{k} {row[k]:.4f} ({row[k] / row['oracle']:.2f}x)"
-                              for k in ("controller class", "PPR class"))
+                              for k in ("controller class", "PPR class", "from random starts") if k in row)
             print(f"{name:14s} {steps:6d}  oracle {row['oracle']:.4f}  {parts}", flush=True)
     return rows
 
@@ -96,11 +111,15 @@ def main(argv=None) -> int:
     add_family_arguments(p, "random-switch,flip", "1000,3000,6000,30000", 2)
     p.add_argument("--ridge", type=float, default=1e-3,
                    help="ridge of the PPR-class refinement towards its start, the truth (small)")
+    p.add_argument("--random-starts", type=int, default=0, metavar="R",
+                   help="also fit the family's form from R random starts (0: not)")
     a = p.parse_args(argv)
     names, sizes, trials = family_arguments(p, a)
     if a.ridge < 0:
         p.error("--ridge must be at least 0")
-    measure(names, sizes, trials, a.ridge)
+    if a.random_starts < 0:
+        p.error("--random-starts must be at least 0")
+    measure(names, sizes, trials, a.ridge, a.random_starts)
     return 0
 
 
