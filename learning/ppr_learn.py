@@ -101,8 +101,9 @@ class PPRLearner:
     folds must confirm a gain by ``learning.ppr_select.ONE_TEST_MARGIN`` standard errors; of the
     machines and the EM controller confirmed, the one with the largest five-fold gain is the
     choice, which the context controller must exceed. Where more core tests are kept, the mode
-    controller replaces the choice among the others where it predicts held-out episodes better by
-    more than one standard error over five folds (:func:`learning.ppr_select.em_beats_choice`).
+    controller replaces the choice among the others by the one-standard-error rule over five
+    folds: where it predicts held-out episodes better by more than one standard error, or, the
+    simpler, not worse by more than one (:func:`learning.ppr_select.em_beats_choice`).
     ``groups`` (None: on with the noise cutoff) first splits the episodes into groups whose
     observations never meet (:mod:`learning.ppr_components`), learns each group apart with these
     same parameters (``max_core_tests`` and the candidates' budgets then hold per group) and
