@@ -372,7 +372,10 @@ class PPRLearner:
             # at 2.6 times it).
             progress("the mode controller by EM")
             n_obs, n_act = split[1].n_observations, split[1].n_actions
-            if keep_context:  # the controller as the PPR it is kept as (context_core_tests)
+            # free parameters: the context controller counted as a PPR at its cap of core tests
+            # (context_core_tests; the PPR kept may have fewer), the mode controller's fewer than
+            # those of any PPR of two or more core tests
+            if keep_context:
                 em_won = em_beats_choice(data, depth, split[1], lp, controller_fold_scores, free_parameters(
                     n_obs, n_act, ppr_rank=context_core_tests(data, self.max_context_parameters)))
             else:

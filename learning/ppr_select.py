@@ -605,8 +605,9 @@ def em_beats_choice(data: EpisodeSet, depth, val_tree: PrefixTree, choice_scores
     Why five folds and not the fifth alone: the fifth chose the number of core tests, so the
     refined PPR's score on it is the best of several, and on slow random switches (3000 and
     10,000 steps, four training sets) the fifth scored the mode controller below the PPR every
-    time (by 0.1 to 1.4, within 1.3 standard errors) while on fresh traversals it predicts at
-    0.017 to 0.038 against 0.020 to 0.063 (docs/ppr.md, "The mode controller").
+    time (by 0.1 to 1.4, within 1.3 standard errors; with the add-one smoothing it had then)
+    while on fresh traversals it predicts at 0.017 to 0.038 against 0.020 to 0.063 (docs/ppr.md,
+    "The mode controller").
 
     Why a candidate here at all: a mode that switches at random leaves discovery several core
     tests, and the refined PPR of them, a class with |O||A|N^2 parameters and no notion of a

@@ -8,7 +8,7 @@ information. This script measures that gap with two estimators that are *given* 
 has, the teacher's number of states and a start at the truth (so no local optimum is in the way):
 
 - ``controller class``: the maximum-likelihood controller of the family's own form (K modes,
-  a ~ pi[s, o], s' ~ T[s, o, a, s'], pi and T free, b0 the teacher's as the oracle has it), by
+  a ~ pi[s, o], s' ~ T[s, o, a, s'], pi, T and the first mode's b0 free), by
   EM started at the truth. The E-step is the baseline's forward-backward
   (``learning.forward_backward``) on the teacher written as an ``fsc-model`` of modes x
   observations states (``sim.memory_teachers.em_controller_class``); the M-step ties the transition
@@ -20,12 +20,12 @@ has, the teacher's number of states and a start at the truth (so no local optimu
   small ridge ``--ridge`` towards the start) from there: the best of the PPRs of the truth's
   rank, the class of the default learner's refined PPR.
 
-With ``--random-starts R`` a third column fits the family's form with the teacher's number of
-modes as a learner would, from R random starts (``learning.baum_welch.ModeControllerEM``, the
-default learner's EM smoothing, tolerance and seed, at most 300 iterations): what stands between
-it and ``controller class`` is EM's local optima, not the data.
+With ``--random-starts R`` a third column, ``from random starts``, is the controller class's
+fit (the same EM, no smoothing, the same stop) started from R random starts instead of the
+truth (``learning.baum_welch.ModeControllerEM``, the learner's EM seed), the best of them by
+likelihood kept: what it loses against ``controller class`` is EM's local optima alone.
 
-Both are scored as scripts/bench_memory_teachers.py scores the default learner (RMSD on 3000
+All are scored as scripts/bench_memory_teachers.py scores the default learner (RMSD on 3000
 fresh steps, the bench's training seeds, mean over ``--trials``), with the ratio to the oracle.
 On the deterministic teachers EM from the truth keeps the truth's zeros, so the controller class
 is the oracle there (the merged machine's case); the bound says something on ``random-switch``.
@@ -60,12 +60,11 @@ def bounds(teacher, train, test, ridge: float, random_starts: int = 0) -> dict[s
     """RMSD on ``test`` of the oracle and of the two estimators started at the truth, and with
     ``random_starts`` of the family's form from that many random starts."""
     from learning.baum_welch import ModeControllerEM
-    from learning.compact import fit_fsc_seen
     from learning.counting import PrefixTree
     from learning.metrics import evaluate
     from learning.ppr import PPRModel
     from learning.ppr_refine import refine
-    from learning.ppr_select import EM_SEED, EM_SMOOTHING, EM_TOL
+    from learning.ppr_select import EM_SEED
     from sim.memory_teachers import em_controller_class, oracle
 
     d = train.data
@@ -80,9 +79,9 @@ def bounds(teacher, train, test, ridge: float, random_starts: int = 0) -> dict[s
     got = {"oracle": score(oracle(teacher, train)), "controller class": score(em_controller_class(teacher, d)),
            "PPR class": score(ppr), "rank": len(tests)}
     if random_starts:
-        em = ModeControllerEM(n_modes=teacher.pi.shape[0], n_restarts=random_starts, max_iter=300, tol=EM_TOL,
-                              smoothing=EM_SMOOTHING, seed=EM_SEED)
-        got["from random starts"] = score(fit_fsc_seen(em, d))
+        em = ModeControllerEM(n_modes=teacher.pi.shape[0], n_restarts=random_starts, max_iter=2000, tol=1e-10,
+                              smoothing=0.0, seed=EM_SEED)  # em_controller_class's fit, but for the start
+        got["from random starts"] = score(em.fit(d).model_)
     return got
 
 

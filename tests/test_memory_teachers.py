@@ -489,8 +489,8 @@ def test_the_mode_controller_replaces_the_refined_ppr_where_the_mode_switches_at
     folds cannot tell them (0.2 standard errors) and it is the simpler. Mean over the two sets:
     0.026, 1.6 times the oracle (issue 11's 2x; 2.46 when the second kept the PPR). At 10,000
     steps it is kept on both sets too (the first's fifth had the PPR ahead by 1.1 standard
-    errors, not sure enough to refuse it without the folds): 1.9 times the oracle, 2.3 with the
-    PPR. On grid-flip at 1000 steps (first set), whose mode is a function of the history, the
+    errors, not sure enough to refuse it without the folds): 1.9 times the oracle, 2.1 when the
+    first kept the PPR. On grid-flip at 1000 steps (first set), whose mode is a function of the history, the
     machine at the oracle's RMSD is kept: the mode controller is not judged against machines
     where several core tests are kept (merged on a fold's four fifths, this one lost five folds
     to it)."""
