@@ -22,8 +22,8 @@ has, the teacher's number of states and a start at the truth (so no local optimu
 
 With ``--random-starts R`` a third column, ``from random starts``, is the controller class's
 fit (the same EM, no smoothing, the same stop) started from R random starts instead of the
-truth (``learning.baum_welch.ModeControllerEM``, the learner's EM seed), the best of them by
-likelihood kept: what it loses against ``controller class`` is EM's local optima alone.
+truth (``em_controller_class(..., random_starts=R)``, the learner's EM seed), the best of them
+by likelihood kept: what it loses against ``controller class`` is EM's local optima alone.
 
 All are scored as scripts/bench_memory_teachers.py scores the default learner (RMSD on 3000
 fresh steps, the bench's training seeds, mean over ``--trials``), with the ratio to the oracle.
@@ -59,12 +59,10 @@ def truth_as_ppr(teacher):
 def bounds(teacher, train, test, ridge: float, random_starts: int = 0) -> dict[str, float]:
     """RMSD on ``test`` of the oracle and of the two estimators started at the truth, and with
     ``random_starts`` of the family's form from that many random starts."""
-    from learning.baum_welch import ModeControllerEM
     from learning.counting import PrefixTree
     from learning.metrics import evaluate
     from learning.ppr import PPRModel
     from learning.ppr_refine import refine
-    from learning.ppr_select import EM_SEED
     from sim.memory_teachers import em_controller_class, oracle
 
     d = train.data
@@ -79,9 +77,7 @@ def bounds(teacher, train, test, ridge: float, random_starts: int = 0) -> dict[s
     got = {"oracle": score(oracle(teacher, train)), "controller class": score(em_controller_class(teacher, d)),
            "PPR class": score(ppr), "rank": len(tests)}
     if random_starts:
-        em = ModeControllerEM(n_modes=teacher.pi.shape[0], n_restarts=random_starts, max_iter=2000, tol=1e-10,
-                              smoothing=0.0, seed=EM_SEED)  # em_controller_class's fit, but for the start
-        got["from random starts"] = score(em.fit(d).model_)
+        got["from random starts"] = score(em_controller_class(teacher, d, random_starts=random_starts))
     return got
 
 

@@ -481,15 +481,21 @@ def teacher_as_fsc(teacher: MemoryTeacher, observations, actions):
     return FSCModel(observations, actions, initial, psi, eta)
 
 
-def em_controller_class(teacher, data, max_iter: int = 2000, tol: float = 1e-10):
+def em_controller_class(teacher, data, max_iter: int = 2000, tol: float = 1e-10, random_starts: int = 0):
     """The maximum-likelihood controller of the family's form (K modes, pi[s, o, a], T[s, o, a,
     s'] and the first mode's b0 free) on ``data``, by EM started at the teacher's own (pi, T, b0):
     the learner's mode controller (:class:`learning.baum_welch.ModeControllerEM`, no smoothing),
     started at the truth, as an ``fsc-model`` (``teacher_as_fsc``'s layout). Given the teacher's
     number of modes and a start at the truth, it is the best a learner that knows no more of the
-    teacher's structure can expect (scripts/memory_bound.py)."""
+    teacher's structure can expect (scripts/memory_bound.py). With ``random_starts`` R > 0, the
+    same fit from R random starts instead (the learner's EM seed), the most likely kept: what it
+    loses against the start at the truth is EM's local optima."""
     from learning.baum_welch import ModeControllerEM
+    from learning.ppr_select import EM_SEED
 
-    start = teacher_as_fsc(teacher, data.observations, data.actions)
-    return ModeControllerEM(n_modes=teacher.pi.shape[0], init=start, smoothing=0.0, max_iter=max_iter,
-                            tol=tol).fit(data).model_
+    if random_starts:
+        start = {"n_restarts": random_starts, "seed": EM_SEED}
+    else:
+        start = {"init": teacher_as_fsc(teacher, data.observations, data.actions)}
+    return ModeControllerEM(n_modes=teacher.pi.shape[0], smoothing=0.0, max_iter=max_iter, tol=tol,
+                            **start).fit(data).model_
