@@ -10,7 +10,9 @@ through a model with few parameters instead, then writes that model *exactly* as
    ``min_count`` times in the training data (optionally, a suffix reaching back to the reset point
    is kept apart from the same steps later in an episode); Pr(a | state, o) is the count estimate
    smoothed toward the next shorter context (Dirichlet back-off, ``smoothing`` pseudo-counts, the
-   empty context toward uniform), mixed with a share ``floor`` of the uniform distribution. These four choices come from K-fold cross-validation over
+   empty context toward uniform), mixed with a share ``floor`` of the uniform distribution. A
+   context may instead remember the observations of its steps alone (the memory of a teacher
+   whose state is what it perceived). These five choices come from K-fold cross-validation over
    episodes: the simplest model within ``margin`` nats of the best held-out log-likelihood.
    Alternatively any :class:`~learning.fsc.FSCModel` (e.g. from Baum-Welch, :func:`fsc_to_ppr`).
 2. The controller is a linear model of the policy: a state vector x(h) (one-hot over contexts, or
@@ -45,6 +47,8 @@ from learning.ppr import PPRModel
 TOLERANCE = 1e-7
 #: Seed of the fixed assignment of episodes to cross-validation folds.
 FOLD_SEED = 0
+#: What a context may remember of each step: the step (o, a), or its observation alone.
+MEMORIES = ("steps", "observations")
 
 
 # ------------------------------------------------------------------------- the exact conversion
@@ -278,7 +282,9 @@ class ContextTable:
 
     The contexts of step i of an episode with codes c (o * |A| + a) are the plain ones
     ``(False, c[i-j:i])`` for j = 0 .. min(i, order) (the empty one, ROOT, is number 0) and, for
-    i <= order, the one that reaches the reset point, ``(True, c[:i])``. ``plain`` (steps,
+    i <= order, the one that reaches the reset point, ``(True, c[:i])``. With
+    ``observations_only`` a context remembers the observations of its steps alone (c = o), the
+    memory of a teacher whose state is what it perceived; the counts still count (o, a). ``plain`` (steps,
     order + 1) and ``start`` (steps,) hold their numbers, -1 where a step has none.
 
     Numbers are assigned level by level without a loop over steps: the context of j steps is the
@@ -287,7 +293,8 @@ class ContextTable:
     :class:`ContextController`). Counts of a set of the episodes are then one ``np.bincount``.
     """
 
-    def __init__(self, episodes: list[np.ndarray], n_obs: int, n_act: int, order: int) -> None:
+    def __init__(self, episodes: list[np.ndarray], n_obs: int, n_act: int, order: int,
+                 observations_only: bool = False) -> None:
         self.n_obs, self.n_act, self.order = n_obs, n_act, order
         lengths = np.array([len(e) for e in episodes], dtype=np.int64)
         self.begin = np.concatenate([[0], np.cumsum(lengths)])
@@ -298,8 +305,10 @@ class ContextTable:
         self.obs, self.act = steps[:, 0].astype(np.int64), steps[:, 1].astype(np.int64)
         codes = self.obs * n_act + self.act
         self.codes = codes
-        code_list = codes.tolist()
-        n_sym = n_obs * n_act
+        # what a context remembers of a step: (o, a), or o alone
+        memory = self.obs if observations_only else codes
+        code_list = memory.tolist()
+        n_sym = n_obs if observations_only else n_obs * n_act
         self.plain = np.full((n, order + 1), -1, dtype=np.int64)
         self.plain[:, 0] = 0
         self.keys: list = [ROOT]
@@ -308,7 +317,7 @@ class ContextTable:
             idx = np.flatnonzero(self.position >= j)
             if not len(idx):
                 break
-            _, first, inverse = np.unique(level_id[idx] * n_sym + codes[idx - j], return_index=True,
+            _, first, inverse = np.unique(level_id[idx] * n_sym + memory[idx - j], return_index=True,
                                           return_inverse=True)
             level_id[idx] = inverse.ravel()
             self.plain[idx, j] = len(self.keys) + level_id[idx]
@@ -453,7 +462,8 @@ class ContextController:
     """
 
     def __init__(self, counts: dict, smoothing: float, order: int, n_obs: int, n_act: int,
-                 min_count: int = 1, starts: bool = True, floor: float = 0.0) -> None:
+                 min_count: int = 1, starts: bool = True, floor: float = 0.0,
+                 observations_only: bool = False) -> None:
         # Contexts seen at least min_count times: still closed under taking prefixes and suffixes.
         counts = {c: n for c, n in counts.items()
                   if c == ROOT or (len(c[1]) <= order and n.sum() >= min_count and (starts or not c[0]))}
@@ -465,15 +475,17 @@ class ContextController:
         self.probs = (1.0 - floor) * np.stack([probs[c] for c in self.states]) + floor / n_act
         self.n_obs, self.n_act, self.order = n_obs, n_act, order
         self.start = index.get(START, index[ROOT])
-        self.next = self._transitions(index)
+        nxt = self._transitions(index, n_obs if observations_only else n_obs * n_act)
+        # a context of observations alone goes where the observation sends it, whatever the action
+        self.next = np.repeat(nxt, n_act, axis=1) if observations_only else nxt
 
-    def _transitions(self, index: dict) -> np.ndarray:
-        """(S, |O| |A|): the state after each step, the longest context of the history c x. With
+    def _transitions(self, index: dict, n_sym: int) -> np.ndarray:
+        """(S, n_sym): the state after each step x (a context's code of it), the longest context
+        of the history c x. With
         e(c, x) the context c x (cut to ``order`` steps, where it forgets the reset point):
         next(c, x) = e(c, x) when that is a context, else next(parent(c), x). Parents come first
         in ``states``; a context of ``order`` steps has e(c, x) = e(parent(c), x), so its row is
         its parent's, and a shorter one differs from its parent's only at its own children."""
-        n_sym = self.n_obs * self.n_act
         children: dict = {}
         for j, (flag, steps) in enumerate(self.states):
             if steps:
@@ -566,20 +578,25 @@ class ContextPPRLearner:
     into every prediction (no action nearly impossible), ``folds`` the cross-validation folds over episodes (fewer
     episodes than folds: leave one out; one episode: the largest order, the first smoothing),
     ``tol`` the relative residual below which a test column is dependent, ``max_core_tests`` a cap
-    on the core tests (None: the exact rank, the PPR equals the controller).
+    on the core tests (None: the exact rank, the PPR equals the controller), ``memories`` what a
+    context may remember of each step (of :data:`MEMORIES`: the step (o, a), or its observation
+    alone), chosen by the same cross-validation.
 
     Learned attributes: ``model_`` (a :class:`~learning.ppr.PPRModel`), ``controller_`` (the
-    :class:`ContextController`, compact observation ids), ``order_``, ``smoothing_``,
+    :class:`ContextController`, compact observation ids), ``memory_`` (``"steps"`` or
+    ``"observations"``), ``order_``, ``smoothing_``,
     ``min_count_``, ``start_contexts_`` (whether the contexts that reach the reset point are kept
-    apart), ``cv_scores_`` (held-out log-likelihood per order, smoothing, minimum count and use of
-    start contexts), ``core_tests_``, ``rank_``,
+    apart), ``cv_scores_`` (held-out log-likelihood per memory (in the order observations, steps,
+    of those asked for), order, smoothing, minimum count and use of start contexts), ``core_tests_``, ``rank_``,
     ``n_states_`` (controller states after minimisation), ``n_steps_``.
     """
 
     def __init__(self, orders=(0, 1, 2, 3, 4, 6, 8), smoothings=(0.05, 0.2, 1.0, 5.0, 25.0, 100.0),
                  min_counts=(1, 2, 3), folds: int = 5, margin: float = 2.0, floor: float = 1e-3,
-                 tol: float = TOLERANCE, max_core_tests: int | None = None) -> None:
+                 tol: float = TOLERANCE, max_core_tests: int | None = None,
+                 memories=MEMORIES) -> None:
         self.margin = margin
+        self.memories = memories
         self.floor = floor
         self.orders = orders
         self.smoothings = smoothings
@@ -597,6 +614,9 @@ class ContextPPRLearner:
             raise UserInputError(f"floor must be in [0, 1), got {self.floor!r}")
         if self.folds < 2:
             raise UserInputError(f"folds must be at least 2, got {self.folds!r}")
+        if not len(self.memories) or not set(self.memories) <= set(MEMORIES):
+            raise UserInputError(f"memories must be a non-empty list of {', '.join(map(repr, MEMORIES))}, "
+                                 f"got {self.memories!r}")
 
     def fit(self, data: EpisodeSet) -> ContextPPRLearner:
         """Learn the controller (:meth:`fit_controller`) and write it as a PPR: ``model_``."""
@@ -624,8 +644,10 @@ class ContextPPRLearner:
         n_obs, n_act = len(used) + 1, data.n_actions
         episodes = [e for e in episodes if len(e)]
         orders, smoothings, mins = list(self.orders), list(self.smoothings), list(self.min_counts)
+        # observations alone first: at the same order, the simpler memory
+        memories = [m for m in MEMORIES[::-1] if m in self.memories]
         flags = [True, False]
-        shape = (len(orders), len(smoothings), len(mins), len(flags))
+        shape = (len(memories), len(orders), len(smoothings), len(mins), len(flags))
         scores = np.zeros(shape)
         if len(episodes) >= 2:
             folds = min(self.folds, len(episodes))
@@ -634,31 +656,36 @@ class ContextPPRLearner:
             # total minus the fold's own (counts are sums of ones: exact)
             distinct, held, copies = _distinct([[e for e, g in zip(episodes, fold) if g == f]
                                                 for f in range(folds)])
-            table = ContextTable(distinct, n_obs, n_act, max(orders))
-            total = table.counts(copies.sum(axis=1))
-            for f in range(folds):
-                others = total - table.counts(copies[:, f])
-                scores += table.held_out_log_likelihood(others, held[f], copies[:, f], orders, smoothings,
-                                                        mins, flags, self.floor)
+            tables = [ContextTable(distinct, n_obs, n_act, max(orders), m == "observations") for m in memories]
+            for table, out in zip(tables, scores):
+                total = table.counts(copies.sum(axis=1))
+                for f in range(folds):
+                    others = total - table.counts(copies[:, f])
+                    out += table.held_out_log_likelihood(others, held[f], copies[:, f], orders, smoothings,
+                                                         mins, flags, self.floor)
             # The simplest model within ``margin`` nats of the best held-out score (the deeper
             # contexts often win by a fraction of a nat on small data): fewest steps of memory,
-            # then no start contexts, then the largest minimum count; the best score among those.
+            # then observations alone, then no start contexts, then the largest minimum count;
+            # the best score among those.
             near = np.argwhere(scores >= scores.max() - self.margin)
-            key = min((orders[k], flags[f], -mins[m]) for k, _, m, f in near)
+            key = min((orders[k], u, flags[f], -mins[m]) for u, k, _, m, f in near)
             pick = [(scores[tuple(c)], tuple(c)) for c in near
-                    if (orders[c[0]], flags[c[3]], -mins[c[2]]) == key]
-            ki, si, mi, fi = max(pick)[1]
+                    if (orders[c[1]], c[0], flags[c[4]], -mins[c[3]]) == key]
+            ui, ki, si, mi, fi = max(pick)[1]
+            table = tables[ui]
+            total = table.counts(copies.sum(axis=1))
         else:
-            ki, si, mi, fi = int(np.argmax(orders)), 0, 0, 0
+            ui, ki, si, mi, fi = len(memories) - 1, int(np.argmax(orders)), 0, 0, 0
             distinct, _, copies = _distinct([episodes])
-            table = ContextTable(distinct, n_obs, n_act, max(orders))
+            table = ContextTable(distinct, n_obs, n_act, max(orders), memories[ui] == "observations")
             total = table.counts(copies[:, 0])
         self.cv_scores_ = scores
+        self.memory_ = memories[ui]
         self.order_, self.smoothing_ = int(orders[ki]), float(smoothings[si])
         self.min_count_, self.start_contexts_ = int(mins[mi]), bool(flags[fi])
         counts = table.as_dict(total)
         ctl = ContextController(counts, self.smoothing_, self.order_, n_obs, n_act, self.min_count_,
-                                self.start_contexts_, self.floor).minimised()
+                                self.start_contexts_, self.floor, self.memory_ == "observations").minimised()
         self.controller_ = ctl
         self.n_states_ = len(ctl.states)
         self.used_, self.mapping_ = used, mapping

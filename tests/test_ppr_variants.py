@@ -8,7 +8,7 @@ import pytest
 from learning.episodes import EpisodeSet
 from learning.fsc import FSCModel
 from learning.ppr import PPRModel
-from learning.ppr_variants import ContextPPRLearner, fsc_to_ppr
+from learning.ppr_variants import MEMORIES, ContextPPRLearner, fsc_to_ppr
 
 
 def random_fsc(rng, k=3, n_obs=4, n_act=3) -> FSCModel:
@@ -67,12 +67,14 @@ def test_the_ppr_is_saved_and_read_back(tmp_path):
     np.testing.assert_array_equal(back.predict_episode(e), model.predict_episode(e))
 
 
-def test_context_learner_ppr_equals_its_controller():
+@pytest.mark.parametrize("memory", MEMORIES)
+def test_context_learner_ppr_equals_its_controller(memory):
     rng = np.random.default_rng(5)
     fsc = random_fsc(rng)
     data = EpisodeSet(fsc.observations, fsc.actions, sample_episodes(fsc, rng, n=40))
-    learner = ContextPPRLearner(orders=(0, 1, 2))
+    learner = ContextPPRLearner(orders=(1, 2), memories=(memory,))
     assert learner.fit(data) is learner
+    assert learner.memory_ == memory
     _, mapping, _ = data.compact_observations()
     for episode in sample_episodes(fsc, rng, n=10):
         compact = np.column_stack([mapping[episode[:, 0]], episode[:, 1]])
@@ -80,7 +82,8 @@ def test_context_learner_ppr_equals_its_controller():
         assert np.abs(learner.model_.predict_episode(episode) - want).max() < 1e-9
 
 
-def test_controller_scores_a_prefix_tree_as_its_ppr_does():
+@pytest.mark.parametrize("memory", MEMORIES)
+def test_controller_scores_a_prefix_tree_as_its_ppr_does(memory):
     """What the default learner's context candidate relies on: the controller's score of each
     held-out step equals that of its exact PPR (eq. 5 along eq. 4), unseen observations
     included."""
@@ -90,7 +93,7 @@ def test_controller_scores_a_prefix_tree_as_its_ppr_does():
     rng = np.random.default_rng(8)
     fsc = random_fsc(rng, n_obs=5)
     data = EpisodeSet(fsc.observations, fsc.actions, [e[e[:, 0] != 4] for e in sample_episodes(fsc, rng, n=40, n_obs=5)])
-    learner = ContextPPRLearner(orders=(0, 1, 2)).fit(data)
+    learner = ContextPPRLearner(orders=(1, 2), memories=(memory,)).fit(data)
     held = PrefixTree.from_episodes(EpisodeSet(fsc.observations, fsc.actions, sample_episodes(fsc, rng, n=15, n_obs=5)))
     assert 4 in held.obs  # an observation the learner never saw
     got = learner.controller_.node_scores(held, learner.mapping_)
@@ -98,7 +101,8 @@ def test_controller_scores_a_prefix_tree_as_its_ppr_does():
     np.testing.assert_allclose(got, want, atol=1e-9)
 
 
-def test_each_fold_counted_once_gives_the_counts_of_the_others():
+@pytest.mark.parametrize("observations_only", [False, True])
+def test_each_fold_counted_once_gives_the_counts_of_the_others(observations_only):
     """One table over every fold: the total minus a fold's own counts is what counting the other
     folds alone gives, context for context (repeated episodes counted by their copies)."""
     from learning.ppr_variants import ContextTable, _distinct
@@ -108,16 +112,17 @@ def test_each_fold_counted_once_gives_the_counts_of_the_others():
     folds = [sample_episodes(fsc, rng, n=6) for _ in range(4)]
     folds[2] += folds[0][:2]  # the same episodes in two folds
     distinct, _, copies = _distinct(folds)
-    table = ContextTable(distinct, 5, 3, 3)
+    table = ContextTable(distinct, 5, 3, 3, observations_only)
     rest = table.as_dict(table.counts(copies.sum(axis=1)) - table.counts(copies[:, 1]))
     alone_distinct, _, alone_copies = _distinct([folds[0] + folds[2] + folds[3]])
-    alone = ContextTable(alone_distinct, 5, 3, 3)
+    alone = ContextTable(alone_distinct, 5, 3, 3, observations_only)
     want = alone.as_dict(alone.counts(alone_copies[:, 0]))
     assert rest.keys() == want.keys()
     assert all(np.array_equal(rest[c], want[c]) for c in want)
-    # a context of j steps after step i is the j steps before it; the reset point's own below
+    # a context of j steps after step i is the j steps before it (their observations alone with
+    # observations_only); the reset point's own below
     e = distinct[0]
-    codes = (e[:, 0] * 3 + e[:, 1]).tolist()
+    codes = (e[:, 0] if observations_only else e[:, 0] * 3 + e[:, 1]).tolist()
     i = min(3, len(e) - 1)
     assert [table.keys[g] for g in table.plain[i, : i + 1]] == [(False, tuple(codes[i - j: i])) for j in range(i + 1)]
     assert table.keys[table.start[i]] == (True, tuple(codes[:i]))
@@ -158,6 +163,62 @@ def test_context_learner_learns_memory():
     assert p[1, 1] > 0.85
 
 
+def window_teacher_data(seed: int, back: int, n_episodes: int, sample_seed: int, length: int = 8):
+    """Episodes of a teacher whose action depends on the observation it perceived ``back`` steps
+    before and on the one it perceives now (a policy drawn with ``seed``; 2 observations drawn
+    with a probability that depends on the last action, so the world answers the teacher),
+    sampled with ``sample_seed``, and the teacher's own distribution at each step."""
+    rng = np.random.default_rng(seed)
+    pi = rng.dirichlet(np.ones(3) * 0.7, size=(2, 2))  # (observation back steps ago, now)
+    p_obs1 = rng.uniform(0.2, 0.8, size=3)  # Pr(o = 1 | the last action)
+    rng = np.random.default_rng(sample_seed)
+    episodes, truth = [], []
+    for _ in range(n_episodes):
+        seen, steps, dists = [0] * back, [], []
+        a = 0
+        for _ in range(length):
+            o = int(rng.random() < p_obs1[a])
+            p = pi[seen[-back], o]
+            a = int(rng.choice(3, p=p))
+            seen.append(o)
+            steps.append((o, a))
+            dists.append(p)
+        episodes.append(np.array(steps))
+        truth.append(np.array(dists))
+    return EpisodeSet(["o0", "o1"], ["f", "l", "r"], episodes), truth
+
+
+@pytest.mark.parametrize("seed,back", [(0, 2), (1, 3), (2, 3), (3, 4)])
+def test_a_teacher_that_remembers_what_it_perceived_is_learned_with_observations_alone(seed, back):
+    """Where the teacher's memory is the observations of the last few steps, contexts of the
+    observations alone are its memory, of |O|^k contexts where (o, a) steps need (|O||A|)^k:
+    the cross-validation keeps them, with the teacher's depth, and they predict better than the
+    contexts of whole steps learned on the same episodes."""
+    data, _ = window_teacher_data(seed, back, 400, sample_seed=1)
+    test, truth = window_teacher_data(seed, back, 300, sample_seed=2)
+    both = ContextPPRLearner().fit(data)
+    steps = ContextPPRLearner(memories=("steps",)).fit(data)
+    assert both.memory_ == "observations" and both.order_ >= back
+    # the teacher's distributions against the PPR's predictions (eq. 5 along eq. 4)
+    def rmsd(model):
+        return np.sqrt(np.mean([(model.predict_episode(e) - d) ** 2 for e, d in zip(test.episodes, truth)]))
+    assert rmsd(both.model_) < 0.7 * rmsd(steps.model_)
+
+
+def test_a_teacher_that_remembers_its_own_action_keeps_contexts_of_whole_steps():
+    """The other side: a teacher that repeats its last action (the observation tells nothing)
+    needs the action in its context, and the cross-validation does not drop it."""
+    rng = np.random.default_rng(11)
+    episodes = []
+    for _ in range(300):
+        a = [int(rng.integers(3))]
+        for _ in range(5):
+            a.append(a[-1] if rng.random() < 0.9 else int(rng.integers(3)))
+        episodes.append(np.column_stack([rng.integers(2, size=6), a]))
+    learner = ContextPPRLearner().fit(EpisodeSet(["o0", "o1"], ["a", "b", "c"], episodes))
+    assert learner.memory_ == "steps" and learner.order_ >= 1
+
+
 def test_unseen_observations_predict_uniform_and_parameters_are_stored():
     data = EpisodeSet(["a", "b", "c"], ["x", "y"], [np.array([[0, 0], [1, 1], [0, 0]])] * 3)
     learner = ContextPPRLearner(orders=(0, 1), smoothings=(0.5,), folds=3)
@@ -166,5 +227,7 @@ def test_unseen_observations_predict_uniform_and_parameters_are_stored():
     np.testing.assert_allclose(model.predict_episode(np.array([[2, 0]]))[0], [0.5, 0.5])
     with pytest.raises(ValueError):
         ContextPPRLearner(folds=1).fit(data)
+    with pytest.raises(ValueError, match="memories"):
+        ContextPPRLearner(memories=("actions",)).fit(data)
     with pytest.raises(ValueError):
         ContextPPRLearner().fit(EpisodeSet(["a"], ["x"], []))
