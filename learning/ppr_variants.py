@@ -586,7 +586,7 @@ class ContextPPRLearner:
     :class:`ContextController`, compact observation ids), ``memory_`` (``"steps"`` or
     ``"observations"``), ``order_``, ``smoothing_``,
     ``min_count_``, ``start_contexts_`` (whether the contexts that reach the reset point are kept
-    apart), ``cv_scores_`` (held-out log-likelihood per memory (in the order observations, steps,
+    apart), ``cv_scores_`` (held-out log-likelihood per memory (in the order of :data:`MEMORIES`,
     of those asked for), order, smoothing, minimum count and use of start contexts), ``core_tests_``, ``rank_``,
     ``n_states_`` (controller states after minimisation), ``n_steps_``.
     """
@@ -644,8 +644,7 @@ class ContextPPRLearner:
         n_obs, n_act = len(used) + 1, data.n_actions
         episodes = [e for e in episodes if len(e)]
         orders, smoothings, mins = list(self.orders), list(self.smoothings), list(self.min_counts)
-        # observations alone first: at the same order, the simpler memory
-        memories = [m for m in MEMORIES[::-1] if m in self.memories]
+        memories = [m for m in MEMORIES if m in self.memories]
         flags = [True, False]
         shape = (len(memories), len(orders), len(smoothings), len(mins), len(flags))
         scores = np.zeros(shape)
@@ -657,25 +656,26 @@ class ContextPPRLearner:
             distinct, held, copies = _distinct([[e for e, g in zip(episodes, fold) if g == f]
                                                 for f in range(folds)])
             tables = [ContextTable(distinct, n_obs, n_act, max(orders), m == "observations") for m in memories]
-            for table, out in zip(tables, scores):
-                total = table.counts(copies.sum(axis=1))
+            totals = [table.counts(copies.sum(axis=1)) for table in tables]
+            for table, total, out in zip(tables, totals, scores):
                 for f in range(folds):
                     others = total - table.counts(copies[:, f])
                     out += table.held_out_log_likelihood(others, held[f], copies[:, f], orders, smoothings,
                                                          mins, flags, self.floor)
             # The simplest model within ``margin`` nats of the best held-out score (the deeper
             # contexts often win by a fraction of a nat on small data): fewest steps of memory,
-            # then observations alone, then no start contexts, then the largest minimum count;
-            # the best score among those.
+            # then (o, a) steps (observations alone only where no model of steps of as few is
+            # within the margin: on small data that remembers the chair's actions, a tie is noise,
+            # and the observations alone lost it on pathfinding and the obstacle task), then no
+            # start contexts, then the largest minimum count; the best score among those.
             near = np.argwhere(scores >= scores.max() - self.margin)
             key = min((orders[k], u, flags[f], -mins[m]) for u, k, _, m, f in near)
             pick = [(scores[tuple(c)], tuple(c)) for c in near
                     if (orders[c[1]], c[0], flags[c[4]], -mins[c[3]]) == key]
             ui, ki, si, mi, fi = max(pick)[1]
-            table = tables[ui]
-            total = table.counts(copies.sum(axis=1))
+            table, total = tables[ui], totals[ui]
         else:
-            ui, ki, si, mi, fi = len(memories) - 1, int(np.argmax(orders)), 0, 0, 0
+            ui, ki, si, mi, fi = 0, int(np.argmax(orders)), 0, 0, 0
             distinct, _, copies = _distinct([episodes])
             table = ContextTable(distinct, n_obs, n_act, max(orders), memories[ui] == "observations")
             total = table.counts(copies[:, 0])
