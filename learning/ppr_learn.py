@@ -93,7 +93,10 @@ class PPRLearner:
     written as a PPR of at most ``max_context_parameters`` stored parameters (None:
     ``learning.ppr_select.MAX_CONTEXT_PARAMETERS``),
     and keeps it where it predicts the held-out fifth better than the choice among the others by
-    more than one standard error. Where discovery proposes one core test (a reactive teacher's
+    more than one standard error; where that choice is the refined PPR of two or more core tests
+    and the fifth cannot tell the two within ``learning.ppr_select.ONE_TEST_MARGIN`` standard
+    errors, where it predicts better by more than one over five folds
+    (:meth:`learning.ppr_select.ContextCandidate.over_ppr`). Where discovery proposes one core test (a reactive teacher's
     case; with ``context`` on) the machines, the controller and, with ``em`` (None: on with the
     noise cutoff), the mode controller learned by EM
     (:func:`learning.ppr_select.em_controller`: two hidden modes, acting on the current
@@ -318,13 +321,29 @@ class PPRLearner:
                 return alpha, best, (None, False)
             return alpha, best, candidate.decide(best, machine=alpha)
 
+        all_tests, judged = tests, {}
+
+        def context_verdict(rank: int):
+            """:func:`context_against` of ``rank``, with the context controller's verdict from five
+            folds where the choice is the refined PPR of two or more core tests and the fifth
+            cannot tell the two apart (:meth:`ContextCandidate.over_ppr`)."""
+            alpha, best, verdict = context_against(rank)
+            if candidate is None or rank < 2 or alpha is not None or best is None:
+                return alpha, best, verdict
+            if rank not in judged:
+                judged[rank] = candidate.over_ppr(best, lambda fit, fold: tests_scores(
+                    fold, all_tests[:rank], self.max_history, self.refit_iterations, self.refine_iterations,
+                    refine_on))
+            return alpha, best, verdict if judged[rank] is None else judged[rank]
+
         if ranks is not None and ranks.undecided:
             # The folds choose among the numbers the fifth scored. Where the controller beats the
             # choice of every one of them it is kept whatever they choose, so they are not run
             # (the same model, without their cost: 35 of 48 s on one whole route of 40
-            # repetitions); otherwise they decide as always.
+            # repetitions); otherwise they decide as always. Over the fifth's own choice, "beats"
+            # is five folds' verdict where the fifth cannot tell.
             order = [ranks.keep] + [r for r in range(1, len(ranks.scores) + 1) if r != ranks.keep]
-            if not all(context_against(r)[2][1] for r in order):
+            if not (all(context_against(r)[2][1] for r in order) and context_verdict(ranks.keep)[2][1]):
                 progress("five folds over the numbers of core tests")
                 ranks = ranks_over_folds(ranks, split[1], data, depth, tests, self.max_history,
                                          self.refit_iterations, self.refine_iterations, refine_on)
@@ -333,7 +352,7 @@ class PPRLearner:
             self.cross_validation_scores_ = ranks.cross_validation_scores
             tests, columns = tests[:keep], columns[:keep]
             iterations = ranks.iterations[keep - 1]
-        alpha_merge, best_scores, (lp, keep_context) = context_against(len(tests))
+        alpha_merge, best_scores, (lp, keep_context) = context_verdict(len(tests))
         # the counts kept although discovery proposed more, and the fifth alone prefers a machine
         # or the context controller to them: those must beat the counts as where one test is
         # proposed, over five folds by ONE_TEST_MARGIN standard errors (a reactive obstacle

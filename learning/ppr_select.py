@@ -779,6 +779,37 @@ class ContextCandidate:
             self._over_machine[alpha] = beats_machine_over_folds(self.data, self.depth, alpha, gain)
         return self._over_machine[alpha]
 
+    def over_ppr(self, ppr_scores: np.ndarray, ppr_of_fold) -> tuple[np.ndarray, bool] | None:
+        """Where more than one core test is kept and the choice is the refined PPR
+        (``ppr_scores``, its held-out scores per node on the fifth): where the fifth cannot tell
+        the controller from it, within ``ONE_TEST_MARGIN`` standard errors either way, five
+        folds decide by :func:`choose`'s rule for the larger model: the controller is kept
+        where it is ahead over the five folds by more than one standard error (its cut PPR then
+        not behind the refined PPR on the fifth by more than one). ``ppr_of_fold(fit, split)``
+        is the refined PPR learned on a fold's four fifths and scored on its fifth. Returns
+        (the scores per node of what the controller gives, whether it is kept), or None where
+        the fifth is sure and its verdict (:meth:`decide`) stands.
+
+        Why: the fifth chose the PPR's number of core tests, so its score there is the best of
+        several, and a fifth of few episodes is noisy either way. On B -> C alone at 20
+        repetitions (seed 202: a fifth of 4 episodes) it refused the controller, behind by 1.1
+        with a standard error of 1.7, which five folds put ahead by 103 (9.3) and which
+        predicts fresh traversals at 0.224 against the PPR's 0.242; on three-back at 10,000
+        steps, with contexts of observations alone, it kept the controller (ahead by 2.5, 2.2)
+        over a refined PPR that predicts better (0.017 against 0.023), where five folds cannot
+        tell them (+2.6, 6.4) and the PPR stays (docs/ppr.md, "Contexts of observations
+        alone")."""
+        _, lp = self.controller()
+        first = _gain(self.val_tree.count, lp, ppr_scores)
+        if abs(first[0]) > ONE_TEST_MARGIN * np.sqrt(first[1]):
+            return None  # the fifth is sure
+        self.progress("the context controller against the refined PPR over five folds")
+        total, var = OtherFolds(self.data, self.depth, ppr_of_fold).gain(first, controller_fold_scores)
+        if total <= np.sqrt(var):
+            return lp, False
+        lp = self.ppr_scores()
+        return lp, not _beats(self.val_tree.count, ppr_scores, lp)
+
     def decide(self, best_scores: np.ndarray | None, over_folds=None, machine: float | None = None):
         """The held-out scores per node of the controller's PPR learned on the four
         fifths, and whether it is to be kept: its held-out score beats

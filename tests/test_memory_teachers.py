@@ -421,9 +421,9 @@ def test_the_quadratic_score_keeps_what_predicts_better_where_the_log_score_is_c
     the log score on the fifth put them 64 nats lower, because seven held-out steps the strict
     model calls impossible (at most 1e-6, eq. 5's clipping at 0) cost it 88 nats; on the other
     steps it is ahead by 24. The quadratic score, bounded at 2 a step, ranks them as the RMSD
-    does. And the default, scored so, keeps a refined PPR on both sets: measured 0.0945 and
-    0.0971, a mean 3.9 times the oracle's, where with the log score it kept the context
-    controller at 0.134 and 0.133 (5.4 times)."""
+    does. (The default, scored so, kept a refined PPR on both sets, 0.0945 and 0.0971, 3.9 times
+    the oracle's, where with the log score it kept the context controller of (o, a) steps at
+    0.134 and 0.133; it now keeps contexts of observations alone, the next test.)"""
     from learning.counting import PrefixTree
     from learning.policy_matrix import columns_for
     from learning.ppr import PPRModel
@@ -463,10 +463,29 @@ def test_the_quadratic_score_keeps_what_predicts_better_where_the_log_score_is_c
     assert gain[impossible].sum() < gain.sum() and gain[~impossible].sum() > 10  # ... carried by those steps
     assert float((w * (quad_s - quad_p)).sum()) > 0  # the quadratic score: the strict tests
     assert on_all_the_data(strict) < 0.8 * on_all_the_data(loose[:2])  # ... which predict better
-    got = [[evaluate(PPRLearner().fit(tr.data).model_, te.data.episodes, te.distributions)["rmsd"],
-            evaluate(oracle(t, tr), te.data.episodes, te.distributions)["rmsd"]] for t, _, _, tr, te in sets]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name,steps", [("three-back", 3000), ("two-back", 1000)])
+def test_a_memory_of_what_was_perceived_is_learned_by_contexts_of_observations_alone(name, steps):
+    """Teachers whose state is the observations of the last few steps (three-back, a variant never
+    used to choose a default, and two-back): the context candidate with contexts of observations
+    alone, |O|^k of them for k steps of memory, is kept on both of the bench's sets and brings
+    the default within twice the oracle (three-back at 3000 steps 3.89 -> 1.65 times, two-back
+    at 1000 steps 3.37 -> 1.39, means over the two sets; docs/ppr.md, "Contexts of observations
+    alone"), where the refined PPR of 4 core tests or the contexts of (o, a) steps, |O||A| times
+    more a step back, were kept before. Asserted: the issue's 2x, on the mean over the two sets."""
+    from learning.ppr_learn import PPRLearner
+    from sim.memory_teachers import bench_sets
+
+    got = []
+    for teacher, _, _, train, test in bench_sets(name, [steps], 2):
+        learner = PPRLearner().fit(train.data)
+        assert learner.kept_ == "context"
+        got.append([evaluate(m, test.data.episodes, test.distributions)["rmsd"]
+                    for m in (learner.model_, oracle(teacher, train))])
     default, best = np.mean(got, axis=0)
-    assert default <= 4.3 * best  # 3.9 measured; 5.4 with the log score
+    assert default <= 2.0 * best
 
 
 def test_the_scripts_name_teachers_and_sizes_or_say_what_is_wrong():

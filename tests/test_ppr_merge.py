@@ -301,3 +301,37 @@ def test_the_mode_controller_is_kept_by_the_one_standard_error_rule_over_five_fo
     assert sel._gain(split[1].count, em, behind)[0] == pytest.approx(-2.0 * np.sqrt(var))
     faked_folds.verdict = (0.5, 1.0)
     assert kept(behind, ppr) and len(asked) == 9  # not sure on the fifth: the folds decide
+
+
+def test_the_context_controller_is_judged_against_the_refined_ppr_over_folds_where_the_fifth_is_not_sure(
+        monkeypatch, faked_folds):
+    """:meth:`ContextCandidate.over_ppr`: beyond ONE_TEST_MARGIN standard errors on the fifth,
+    either way, the fifth's verdict stands (None) and no fold is run; within it the five folds'
+    sums decide by :func:`choose`'s rule for the larger model: the controller is kept where it is
+    ahead by more than one standard error (its cut PPR then not behind the refined PPR on the
+    fifth by more than one), refused otherwise."""
+    import learning.ppr_select as sel
+
+    data = sample(FAMILY["flip"](), 1000, seed=3).data
+    split = sel.held_out_split(data, None)
+    n = len(split[1].count)
+    controller = np.random.default_rng(1).normal(0.0, 0.1, n)
+    candidate = sel.ContextCandidate(data, split[1])
+    monkeypatch.setattr(candidate, "controller", lambda: (None, controller))
+    cut = {"scores": controller}
+    monkeypatch.setattr(candidate, "ppr_scores", lambda: cut["scores"])
+    asked = faked_folds.asked
+    faked_folds.verdict = (100.0, 1.0)  # the controller's five-fold gain over the PPR, its variance
+    assert candidate.over_ppr(controller + 1.0, None) is None  # the PPR a point ahead at every node
+    assert candidate.over_ppr(controller - 1.0, None) is None  # ... or behind: the fifth is sure
+    assert asked == []
+    close = np.random.default_rng(2).normal(0.0, 0.1, n)  # as often ahead as behind
+    for total, kept in ((2.0, True), (1.0, False), (0.5, False), (-2.0, False)):
+        faked_folds.verdict = (total, 1.0)
+        lp, keep = candidate.over_ppr(close, None)
+        assert keep is kept
+        assert lp is controller  # the controller's scores, or its cut PPR's (here the same)
+    assert len(asked) == 4
+    cut["scores"] = close - 1.0  # the cut PPR a point behind the refined PPR at every node
+    faked_folds.verdict = (2.0, 1.0)
+    assert candidate.over_ppr(close, None)[1] is False
