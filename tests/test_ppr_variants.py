@@ -146,16 +146,22 @@ def test_context_learner_recovers_a_reactive_policy():
     np.testing.assert_allclose(got, table, atol=0.03)
 
 
-def test_context_learner_learns_memory():
-    """A teacher that repeats its previous action: one step of memory is needed and found."""
-    rng = np.random.default_rng(7)
+def repeating_teacher(seed: int, observations: list[str]) -> EpisodeSet:
+    """300 episodes of 6 steps of a teacher that repeats its previous action (probability 0.9)
+    whatever it perceives, the observations drawn uniformly from ``observations``."""
+    rng = np.random.default_rng(seed)
     episodes = []
     for _ in range(300):
         a = [int(rng.integers(3))]
         for _ in range(5):
             a.append(a[-1] if rng.random() < 0.9 else int(rng.integers(3)))
-        episodes.append(np.column_stack([np.zeros(6, int), a]))
-    data = EpisodeSet(["o"], ["a", "b", "c"], episodes)
+        episodes.append(np.column_stack([rng.integers(len(observations), size=6), a]))
+    return EpisodeSet(observations, ["a", "b", "c"], episodes)
+
+
+def test_context_learner_learns_memory():
+    """A teacher that repeats its previous action: one step of memory is needed and found."""
+    data = repeating_teacher(7, ["o"])
     learner = ContextPPRLearner().fit(data)
     assert learner.order_ >= 1
     assert learner.rank_ >= 2
@@ -208,14 +214,7 @@ def test_a_teacher_that_remembers_what_it_perceived_is_learned_with_observations
 def test_a_teacher_that_remembers_its_own_action_keeps_contexts_of_whole_steps():
     """The other side: a teacher that repeats its last action (the observation tells nothing)
     needs the action in its context, and the cross-validation does not drop it."""
-    rng = np.random.default_rng(11)
-    episodes = []
-    for _ in range(300):
-        a = [int(rng.integers(3))]
-        for _ in range(5):
-            a.append(a[-1] if rng.random() < 0.9 else int(rng.integers(3)))
-        episodes.append(np.column_stack([rng.integers(2, size=6), a]))
-    learner = ContextPPRLearner().fit(EpisodeSet(["o0", "o1"], ["a", "b", "c"], episodes))
+    learner = ContextPPRLearner().fit(repeating_teacher(11, ["o0", "o1"]))
     assert learner.memory_ == "steps" and learner.order_ >= 1
 
 
