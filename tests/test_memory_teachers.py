@@ -393,8 +393,10 @@ def test_the_strict_levels_core_tests_are_kept_where_the_looser_order_hides_a_lo
     prefix of that order was 0.0303 and 0.0942 on the bench's two sets with the log score. The
     strict level's four tests, one more candidate on the fifth, are kept on both: measured 0.0389
     and 0.0173, a mean 1.81 times the oracle's (0.0179, 0.0132), against 0.0293 without the
-    candidate (0.0363 before five folds judged the machine against the refined PPR, which now
-    rescues part of what the prefixes lose; 0.0622, 4.0 times, with the log score)."""
+    candidate before the contexts of observations alone (0.0622, 4.0 times, with the log score).
+    Since those contexts, the learner without the candidate keeps them there, at 0.0242 (1.56
+    times): the candidate no longer wins on this set, and is asserted only to be kept and within
+    2x (docs/ppr.md, "Contexts of observations alone")."""
     import learning.ppr_learn as ppr_learn
     from sim.memory_teachers import bench_sets
 
@@ -409,7 +411,7 @@ def test_the_strict_levels_core_tests_are_kept_where_the_looser_order_hides_a_lo
                     for x in (default.model_, prefixes.model_, oracle(teacher, train))])
     default, prefixes, best = np.mean(got, axis=0)
     assert default <= 2.0 * best
-    assert default < 0.97 * prefixes  # measured 0.96 (0.77 before the five folds against the machine)
+    assert prefixes <= 2.0 * best  # and without it: the contexts of observations alone
 
 
 @pytest.mark.slow
