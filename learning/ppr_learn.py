@@ -323,6 +323,11 @@ class PPRLearner:
 
         all_tests, judged = tests, {}
 
+        def ppr_of_fold(kept_tests):
+            """The refined PPR of ``kept_tests`` learned on a fold's four fifths, scored on its fifth."""
+            return lambda fit, fold: tests_scores(fold, kept_tests, self.max_history, self.refit_iterations,
+                                                  self.refine_iterations, refine_on)
+
         def context_verdict(rank: int):
             """:func:`context_against` of ``rank``, with the context controller's verdict from five
             folds where the choice is the refined PPR of two or more core tests and the fifth
@@ -331,9 +336,7 @@ class PPRLearner:
             if candidate is None or rank < 2 or alpha is not None or best is None:
                 return alpha, best, verdict
             if rank not in judged:
-                judged[rank] = candidate.over_ppr(best, lambda fit, fold: tests_scores(
-                    fold, all_tests[:rank], self.max_history, self.refit_iterations, self.refine_iterations,
-                    refine_on))
+                judged[rank] = candidate.over_ppr(best, ppr_of_fold(all_tests[:rank]))
             return alpha, best, verdict if judged[rank] is None else judged[rank]
 
         if ranks is not None and ranks.undecided:
@@ -398,9 +401,8 @@ class PPRLearner:
                 em_won = em_beats_choice(data, depth, split[1], lp, controller_fold_scores, free_parameters(
                     n_obs, n_act, ppr_rank=context_core_tests(data, self.max_context_parameters)))
             else:
-                em_won = em_beats_choice(data, depth, split[1], best_scores, lambda fit, fold: tests_scores(
-                    fold, tests, self.max_history, self.refit_iterations, self.refine_iterations, refine_on),
-                    free_parameters(n_obs, n_act, ppr_rank=len(tests)))
+                em_won = em_beats_choice(data, depth, split[1], best_scores, ppr_of_fold(tests),
+                                         free_parameters(n_obs, n_act, ppr_rank=len(tests)))
             if em_won:
                 alpha_merge, keep_context, keep_em = None, False, True
         if (ranks is not None and len(tests) > 1 and alpha_merge is None and not keep_context and not keep_em

@@ -491,6 +491,14 @@ def _confirmed(gain: tuple[float, float]) -> bool:
     return bool(total > ONE_TEST_MARGIN * np.sqrt(var))
 
 
+def _kept_by_one_se_rule(gain: tuple[float, float], simpler: bool) -> bool:
+    """:func:`choose`'s rule on a candidate's gain over the choice summed over five folds: kept
+    where it is ahead by more than one standard error, or, the simpler model, where it is not
+    behind by more than one."""
+    total, var = gain
+    return bool(total > np.sqrt(var) or (simpler and total >= -np.sqrt(var)))
+
+
 def machine_over_counts(val_tree: PrefixTree, counts_scores: np.ndarray, merged: MergeCandidates,
                         folds: OtherFolds) -> tuple[float | None, float]:
     """Where discovery proposes one core test: the merge level whose machine beats the counts by
@@ -628,9 +636,9 @@ def em_beats_choice(data: EpisodeSet, depth, val_tree: PrefixTree, choice_scores
     first = _gain(val_tree.count, _em_scores(four_fifths(data), val_tree), choice_scores)
     if first[0] < -ONE_TEST_MARGIN * np.sqrt(first[1]):
         return False  # the fifth is sure
-    total, var = OtherFolds(data, depth, choice_of_fold).gain(first, lambda fit, split: _em_scores(fit, split[1]))
+    gain = OtherFolds(data, depth, choice_of_fold).gain(first, lambda fit, split: _em_scores(fit, split[1]))
     simpler = free_parameters(val_tree.n_observations, val_tree.n_actions, modes=EM_MODES) < choice_parameters
-    return bool(total > np.sqrt(var) or (simpler and total >= -np.sqrt(var)))
+    return _kept_by_one_se_rule(gain, simpler)
 
 
 def tests_scores(split: tuple[PrefixTree, PrefixTree], tests, max_history, refit_iterations: int,
@@ -804,8 +812,8 @@ class ContextCandidate:
         if abs(first[0]) > ONE_TEST_MARGIN * np.sqrt(first[1]):
             return None  # the fifth is sure
         self.progress("the context controller against the refined PPR over five folds")
-        total, var = OtherFolds(self.data, self.depth, ppr_of_fold).gain(first, controller_fold_scores)
-        if total <= np.sqrt(var):
+        gain = OtherFolds(self.data, self.depth, ppr_of_fold).gain(first, controller_fold_scores)
+        if not _kept_by_one_se_rule(gain, simpler=False):
             return lp, False
         lp = self.ppr_scores()
         return lp, not _beats(self.val_tree.count, ppr_scores, lp)

@@ -664,10 +664,11 @@ class ContextPPRLearner:
                                                          mins, flags, self.floor)
             # The simplest model within ``margin`` nats of the best held-out score (the deeper
             # contexts often win by a fraction of a nat on small data): fewest steps of memory,
-            # then (o, a) steps (observations alone only where no model of steps of as few is
-            # within the margin: on small data that remembers the chair's actions, a tie is noise,
-            # and the observations alone lost it on pathfinding and the obstacle task), then no
-            # start contexts, then the largest minimum count; the best score among those.
+            # then (o, a) steps (observations alone only where no model of (o, a) steps with as
+            # few steps is within the margin: at a tie on small data, where the chair's actions
+            # are its memory, the observations alone predicted worse on pathfinding and the
+            # obstacle task), then no start contexts, then the largest minimum count; the best
+            # score among those.
             near = np.argwhere(scores >= scores.max() - self.margin)
             key = min((orders[k], u, flags[f], -mins[m]) for u, k, _, m, f in near)
             pick = [(scores[tuple(c)], tuple(c)) for c in near
