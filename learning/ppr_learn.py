@@ -63,7 +63,6 @@ from learning.ppr_select import (
     ranks_over_folds,
     select_rank,
     silent,
-    strict_over_prefixes,
     tests_scores,
     within_one_se,
 )
@@ -118,9 +117,7 @@ class PPRLearner:
     ``pivots_``, ``discovered_tests_`` (before the cut), ``validation_scores_`` (held-out
     score per number of core tests: the quadratic score of the fifth's steps,
     :func:`~learning.ppr_select.held_out_scores`), ``cross_validation_scores_`` (the same summed over
-    five folds, when the fifth alone could not tell: empty otherwise), ``strict_score_`` (the
-    ``alpha`` level's tests' held-out score where they were kept over the prefixes, None
-    otherwise), ``judged_model_kept_`` (True where the refit on all the episodes predicted them
+    five folds, when the fifth alone could not tell: empty otherwise), ``judged_model_kept_`` (True where the refit on all the episodes predicted them
     worse than the refined PPR the fifth judged, learned on four fifths, which is then the model),
     ``tree_`` (the counts),
     ``n_steps_``;
@@ -282,23 +279,6 @@ class PPRLearner:
             ranks = select_rank(split, tests, self.max_history, self.refit_iterations,
                                 self.refine_iterations, select, refine_on, data, depth,
                                 cross_validate=not context_on, progress=progress)
-        self.strict_score_ = None
-        if ranks is not None and ranks.keep > 1 and alpha > self.alpha and self.epsilon is None:
-            # the number kept is a prefix of the looser level's order: the strict level's tests,
-            # where they are not such a prefix, are one more candidate on the same fifth. Only
-            # where they are no more than the prefix the fifth chose (another choice of as many
-            # tests as the data support, not a larger model): on whole routes the strict level's
-            # 8 to 10 tests took 3.5 to 6.6 s to refine and lost every time (docs/ppr.md). So where
-            # the fifth chose one test there is no candidate, and no second discovery is run
-            strict = discover(tree, self.method, self.epsilon, self.max_history, self.max_test,
-                              self.max_core_tests, self.alpha)
-            strict_tests = list(strict.core_tests)
-            if 1 < len(strict_tests) <= ranks.keep and strict_tests != tests[:len(strict_tests)]:
-                chosen = strict_over_prefixes(split, ranks, strict_tests, self.max_history,
-                                              self.refit_iterations, self.refine_iterations, refine_on)
-                if chosen is not None:
-                    found, tests, columns, ranks = strict, strict_tests, list(strict.columns), chosen
-                    self.strict_score_ = ranks.strict_score
         self.merge_scores_: dict[float, float] = {}
         self.n_states_ = None
         merged = None

@@ -239,7 +239,6 @@ class RankSelection:
     node_scores: dict[int, np.ndarray] = field(default_factory=dict)
     cross_validation_scores: list[float] = field(default_factory=list)
     undecided: bool = False  # the fifth could not tell and the five folds are still to run (ranks_over_folds)
-    strict_score: float | None = None  # the strict level's tests kept (strict_over_prefixes): their fifth's score
     models: dict[int, tuple] = field(default_factory=dict)  # per number scored, the four fifths' (initial, m_oaq)
 
 
@@ -304,26 +303,6 @@ def select_rank(split: tuple[PrefixTree, PrefixTree] | None, tests, max_history:
         selection = ranks_over_folds(selection, val_tree, data, depth, tests, max_history, refit_iterations,
                                      refine_iterations, refine_on)
     return selection
-
-
-def strict_over_prefixes(split: tuple[PrefixTree, PrefixTree], ranks: RankSelection, strict_tests,
-                         max_history: int | None, refit_iterations: int, refine_iterations: int,
-                         refine_on: bool) -> RankSelection | None:
-    """The strict level's core tests, all of them, as one more candidate beside the prefixes of
-    the looser order that ``ranks`` scored, on the same fifth: their selection where the fifth
-    scores them above every prefix, else None. A core test the teacher needs can come late in the
-    looser order, or not at all, while the number kept is a prefix of it (three-back at 10,000
-    steps: 0.0942 with 4 of the looser 6, 0.0173 with the strict level's 4; docs/ppr.md)."""
-    fit_tree, val_tree = split
-    r = len(strict_tests)
-    initial, m_oa, m_oaq, its = _rank_candidate(fit_tree, columns_for(fit_tree, strict_tests), r, max_history,
-                                                refit_iterations, refine_iterations, refine_on)
-    lp = held_out_scores(val_tree, initial, m_oa, m_oaq)
-    score = float((val_tree.count * lp).sum())
-    if score <= max(ranks.scores):
-        return None
-    return RankSelection(r, list(ranks.scores), [0] * (r - 1) + [its], {r: lp}, [], False, score,
-                         {r: (initial, m_oaq)})
 
 
 def ranks_over_folds(selection: RankSelection, val_tree: PrefixTree, data: EpisodeSet, depth, tests,

@@ -9,9 +9,10 @@ seeds): each level's tests, the fifth's best score over the looser level's prefi
 strict level's score at its full number (each refined on the four fifths as the learner refines
 them), whether the strict tests are a prefix of the looser ones, and the RMSD of the default and
 of the strict level's model learned on all the data (``PPRLearner(select_rank=False,
-merge=False, context=False, em=False)``), beside the oracle's. The default scores the strict
-level's tests as one more candidate where they are not a prefix and are no more than the
-prefix chosen (``learning.ppr_select.strict_over_prefixes``); "strict kept" says it kept them.
+merge=False, context=False, em=False)``), beside the oracle's. (The default once scored the
+strict level's tests as one more candidate beside the prefixes; the contexts of observations
+alone made it redundant, and it was retired: docs/ppr.md, "The strict level's core tests as a
+candidate".)
 
     .venv/bin/python scripts/discovery_levels.py                         # three-back, 10,000 steps
     .venv/bin/python scripts/discovery_levels.py --teachers flip,two-back --sizes 3000
@@ -58,8 +59,7 @@ def measure(names, sizes, trials: int) -> None:
                   f" ({'a prefix' if strict == loose[:len(strict)] else 'not a prefix'} of the other)")
             print(f"  fifth: best prefix {prefixes.keep} of {len(loose)} {max(prefixes.scores):.2f}, "
                   f"the {base.alpha:g} level's {len(strict)} {whole.scores[-1]:.2f} (held-out scores)")
-            kept = ", strict kept" if getattr(default, "strict_score_", None) is not None else ""
-            print(f"  RMSD: default {rmsd(default.model_):.4f} ({default.kept_}, {default.rank_} core tests{kept}), "
+            print(f"  RMSD: default {rmsd(default.model_):.4f} ({default.kept_}, {default.rank_} core tests), "
                   f"{base.alpha:g} level {rmsd(strict_model.model_):.4f}, oracle {rmsd(oracle(teacher, train)):.4f}",
                   flush=True)
 

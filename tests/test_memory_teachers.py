@@ -387,34 +387,6 @@ def test_slow_random_switches_at_3000_steps_are_learned_as_baum_welch_learns_the
 
 
 @pytest.mark.slow
-def test_the_strict_levels_core_tests_are_kept_where_the_looser_order_hides_a_long_one(monkeypatch):
-    """three-back (a variant, never used to choose a default) needs a core test three steps long;
-    at 10,000 steps the looser level puts it behind two-step tests or leaves it out, and the best
-    prefix of that order was 0.0303 and 0.0942 on the bench's two sets with the log score. The
-    strict level's four tests, one more candidate on the fifth, are kept on both: measured 0.0389
-    and 0.0173, a mean 1.81 times the oracle's (0.0179, 0.0132), against 0.0293 without the
-    candidate before the contexts of observations alone (0.0622, 4.0 times, with the log score).
-    Since those contexts, the learner without the candidate keeps them there, at 0.0242 (1.56
-    times): the candidate no longer wins on this set, and is asserted only to be kept and within
-    2x (docs/ppr.md, "Contexts of observations alone")."""
-    import learning.ppr_learn as ppr_learn
-    from sim.memory_teachers import bench_sets
-
-    got = []
-    for teacher, _, _, train, test in bench_sets("three-back", [10000], 2):
-        default = ppr_learn.PPRLearner().fit(train.data)
-        assert default.strict_score_ is not None
-        with monkeypatch.context() as m:
-            m.setattr(ppr_learn, "strict_over_prefixes", lambda *args: None)
-            prefixes = ppr_learn.PPRLearner().fit(train.data)
-        got.append([evaluate(x, test.data.episodes, test.distributions)["rmsd"]
-                    for x in (default.model_, prefixes.model_, oracle(teacher, train))])
-    default, prefixes, best = np.mean(got, axis=0)
-    assert default <= 2.0 * best
-    assert prefixes <= 2.0 * best  # and without it: the contexts of observations alone
-
-
-@pytest.mark.slow
 def test_the_quadratic_score_keeps_what_predicts_better_where_the_log_score_is_carried_by_steps_called_impossible():
     """Why the fifth is scored by the quadratic score (docs/ppr.md, "The held-out score"). On
     three-back at 3000 steps (a variant, never used to choose a default), second set of the
@@ -468,7 +440,7 @@ def test_the_quadratic_score_keeps_what_predicts_better_where_the_log_score_is_c
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name,steps", [("three-back", 3000), ("two-back", 1000)])
+@pytest.mark.parametrize("name,steps", [("three-back", 3000), ("three-back", 10000), ("two-back", 1000)])
 def test_a_memory_of_what_was_perceived_is_learned_by_contexts_of_observations_alone(name, steps):
     """Teachers whose state is the observations of the last few steps (three-back, a variant never
     used to choose a default, and two-back): the context candidate with contexts of observations
@@ -476,7 +448,10 @@ def test_a_memory_of_what_was_perceived_is_learned_by_contexts_of_observations_a
     the default within twice the oracle (three-back at 3000 steps 3.89 -> 1.65 times, two-back
     at 1000 steps 3.37 -> 1.39, means over the two sets; docs/ppr.md, "Contexts of observations
     alone"), where the refined PPR of 4 core tests or the contexts of (o, a) steps, |O||A| times
-    more a step back, were kept before. Asserted: the issue's 2x, on the mean over the two sets."""
+    more a step back, were kept before. At 10,000 steps three-back kept the strict level's four
+    core tests (a candidate since retired) at 1.81 times; the contexts are kept there now, at
+    1.56 times (0.0252 and 0.0233 against the oracle's 0.0179 and 0.0132), so its ratio no longer
+    grows from 3000 steps. Asserted: the issue's 2x, on the mean over the two sets."""
     from learning.ppr_learn import PPRLearner
     from sim.memory_teachers import bench_sets
 
