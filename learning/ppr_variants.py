@@ -397,24 +397,31 @@ class ContextTable:
         unmarked = length - marked
         last_seen = T[idx, length - 1]
         level = np.arange(1, levels)
+        # which level each step backs off to, and where its start context is used, per minimum
+        # count and order: the smoothing does not change them. (orders, steps) per minimum count
+        k_of = np.asarray(orders, dtype=np.int64)[:, None]
+        backoff = []
+        for m in min_counts:
+            # the chain is a path from the empty context, counts decrease along it
+            depth = np.cumprod((T[:, 1:] >= m) & (level[None, :] < unmarked[:, None]), axis=1).sum(axis=1)
+            use = marked & (position <= k_of) & (last_seen >= m) & (depth >= position)
+            backoff.append((np.minimum(depth, k_of), use))
+        N_levels = [N[:, lv] for lv in range(levels)]
+        N_sums = [n.sum(axis=1, keepdims=True) for n in N_levels]
+        inside_levels = [(lv < length)[:, None] for lv in range(levels)]
         for si, beta in enumerate(smoothings):
             p = np.full((n_steps, n_act), 1.0 / n_act)
             vals = np.empty((n_steps, levels))
             for lv in range(levels):
-                z = N[:, lv].sum(axis=1, keepdims=True) + beta
-                p = np.where((lv < length)[:, None], (N[:, lv] + beta * p) / z, p)
+                p = np.where(inside_levels[lv], (N_levels[lv] + beta * p) / (N_sums[lv] + beta), p)
                 vals[:, lv] = (1.0 - floor) * p[idx, action] + floor / n_act
             logs = np.log(np.maximum(vals, 1e-12))
-            deepest = logs[idx, length - 1]
-            for mi, m in enumerate(min_counts):
-                # the chain is a path from the empty context, counts decrease along it
-                ok = (T[:, 1:] >= m) & (level[None, :] < unmarked[:, None])
-                depth = np.cumprod(ok, axis=1).sum(axis=1)
-                for ki, k in enumerate(orders):
-                    plain_logs = weight * logs[idx, np.minimum(depth, k)]
-                    out[ki, si, mi, 1] += plain_logs.sum()
-                    use = marked & (position <= k) & (last_seen >= m) & (depth >= position)
-                    out[ki, si, mi, 0] += np.where(use, weight * deepest, plain_logs).sum()
+            weighted_deepest = weight * logs[idx, length - 1]
+            for mi, (chosen, use) in enumerate(backoff):
+                # one row of steps per order, each summed alone (pairwise, as a 1-D sum is)
+                plain_logs = weight * logs[idx, chosen]
+                out[:, si, mi, 1] += plain_logs.sum(axis=1)
+                out[:, si, mi, 0] += np.where(use, weighted_deepest, plain_logs).sum(axis=1)
         return out
 
 
