@@ -12,6 +12,7 @@ episode and one step at a time (``predict_episode``) and every episode at once
 
     .venv/bin/python scripts/bench_ppr.py            # every case
     .venv/bin/python scripts/bench_ppr.py --quick    # the small ones
+    .venv/bin/python scripts/bench_ppr.py --cases obstacle:10000 --repeat 5   # the least of five fits
     .venv/bin/python scripts/bench_ppr.py --cases pathfinding:40 --methods gauss-jordan --seeds 101 102 103
                                                      # one case over training seeds (the data's seed; default 1)
 """
@@ -33,8 +34,8 @@ CASES = [
 QUICK = [("obstacle", 10_000), ("obstacle", 100_000), ("pathfinding", 20), ("pathfinding", 40)]
 
 
-def one(task: str, size: int, method: str, seed: int = 1) -> dict:
-    """Run in the child: make the data, learn, report."""
+def one(task: str, size: int, method: str, seed: int = 1, repeat: int = 1) -> dict:
+    """Run in the child: make the data, learn (``repeat`` times: the least time), report."""
     import resource
 
     from learning.ppr_learn import PPRLearner
@@ -42,9 +43,11 @@ def one(task: str, size: int, method: str, seed: int = 1) -> dict:
 
     data = (obstacle_protocol(size, seed=seed) if task == "obstacle" else pathfinding_protocol(size, seed=seed)).data
     rss_data = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    start = time.perf_counter()
-    learner = (PPRLearner(epsilon=0.9) if method == "algorithm1" else PPRLearner(method=method)).fit(data)
-    seconds = time.perf_counter() - start
+    seconds = float("inf")
+    for _ in range(repeat):
+        start = time.perf_counter()
+        learner = (PPRLearner(epsilon=0.9) if method == "algorithm1" else PPRLearner(method=method)).fit(data)
+        seconds = min(seconds, time.perf_counter() - start)
     episodes, total = [], 0
     for e in data.episodes:  # the first 20,000 steps
         if total >= 20_000:
@@ -85,10 +88,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS))
     parser.add_argument("--seeds", nargs="+", type=int, default=[1], metavar="S",
                         help="training seeds of the data, each case learned on each (default 1)")
+    parser.add_argument("--repeat", type=int, default=1, metavar="K",
+                        help="learn each case K times in its process and report the least time: on a "
+                             "shared machine single fits vary by 30%% and more (default 1)")
     parser.add_argument("--one", nargs=3, metavar=("TASK", "SIZE", "METHOD"), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    if args.repeat < 1:
+        parser.error(f"--repeat must be at least 1, got {args.repeat}")
     if args.one:
-        print(json.dumps(one(args.one[0], int(args.one[1]), args.one[2], args.seeds[0])))
+        print(json.dumps(one(args.one[0], int(args.one[1]), args.one[2], args.seeds[0], args.repeat)))
         return 0
     print(f"{'data':<22} {'seed':>5} {'method':<13} {'steps':>9} {'nodes':>9} {'core':>5} {'learn s':>8} "
           f"{'model MB':>8} {'peak MB':>8} {'(data MB)':>9} {'step us':>8} {'batch us':>8}")
@@ -97,7 +105,8 @@ def main(argv: list[str] | None = None) -> int:
         for seed in args.seeds:
             for method in args.methods:
                 proc = subprocess.run(
-                    [sys.executable, __file__, "--one", task, str(size), method, "--seeds", str(seed)],
+                    [sys.executable, __file__, "--one", task, str(size), method, "--seeds", str(seed),
+                     "--repeat", str(args.repeat)],
                     capture_output=True, text=True, cwd=ROOT,
                 )
                 if proc.returncode != 0:
