@@ -80,8 +80,7 @@ class PPRLearner:
     ``refit_iterations`` bounds the refit on the model's own states; ``select_rank`` (None: on
     when ``epsilon`` is None) cuts the core tests found to the number that best predicts a fixed
     held-out fifth of the episodes; discovery then proposes them at the looser level
-    ``candidate_alpha``, and where the ``alpha`` level's tests are not a prefix of that order they
-    are one more candidate on the fifth, kept where it scores them above every prefix.
+    ``candidate_alpha``, and the number kept is a prefix of that order.
     ``refine`` (None: on with the noise cutoff) ends with the
     likelihood refinement (learning/ppr_refine.py). ``merge`` (None: on with the noise cutoff)
     also learns the merged-histories machine (learning/ppr_merge.py) at each level of
