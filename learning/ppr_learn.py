@@ -116,9 +116,9 @@ class PPRLearner:
     ``pivots_``, ``discovered_tests_`` (before the cut), ``validation_scores_`` (held-out
     score per number of core tests: the quadratic score of the fifth's steps,
     :func:`~learning.ppr_select.held_out_scores`), ``cross_validation_scores_`` (the same summed over
-    five folds, when the fifth alone could not tell: empty otherwise), ``judged_model_kept_`` (True where the refit on all the episodes predicted them
-    worse than the refined PPR the fifth judged, learned on four fifths, which is then the model),
-    ``tree_`` (the counts),
+    five folds, when the fifth alone could not tell: empty otherwise), ``judged_model_kept_``
+    (True where the refit on all the episodes predicted them worse than the refined PPR the
+    fifth judged, learned on four fifths, which is then the model), ``tree_`` (the counts),
     ``n_steps_``;
     ``merge_scores_`` (held-out score per merge level tried), ``merge_alpha_`` and
     ``n_states_`` (the level and number of states of the machine kept, None when the refined

@@ -12,7 +12,7 @@ of the strict level's model learned on all the data (``PPRLearner(select_rank=Fa
 merge=False, context=False, em=False)``), beside the oracle's. (The default once scored the
 strict level's tests as one more candidate beside the prefixes; the contexts of observations
 alone made it redundant, and it was retired: docs/ppr.md, "The strict level's core tests as a
-candidate".)
+candidate (retired)".)
 
     .venv/bin/python scripts/discovery_levels.py                         # three-back, 10,000 steps
     .venv/bin/python scripts/discovery_levels.py --teachers flip,two-back --sizes 3000
