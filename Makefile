@@ -21,10 +21,11 @@ test: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(PY) -m pytest -q -n 2 --dist loadgroup --durations=10
 
-# the loop for developers: everything but the statistical acceptance tests (marked slow) and
-# the tests on a local Ray (marked ray: Ray's start and workers are seconds of CPU per test)
+# the loop for developers: everything but the statistical acceptance tests (marked slow), the
+# tests on a local Ray (marked ray: Ray's start and workers are seconds of CPU per test) and a
+# few integration tests of several seconds whose subject a lighter one covers (marked heavy)
 test-fast: $(STAMP)
-	$(PY) -m pytest -q -n 2 --dist loadgroup -m "not slow and not ray"
+	$(PY) -m pytest -q -n 2 --dist loadgroup -m "not slow and not ray and not heavy"
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

@@ -46,7 +46,7 @@ def run(capsys, *argv):
     return code, out, err
 
 
-@pytest.mark.parametrize("method", ["ppr", "ppr-svd"])
+@pytest.mark.parametrize("method", ["ppr", pytest.param("ppr-svd", marks=pytest.mark.heavy)])
 def test_learn_writes_a_model_that_inspect_describes(tmp_path, capsys, episodes_file, method):
     out = tmp_path / "model.json"
     code, stdout, _ = run(capsys, "learn", episodes_file, "--out", out, "--method", method)
@@ -229,6 +229,7 @@ def test_inspect_reads_an_fsc_model_when_there_is_one(tmp_path, capsys, episodes
     assert code == 0 and "2 controller states" in stdout and "initial predictions" in stdout
 
 
+@pytest.mark.heavy
 def test_learned_model_file_does_not_depend_on_the_blas_threads(tmp_path, capsys):
     """`learn` in a process whose BLAS may use two threads writes the bytes this one-thread process
     writes: the command line runs one BLAS thread whatever the machine. (Pathfinding at 3

@@ -66,7 +66,7 @@ def test_an_observation_no_group_shows_reads_the_largest_groups_block():
     assert np.isfinite(probs).all() and np.allclose(probs.sum(axis=1), 1.0)
 
 
-@pytest.mark.parametrize("kwargs", [{"groups": False}, {"epsilon": 0.9}])
+@pytest.mark.parametrize("kwargs", [pytest.param({"groups": False}, marks=pytest.mark.heavy), {"epsilon": 0.9}])
 def test_one_model_without_groups_and_for_algorithm_1(kwargs):
     """``groups=False``, and the paper's Algorithm 1 (a fixed epsilon) as is, learn one PPR of
     all the episodes."""

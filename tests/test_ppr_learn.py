@@ -508,6 +508,7 @@ def test_the_folds_over_ranks_wait_until_the_context_controller_could_lose(monke
         assert np.array_equal(getattr(waited.model_, name), getattr(first.model_, name)), name
 
 
+@pytest.mark.heavy
 @pytest.mark.parametrize("name, steps, seed", [("grid-flip", 1000, 1000)])
 def test_five_folds_keep_a_real_second_core_test_the_fifth_cannot_tell(name, steps, seed):
     """A teacher with memory (the memory bench's first grid-flip set at 1000 steps) where the

@@ -194,7 +194,7 @@ def window_teacher_data(seed: int, back: int, n_episodes: int, sample_seed: int,
     return EpisodeSet(["o0", "o1"], ["f", "l", "r"], episodes), truth
 
 
-@pytest.mark.parametrize("seed,back", [(0, 2), (1, 3), (2, 3), (3, 4)])
+@pytest.mark.parametrize("seed,back", [(0, 2), (1, 3), (2, 3), pytest.param(3, 4, marks=pytest.mark.heavy)])
 def test_a_teacher_that_remembers_what_it_perceived_is_learned_with_observations_alone(seed, back):
     """Where the teacher's memory is the observations of the last few steps, contexts of the
     observations alone are its memory, of |O|^k contexts where (o, a) steps need (|O||A|)^k:
