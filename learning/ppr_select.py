@@ -782,10 +782,10 @@ class ContextCandidate:
         repetitions (seed 202: a fifth of 4 episodes) it refused the controller, behind by 1.1
         with a standard error of 1.7, which five folds put ahead by 103 (9.3) and which
         predicts fresh traversals at 0.224 against the PPR's 0.242; on three-back at 10,000
-        steps, with contexts of observations alone, it kept the controller (ahead by 2.5, 2.2)
-        over a refined PPR that predicts better (0.017 against 0.023), where five folds cannot
-        tell them (+2.6, 6.4) and the PPR stays (docs/ppr.md, "Contexts of observations
-        alone")."""
+        steps, while the choice there was the strict level's refined PPR (a candidate since
+        retired), it kept the controller of observations alone (ahead by 2.5, 2.2) over that
+        PPR, which predicts better (0.017 against 0.023), where five folds could not tell them
+        (+2.6, 6.4) and kept the PPR (docs/ppr.md, "Contexts of observations alone")."""
         _, lp = self.controller()
         first = _gain(self.val_tree.count, lp, ppr_scores)
         if abs(first[0]) > ONE_TEST_MARGIN * np.sqrt(first[1]):
