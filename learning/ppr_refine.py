@@ -58,15 +58,22 @@ class TreeLikelihood:
         p = tree.n_onodes
         self.on_to_obs = sparse.csr_matrix((np.ones(p), (tree.on_obs, np.arange(p))), shape=(self.n_obs, p))
         self.n_steps = float(self.trials.sum())
-        # per level, its parents and each row's place among them: the rows add into their
-        # parents in row order (np.add.at is sequential, as the sparse product was), so the
-        # gradient is the same bit for bit, without a product over every node of the tree
+        # each observation node's gradient adds into its history's: a sparse product sums each
+        # row's entries in order from zero, as np.add.at did, at a sixth of its cost
+        self.on_to_history = sparse.csr_matrix((np.ones(p), (tree.on_node, np.arange(p))), shape=(tree.n_nodes, p))
+        # per level, how its rows add into their parents, in row order (as np.add.at and the
+        # sparse product before it did), so the gradient is the same bit for bit: a slice where
+        # the parents are one run of nodes each with one child; the parents where each row has
+        # its own; else each row's place among the parents for np.add.at
         self.scatter = []
         for _idx, parent, _key in levels:
             parents, place = np.unique(parent, return_inverse=True)
-            # None where every node of the level has a parent of its own (deep in the tree, most
-            # levels): then each row adds straight into its parent, the same sums without add.at
-            self.scatter.append((parents, place.ravel()) if len(parents) < len(parent) else None)
+            if len(parents) == len(parent):
+                contiguous = parents[-1] - parents[0] == len(parents) - 1 and (np.diff(parent) > 0).all()
+                self.scatter.append(("slice", slice(int(parents[0]), int(parents[-1]) + 1)) if contiguous
+                                    else ("rows", parent))
+            else:
+                self.scatter.append(("at", parents, place.ravel()))
 
     @classmethod
     def of(cls, tree: PrefixTree) -> TreeLikelihood:
@@ -81,37 +88,41 @@ class TreeLikelihood:
 
     def _loss(self, m_oa, P):
         tree = self.tree
-        Ph = P[tree.on_node]
-        _, pos, S = eq5_predict(m_oa[tree.on_obs], Ph, parts=True)  # the model's eq. 5
+        # take: the same rows as indexing with the arrays, at a fifth of its cost
+        Ph = P.take(tree.on_node, axis=0)
+        rows = m_oa.take(tree.on_obs, axis=0)
+        _, pos, S = eq5_predict(rows, Ph, parts=True)  # the model's eq. 5
         good = S > 0
-        Ssafe = np.where(good, S, 1.0)
+        all_good = bool(good.all())  # the usual case: the same numbers without the masks
+        Ssafe = S if all_good else np.where(good, S, 1.0)
         n = self.success
         # q = (1 - delta) r+ / S + delta / |A|: eq. 5 mixed with a trace of the uniform
         # distribution, so that an action the model calls impossible costs about log(delta)
         # and the gradient still pushes it up (smooth where r > 0, unlike a floor).
         delta = LIKELIHOOD_FLOOR
-        q = np.where(good[:, None], (1 - delta) * pos / Ssafe[:, None], 0.0) + delta / self.n_act
-        q = np.where(good[:, None], q, 1.0 / self.n_act)
+        q = (1 - delta) * pos / Ssafe[:, None]
+        if not all_good:
+            q = np.where(good[:, None], q, 0.0)
+        q += delta / self.n_act
+        if not all_good:
+            q = np.where(good[:, None], q, 1.0 / self.n_act)
         loss = -float((n * np.log(q)).sum())
         nq = n / q
         inner = (nq * pos).sum(axis=1) / Ssafe
         dpos = -(1 - delta) / Ssafe[:, None] * (nq - inner[:, None])
-        dR = np.where(good[:, None] & (pos > 0), dpos, 0.0)
-        return loss, dR, Ph
+        dR = np.where(pos > 0, dpos, 0.0)  # r+ > 0 only where S > 0: no need of `good`
+        return loss, dR, Ph, rows
 
     def loss_and_grad(self, initial, m_oaq):
         """Minus the log-likelihood and its gradient (d initial, d m_oaq)."""
-        tree = self.tree
         k = len(initial)
         P, saved = self.filter.forward(initial, m_oaq)
         m_oa = m_oaq[:, :, 0]
-        loss, dR, Ph = self._loss(m_oa, P)
+        loss, dR, Ph, rows_oa = self._loss(m_oa, P)
         d_oaq = np.zeros_like(m_oaq)
         d_oaq[:, :, 0] = (self.on_to_obs @ (dR[:, :, None] * Ph[:, None, :]).reshape(len(Ph), -1)
                           ).reshape(self.n_obs, self.n_act, k)
-        dP = np.zeros_like(P)
-        contrib = np.einsum("pak,pa->pk", m_oa[tree.on_obs], dR)
-        np.add.at(dP, tree.on_node, contrib)
+        dP = self.on_to_history @ np.einsum("pak,pa->pk", rows_oa, dR)
         d_init = np.zeros(k)
         grads = []
         for (idx, parent, _key), (ok, u, den, rows), scatter in zip(
@@ -128,16 +139,18 @@ class TreeLikelihood:
                 a[:, 0] -= (a * u).sum(axis=1) * ok
             grads.append(a)
             back = np.einsum("nij,ni->nj", rows, a)
-            if scatter is None:
+            how = scatter[0]
+            if how == "slice":
+                dP[scatter[1]] += back
+            elif how == "rows":
                 dP[parent] += back
             else:
-                parents, place = scatter
-                into = np.zeros((len(parents), k))
-                np.add.at(into, place, back)
-                dP[parents] += into
+                into = np.zeros((len(scatter[1]), k))
+                np.add.at(into, scatter[2], back)
+                dP[scatter[1]] += into
         # d M for every node at once: sum over the nodes of each (o, a) of outer(a, p(parent))
         a_all = np.concatenate(grads[::-1])
-        outer = (a_all[:, :, None] * P[self.all_parent][:, None, :]).reshape(len(a_all), -1)
+        outer = (a_all[:, :, None] * P.take(self.all_parent, axis=0)[:, None, :]).reshape(len(a_all), -1)
         d_oaq += (self.all_to_key @ outer).reshape(d_oaq.shape)
         d_init += dP[0]
         d_init[0] = 0.0

@@ -34,6 +34,8 @@ class TreeFilter:
             idx = order[bounds[d]: bounds[d + 1]]
             parent = tree.parent[idx]
             key = tree.obs[idx] * self.n_act + tree.act[idx]
+            if idx[-1] - idx[0] == len(idx) - 1 and (np.diff(idx) == 1).all():
+                idx = slice(int(idx[0]), int(idx[-1]) + 1)  # a tree built depth by depth: a view, not a copy
             self.levels.append((idx, parent, key))
 
     @classmethod
@@ -56,8 +58,9 @@ class TreeFilter:
         saved = []
         with np.errstate(**QUIET):  # once for every depth (eq. 4 guards itself)
             for idx, parent, key in self.levels:
-                rows = flat[key]
-                new, ok, u, den = eq4_update_quiet(rows, P[parent], initial, parts=True)
+                # take: the same rows as indexing, at a third of its cost on these small levels
+                rows = flat.take(key, axis=0)
+                new, ok, u, den = eq4_update_quiet(rows, P.take(parent, axis=0), initial, parts=True)
                 P[idx] = new
                 saved.append((ok, u, den, rows))
         return P, saved
