@@ -35,6 +35,13 @@ from learning.tree_filter import TreeFilter
 #: Share of the uniform distribution mixed into eq. 5 in the likelihood optimised (an action the
 #: model calls impossible costs about log(1e-6), not infinity).
 LIKELIHOOD_FLOOR = 1e-6
+#: The second start is abandoned when, after ``ABANDON_AFTER`` L-BFGS iterations, its objective
+#: is still above ``ABANDON_RATIO`` times the first start's final loss (minus its training
+#: log-likelihood). Where the second start won (the memory teachers' sets: docs/ppr.md, "Two
+#: starts"), it was at most 1.18 times that after 10 iterations; on whole routes, where it never
+#: won, it ends 5 to 7 times worse and cost up to 60% of the rank scan's refinements.
+ABANDON_AFTER = 10
+ABANDON_RATIO = 1.5
 
 
 class TreeLikelihood:
@@ -165,13 +172,21 @@ class Refinement:
     train_ll: float  # log-likelihood of the training episodes (eq. 5 with the trace of uniform)
 
 
+class _Abandoned(Exception):
+    """Raised from L-BFGS's callback: the refinement is too far behind to be kept."""
+
+
 def refine(tree: PrefixTree, initial, m_oaq, max_iter: int = 200, ridge: float = 1.0,
-           tol: float = 1e-7) -> Refinement:
+           tol: float = 1e-7, abandon_above: float | None = None,
+           abandon_after: int = ABANDON_AFTER, trace: list[float] | None = None) -> Refinement | None:
     """Maximise the likelihood of ``tree``'s episodes from (``initial``, ``m_oaq``).
 
     ``ridge`` is the weight of ``||theta - theta_start||^2 / 2`` against the log-likelihood (in
     nats: 1 is one step's worth): it keeps the directions the data do not see where counting put
     them. L-BFGS runs until the relative gain of an iteration is below ``tol`` or ``max_iter``.
+    With ``abandon_above``, None is returned instead when the objective after ``abandon_after``
+    iterations is still above it (the run is not finished; the iterations before are the same).
+    ``trace``, a list, is given the objective at the end of each iteration (scripts/two_starts.py).
     """
     k = len(initial)
     f = TreeLikelihood.of(tree)
@@ -188,16 +203,31 @@ def refine(tree: PrefixTree, initial, m_oaq, max_iter: int = 200, ridge: float =
         m[used] = x[k - 1:].reshape(-1, tree.n_actions, k, k)
         return ini, m
 
+    last = [np.inf, 0]  # the objective at the last point evaluated, iterations done
+
     def fun(x):
         ini, m = unpack(x)
         loss, gi, gm = f.loss_and_grad(ini, m)
         dx = x - start
         loss += 0.5 * ridge * float(dx @ dx)
         grad = np.concatenate([gi[1:], gm[used].ravel()]) + ridge * dx
+        last[0] = loss
         return loss, grad
 
-    res = minimize(fun, start, jac=True, method="L-BFGS-B",
-                   options={"maxiter": max_iter, "maxcor": 10, "ftol": tol})
+    def behind(_x):
+        # called at the end of each iteration, whose last evaluation is the point accepted
+        last[1] += 1
+        if trace is not None:
+            trace.append(last[0])
+        if abandon_above is not None and last[1] == abandon_after and last[0] > abandon_above:
+            raise _Abandoned
+
+    watched = abandon_above is not None or trace is not None
+    try:
+        res = minimize(fun, start, jac=True, method="L-BFGS-B", callback=behind if watched else None,
+                       options={"maxiter": max_iter, "maxcor": 10, "ftol": tol})
+    except _Abandoned:
+        return None
     ini, m = unpack(res.x)
     ini = np.clip(ini, 0.0, 1.0)
     ini[0] = 1.0
@@ -209,11 +239,13 @@ def refine_from_two_starts(tree: PrefixTree, columns: list[Column], initial, m_o
     """The likelihood refinement from two starts, the counting model after its refit
     (``initial``, ``m_oaq``) and the plain least squares before it (the likelihood has local
     optima and either can be the better start: docs/ppr.md), keeping the one with the higher
-    training likelihood."""
+    training likelihood. The second is abandoned where it is far behind the first
+    (``ABANDON_RATIO``)."""
     best = refine(tree, initial, m_oaq, max_iter=max_iter)
     lsq_initial, _, lsq_m_oaq = fit_parameters(tree, columns, max_history)
     if not np.allclose(lsq_m_oaq, m_oaq):
-        other = refine(tree, lsq_initial, lsq_m_oaq, max_iter=max_iter)
-        if other.train_ll > best.train_ll:
+        other = refine(tree, lsq_initial, lsq_m_oaq, max_iter=max_iter,
+                       abandon_above=ABANDON_RATIO * max(-best.train_ll, 0.0))
+        if other is not None and other.train_ll > best.train_ll:
             best = other
     return best

@@ -263,6 +263,71 @@ def test_refined_model_is_a_ppr_that_runs_and_is_more_likely(tmp_path):
     assert PPRLearner(epsilon=0.9).fit(train.data).refine_iterations_ == 0  # Algorithm 1 as is
 
 
+def test_a_refinement_is_abandoned_only_above_its_bound():
+    """``refine``'s screen (the second start's, ``ABANDON_RATIO``): with a bound no objective
+    reaches the run is the plain run bit for bit (the check changes no iterate); with a bound
+    below the objective after ``ABANDON_AFTER`` iterations it is abandoned (None), and with one
+    just above that objective it runs to the end."""
+    from learning.ppr_learn import PPRLearner
+    from learning.ppr_refine import ABANDON_AFTER, refine
+
+    train = sample(FAMILY["flip"](), 2000, seed=3)
+    learner = PPRLearner(refine=False, merge=False, context=False).fit(train.data)
+    tree, m = learner.tree_, learner.model_
+    assert len(m.initial) == 2
+    plain = refine(tree, m.initial, m.m_oaq, max_iter=300)
+    assert plain.iterations > ABANDON_AFTER
+    unbounded = refine(tree, m.initial, m.m_oaq, max_iter=300, abandon_above=np.inf)
+    np.testing.assert_array_equal(unbounded.m_oaq, plain.m_oaq)
+    assert unbounded.train_ll == plain.train_ll and unbounded.iterations == plain.iterations
+    at_check = refine(tree, m.initial, m.m_oaq, max_iter=ABANDON_AFTER)  # the same first iterations
+    objective = -at_check.train_ll  # below the objective there (the ridge term is not in it)
+    assert refine(tree, m.initial, m.m_oaq, max_iter=300, abandon_above=0.99 * objective) is None
+    kept = refine(tree, m.initial, m.m_oaq, max_iter=300, abandon_above=1.01 * objective + 10.0)
+    np.testing.assert_array_equal(kept.m_oaq, plain.m_oaq)
+
+
+@pytest.mark.heavy  # two whole-route fits and two memory fits, about 20 s
+@pytest.mark.parametrize("case", ["route", "grid-flip"])
+def test_the_second_start_is_abandoned_where_far_behind_and_kept_where_it_wins(case, monkeypatch):
+    """The second start (plain least squares) of the refinement is abandoned where it is far
+    behind the first: on a whole route, where it never wins, some are, and the model is the one
+    learned without the screen. Where it wins (grid-flip at 6000 steps, second training set: the
+    memory sets' winners were at most 1.18 times the first start's loss after 10 iterations, the
+    bound is 1.5) it is not abandoned: it still wins, and the model is again the unscreened one."""
+    import learning.ppr_refine as ppr_refine
+    from learning.ppr_learn import PPRLearner
+    from sim.memory_teachers import bench_sets
+    from sim.rollout import pathfinding_protocol
+
+    if case == "route":
+        data = pathfinding_protocol(20, seed=101).data
+    else:
+        data = [s[3] for s in bench_sets("grid-flip", [6000], 2)][1].data
+    outcomes = []
+    plain_refine = ppr_refine.refine
+
+    def recorded(*args, **kwargs):
+        out = plain_refine(*args, **kwargs)
+        if kwargs.get("abandon_above") is not None:  # the second start: the first's training log-likelihood, its result
+            outcomes.append((-kwargs["abandon_above"] / ppr_refine.ABANDON_RATIO, out))
+        return out
+
+    monkeypatch.setattr(ppr_refine, "refine", recorded)
+    screened = PPRLearner().fit(data).model_
+    abandoned = sum(o is None for _, o in outcomes)
+    second_won = sum(o is not None and o.train_ll > first for first, o in outcomes)
+    monkeypatch.setattr(ppr_refine, "ABANDON_RATIO", np.inf)
+    outcomes.clear()
+    unscreened = PPRLearner().fit(data).model_
+    assert screened.core_tests == unscreened.core_tests
+    np.testing.assert_array_equal(screened.m_oaq, unscreened.m_oaq)
+    if case == "route":
+        assert abandoned >= 2 and second_won == 0
+    else:
+        assert abandoned == 0 and second_won >= 1
+
+
 @pytest.mark.slow  # 36 fits: the rule's false-keep rate on the null family
 def test_one_core_test_never_keeps_the_context_on_reactive_teachers(monkeypatch):
     """Where discovery proposes one core test the context controller is scored against the counts

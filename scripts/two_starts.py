@@ -1,0 +1,112 @@
+"""Where does the refinement's second start win, and how far behind is it where it loses? The
+measurement behind ``learning.ppr_refine.ABANDON_RATIO``.
+
+The default learner refines each PPR from two starts, the counting model after its refit and the
+plain least squares before it, and keeps the one with the higher training likelihood
+(``learning.ppr_refine.refine_from_two_starts``). The second is abandoned when, after
+``ABANDON_AFTER`` L-BFGS iterations, its objective is still above ``ABANDON_RATIO`` times the
+first start's final loss. Here every second start runs to its end (the screen switched off), and
+for each one this prints what the screen would have seen: its objective after ``ABANDON_AFTER``
+iterations over the first start's final loss (the ratio), whether it won, and so whether the
+screen would have changed the model (a winner above the ratio) and how many iterations it saves.
+
+The data sets: ``digests``, those of scripts/model_digests.py (whole routes, segments, the family
+at 1000 and 3000 steps, obstacle streams); ``memory``, the memory bench's (the family at 6000 and
+30,000 steps, the variants at 1000 to 10,000, two training sets each).
+
+    .venv/bin/python scripts/two_starts.py --sets memory
+    .venv/bin/python scripts/two_starts.py --sets digests --json two-starts.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def memory_sets():
+    from sim.memory_teachers import FAMILY, VARIANTS, bench_sets
+
+    plan = [(n, [6000, 30000]) for n in FAMILY] + [(n, [1000, 3000, 10000]) for n in VARIANTS]
+    for name, sizes in plan:
+        for _teacher, steps, trial, train, _test in bench_sets(name, sizes, 2):
+            yield f"{name}-{steps}-{trial}", train.data
+
+
+def measure(which: str) -> list[dict]:
+    import learning.ppr_refine as ppr_refine
+    from learning.ppr_learn import PPRLearner
+
+    if which == "digests":
+        sys.path.insert(0, str(Path(__file__).resolve().parent))  # its sibling, from any folder
+        from model_digests import data_sets
+    else:
+        data_sets = memory_sets
+    after, ratio = ppr_refine.ABANDON_AFTER, ppr_refine.ABANDON_RATIO
+    plain, rows, first = ppr_refine.refine, [], {}
+
+    def traced(*args, **kwargs):
+        second = kwargs.pop("abandon_above", None) is not None
+        trace: list[float] = []
+        out = plain(*args, trace=trace, **kwargs)
+        if not second:
+            first.update(loss=-out.train_ll)
+        else:
+            at = trace[after - 1] / first["loss"] if len(trace) >= after else None
+            rows.append({"set": name, "core_tests": len(args[1]), "ratio": at, "won": -out.train_ll < first["loss"],
+                         "iterations": out.iterations})
+        return out
+
+    ppr_refine.refine = traced
+    try:
+        for name, data in data_sets():
+            start = len(rows)
+            PPRLearner().fit(data)
+            mine = rows[start:]
+            print(f"{name:<28} second starts {len(mine):>2}, won {sum(r['won'] for r in mine):>2}, "
+                  f"would be abandoned {sum(r['ratio'] is not None and r['ratio'] > ratio for r in mine):>2}",
+                  flush=True)
+    finally:
+        ppr_refine.refine = plain
+    return rows
+
+
+def summary(rows: list[dict], after: int, ratio: float) -> None:
+    seen = [r for r in rows if r["ratio"] is not None]
+    won = [r for r in seen if r["won"]]
+    lost = [r for r in seen if not r["won"]]
+    cut = [r for r in lost if r["ratio"] > ratio]
+    changed = [r for r in won if r["ratio"] > ratio]
+    print(f"second starts: {len(rows)}, {len(seen)} of them beyond {after} iterations; won {len(won)}")
+    if won:
+        top = max(won, key=lambda r: r["ratio"])
+        print(f"winners' largest ratio after {after} iterations: {top['ratio']:.3f} ({top['set']}, "
+              f"{top['core_tests']} core tests)")
+    if lost:
+        print(f"losers' ratios: {min(r['ratio'] for r in lost):.2f} to {max(r['ratio'] for r in lost):.2f}")
+    print(f"abandoned at ratio {ratio:g}: {len(cut)} losers, saving {sum(r['iterations'] - after for r in cut)} "
+          f"iterations; winners abandoned (models changed): {len(changed)}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sets", choices=("digests", "memory"), default="memory")
+    parser.add_argument("--json", metavar="FILE", help="also write every second start's row")
+    args = parser.parse_args(argv)
+    import learning.ppr_refine as ppr_refine
+    from learning.fileio import atomic_write_text
+    from wheelchair_ppr.parallel import one_blas_thread
+
+    after, ratio = ppr_refine.ABANDON_AFTER, ppr_refine.ABANDON_RATIO
+    with one_blas_thread():
+        rows = measure(args.sets)
+    summary(rows, after, ratio)
+    if args.json:
+        atomic_write_text(args.json, json.dumps(rows, indent=0) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
