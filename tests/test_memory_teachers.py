@@ -280,10 +280,13 @@ def test_a_refinement_is_abandoned_only_above_its_bound():
     unbounded = refine(tree, m.initial, m.m_oaq, max_iter=300, abandon_above=np.inf)
     np.testing.assert_array_equal(unbounded.m_oaq, plain.m_oaq)
     assert unbounded.train_ll == plain.train_ll and unbounded.iterations == plain.iterations
-    at_check = refine(tree, m.initial, m.m_oaq, max_iter=ABANDON_AFTER)  # the same first iterations
-    objective = -at_check.train_ll  # below the objective there (the ridge term is not in it)
-    assert refine(tree, m.initial, m.m_oaq, max_iter=300, abandon_above=0.99 * objective) is None
-    kept = refine(tree, m.initial, m.m_oaq, max_iter=300, abandon_above=1.01 * objective + 10.0)
+    trace: list[float] = []
+    traced = refine(tree, m.initial, m.m_oaq, max_iter=300, trace=trace)
+    np.testing.assert_array_equal(traced.m_oaq, plain.m_oaq)
+    assert len(trace) == plain.iterations and trace == sorted(trace, reverse=True)  # L-BFGS descends
+    objective = trace[ABANDON_AFTER - 1]  # the objective the check sees
+    assert refine(tree, m.initial, m.m_oaq, max_iter=300, abandon_above=0.999 * objective) is None
+    kept = refine(tree, m.initial, m.m_oaq, max_iter=300, abandon_above=1.001 * objective)
     np.testing.assert_array_equal(kept.m_oaq, plain.m_oaq)
 
 
