@@ -39,7 +39,8 @@ LIKELIHOOD_FLOOR = 1e-6
 #: is still above ``ABANDON_RATIO`` times the first start's final loss (minus its training
 #: log-likelihood). Where the second start won (the memory teachers' sets: docs/ppr.md, "Two
 #: starts"), it was at most 1.18 times that after 10 iterations; on whole routes, where it never
-#: won, it ends 5 to 7 times worse and cost up to 60% of the rank scan's refinements.
+#: won, it ends 5 to 7 times worse and cost up to 60% of the rank scan's refinements. The rank
+#: scan (learning.ppr_select.select_rank) ends by the same ratio against fewer core tests.
 ABANDON_AFTER = 10
 ABANDON_RATIO = 1.5
 
@@ -235,13 +236,17 @@ def refine(tree: PrefixTree, initial, m_oaq, max_iter: int = 200, ridge: float =
 
 
 def refine_from_two_starts(tree: PrefixTree, columns: list[Column], initial, m_oaq, max_history: int | None,
-                           max_iter: int) -> Refinement:
+                           max_iter: int, abandon_above: float | None = None) -> Refinement | None:
     """The likelihood refinement from two starts, the counting model after its refit
     (``initial``, ``m_oaq``) and the plain least squares before it (the likelihood has local
     optima and either can be the better start: docs/ppr.md), keeping the one with the higher
     training likelihood. The second is abandoned where it is far behind the first
-    (``ABANDON_RATIO``)."""
-    best = refine(tree, initial, m_oaq, max_iter=max_iter)
+    (``ABANDON_RATIO``); with ``abandon_above`` (the rank scan's screen,
+    :func:`learning.ppr_select.select_rank`) None is returned where the first is above it after
+    ``ABANDON_AFTER`` iterations."""
+    best = refine(tree, initial, m_oaq, max_iter=max_iter, abandon_above=abandon_above)
+    if best is None:
+        return None
     lsq_initial, _, lsq_m_oaq = fit_parameters(tree, columns, max_history)
     if not np.allclose(lsq_m_oaq, m_oaq):
         other = refine(tree, lsq_initial, lsq_m_oaq, max_iter=max_iter,

@@ -36,7 +36,7 @@ from learning.ppr_merge import (
     refine_transitions,
 )
 from learning.ppr_parameters import counting_parameters
-from learning.ppr_refine import refine_from_two_starts
+from learning.ppr_refine import ABANDON_RATIO, refine_from_two_starts
 from learning.ppr_variants import ContextPPRLearner, fsc_to_ppr
 from learning.tree_filter import filter_states, node_scores
 
@@ -243,15 +243,20 @@ class RankSelection:
 
 
 def _rank_candidate(fit_tree: PrefixTree, columns, r: int, max_history, refit_iterations: int,
-                    refine_iterations: int, refine_on: bool):
-    """(initial, m_oa, m_oaq, refinement iterations) of the PPR of the first r core tests learned
-    on ``fit_tree``, refined when ``refine_on`` (rank 1: the counts are already the likelihood's
-    maximum). A shorter refit: ranks are compared, the final fit comes after on all the data."""
+                    refine_iterations: int, refine_on: bool, abandon_above: float | None = None):
+    """(initial, m_oa, m_oaq, refinement iterations, the refinement's training log-likelihood or
+    None) of the PPR of the first r core tests learned on ``fit_tree``, refined when
+    ``refine_on`` (rank 1: the counts are already the likelihood's maximum). A shorter refit:
+    ranks are compared, the final fit comes after on all the data. None where the refinement is
+    abandoned above ``abandon_above`` (:func:`select_rank`)."""
     initial, m_oa, m_oaq = counting_parameters(fit_tree, columns[:r], max_history, min(refit_iterations, 5))
     if refine_on and r > 1:
-        ref = refine_from_two_starts(fit_tree, columns[:r], initial, m_oaq, max_history, refine_iterations)
-        return ref.initial, ref.m_oaq[:, :, 0], ref.m_oaq, max(ref.iterations, 1)
-    return initial, m_oa, m_oaq, 0
+        ref = refine_from_two_starts(fit_tree, columns[:r], initial, m_oaq, max_history, refine_iterations,
+                                     abandon_above)
+        if ref is None:
+            return None
+        return ref.initial, ref.m_oaq[:, :, 0], ref.m_oaq, max(ref.iterations, 1), ref.train_ll
+    return initial, m_oa, m_oaq, 0, None
 
 
 def select_rank(split: tuple[PrefixTree, PrefixTree] | None, tests, max_history: int | None,
@@ -282,11 +287,23 @@ def select_rank(split: tuple[PrefixTree, PrefixTree] | None, tests, max_history:
     node_scores: dict[int, np.ndarray] = {}
     models: dict[int, tuple] = {}
     ranks = range(1, len(tests) + 1) if select else [len(tests)]
+    refined_lls: list[float] = []  # the training log-likelihood of each refined number scored
     for r in ranks:
         progress(f"{'refining' if refine_on and r > 1 else 'fitting'} {r} core test{'s' if r > 1 else ''} "
                  f"(of {len(tests)} proposed)")
-        initial, m_oa, m_oaq, its[r - 1] = _rank_candidate(fit_tree, columns, r, max_history, refit_iterations,
-                                                           refine_iterations, refine_on)
+        # From 3 core tests on, a refinement still above ABANDON_RATIO times the smallest loss of
+        # the refined models of fewer after ABANDON_AFTER iterations ends the scan: r core tests
+        # can express any model of fewer, so that start is far from what the data allow; on the
+        # memory bench's sets no scan met it (docs/ppr.md, "The rank scan's screen")
+        bound = ABANDON_RATIO * -max(refined_lls) if (select and refine_on and refined_lls) else None
+        candidate = _rank_candidate(fit_tree, columns, r, max_history, refit_iterations, refine_iterations,
+                                    refine_on, bound)
+        if candidate is None:
+            progress(f"{r} core tests abandoned: far behind fewer")
+            break
+        initial, m_oa, m_oaq, its[r - 1], ll = candidate
+        if ll is not None:
+            refined_lls.append(ll)
         lp = held_out_scores(val_tree, initial, m_oa, m_oaq)
         node_scores[r] = lp
         models[r] = (initial, m_oaq)
@@ -321,7 +338,7 @@ def ranks_over_folds(selection: RankSelection, val_tree: PrefixTree, data: Episo
         columns_k = columns_for(fit_k, tests)
         scores_k = []
         for r in range(1, n + 1):
-            initial, m_oa, m_oaq, _ = _rank_candidate(fit_k, columns_k, r, max_history, refit_iterations,
+            initial, m_oa, m_oaq, _, _ = _rank_candidate(fit_k, columns_k, r, max_history, refit_iterations,
                                                       refine_iterations, refine_on)
             scores_k.append(held_out_scores(val_k, initial, m_oa, m_oaq))
         per_fold.append((val_k.count, scores_k))
@@ -626,7 +643,7 @@ def tests_scores(split: tuple[PrefixTree, PrefixTree], tests, max_history, refit
     four fifths as the rank selection learns it (:func:`select_rank`), refined with
     ``refine_on``."""
     fit_tree, val_tree = split
-    initial, m_oa, m_oaq, _ = _rank_candidate(fit_tree, columns_for(fit_tree, tests), len(tests), max_history,
+    initial, m_oa, m_oaq, _, _ = _rank_candidate(fit_tree, columns_for(fit_tree, tests), len(tests), max_history,
                                               refit_iterations, refine_iterations, refine_on)
     return held_out_scores(val_tree, initial, m_oa, m_oaq)
 

@@ -292,13 +292,16 @@ def test_a_refinement_is_abandoned_only_above_its_bound():
 
 @pytest.mark.heavy  # two whole-route fits and two memory fits, about 20 s
 @pytest.mark.parametrize("case", ["route", "grid-flip"])
-def test_the_second_start_is_abandoned_where_far_behind_and_kept_where_it_wins(case, monkeypatch):
-    """The second start (plain least squares) of the refinement is abandoned where it is far
-    behind the first: on a whole route, where it never wins, some are, and the model is the one
-    learned without the screen. Where it wins (grid-flip at 6000 steps, second training set: the
-    memory sets' winners were at most 1.18 times the first start's loss after 10 iterations, the
-    bound is 1.5) it is not abandoned: it still wins, and the model is again the unscreened one."""
+def test_refinements_far_behind_are_abandoned_and_the_model_is_the_one_without_the_screens(case, monkeypatch):
+    """The two screens of the refinement: the second start (plain least squares) abandoned where
+    it is far behind the first, and the rank scan ended where the first start of 3 or more core
+    tests is far behind the refined models of fewer. On a whole route of 20 repetitions both act
+    (the second start never wins there) and the model is the one learned without them. Where the
+    second start wins (grid-flip at 6000 steps, second training set: the memory sets' winners were
+    at most 1.18 times the first start's loss after 10 iterations, the bound is 1.5) it is not
+    abandoned, it still wins, and the model is again the unscreened one."""
     import learning.ppr_refine as ppr_refine
+    import learning.ppr_select as ppr_select
     from learning.ppr_learn import PPRLearner
     from sim.memory_teachers import bench_sets
     from sim.rollout import pathfinding_protocol
@@ -307,28 +310,36 @@ def test_the_second_start_is_abandoned_where_far_behind_and_kept_where_it_wins(c
         data = pathfinding_protocol(20, seed=101).data
     else:
         data = [s[3] for s in bench_sets("grid-flip", [6000], 2)][1].data
-    outcomes = []
-    plain_refine = ppr_refine.refine
+    calls, scans_ended = [], []
+    plain_refine, plain_candidate = ppr_refine.refine, ppr_select._rank_candidate
 
     def recorded(*args, **kwargs):
-        out = plain_refine(*args, **kwargs)
-        if kwargs.get("abandon_above") is not None:  # the second start: the first's training log-likelihood, its result
-            outcomes.append((-kwargs["abandon_above"] / ppr_refine.ABANDON_RATIO, out))
+        calls.append((kwargs.get("abandon_above"), plain_refine(*args, **kwargs)))
+        return calls[-1][1]
+
+    def candidate(*args, **kwargs):
+        out = plain_candidate(*args, **kwargs)
+        scans_ended.append(out is None)
         return out
 
     monkeypatch.setattr(ppr_refine, "refine", recorded)
+    monkeypatch.setattr(ppr_select, "_rank_candidate", candidate)
     screened = PPRLearner().fit(data).model_
-    abandoned = sum(o is None for _, o in outcomes)
-    second_won = sum(o is not None and o.train_ll > first for first, o in outcomes)
+    # a second start is the call whose bound is ABANDON_RATIO times the loss of the call before
+    seconds = [(first.train_ll, out) for (_, first), (bound, out) in zip(calls, calls[1:])
+               if first is not None and bound == ppr_refine.ABANDON_RATIO * max(-first.train_ll, 0.0)]
+    abandoned = sum(out is None for _, out in seconds)
+    second_won = sum(out is not None and out.train_ll > first for first, out in seconds)
+    ended = sum(scans_ended)
     monkeypatch.setattr(ppr_refine, "ABANDON_RATIO", np.inf)
-    outcomes.clear()
+    monkeypatch.setattr(ppr_select, "ABANDON_RATIO", np.inf)
     unscreened = PPRLearner().fit(data).model_
     assert screened.core_tests == unscreened.core_tests
     np.testing.assert_array_equal(screened.m_oaq, unscreened.m_oaq)
     if case == "route":
-        assert abandoned >= 2 and second_won == 0
+        assert abandoned >= 1 and second_won == 0 and ended >= 1
     else:
-        assert abandoned == 0 and second_won >= 1
+        assert abandoned == 0 and second_won >= 1 and ended == 0
 
 
 @pytest.mark.slow  # 36 fits: the rule's false-keep rate on the null family
