@@ -272,7 +272,9 @@ def select_rank(split: tuple[PrefixTree, PrefixTree] | None, tests, max_history:
     held out in turn and the sum over the five decides (with the log score: a 600-step reactive
     stream +0.15 nats on the fifth for a spurious second core test, -32 over five folds; a
     1000-step flip teacher +5.7 on the fifth, standard error 18, for a real one, +96 over five
-    folds; docs/ppr.md).
+    folds; docs/ppr.md). The numbers are scored in turn until two in a row are below the best,
+    or until the refinement of 3 or more core tests is far behind those of fewer
+    (``learning.ppr_refine.ABANDON_RATIO``).
     Without ``select`` only the full number is scored (for the refinement's stopping point).
     Without ``cross_validate`` the folds are left to the caller: ``undecided`` says they are
     due, :func:`ranks_over_folds` runs them (the learner skips them where the context controller
@@ -339,7 +341,7 @@ def ranks_over_folds(selection: RankSelection, val_tree: PrefixTree, data: Episo
         scores_k = []
         for r in range(1, n + 1):
             initial, m_oa, m_oaq, _, _ = _rank_candidate(fit_k, columns_k, r, max_history, refit_iterations,
-                                                      refine_iterations, refine_on)
+                                                         refine_iterations, refine_on)
             scores_k.append(held_out_scores(val_k, initial, m_oa, m_oaq))
         per_fold.append((val_k.count, scores_k))
     return replace(selection, keep=fewest_within_one_se(per_fold), cross_validation_scores=fold_totals(per_fold),
@@ -644,7 +646,7 @@ def tests_scores(split: tuple[PrefixTree, PrefixTree], tests, max_history, refit
     ``refine_on``."""
     fit_tree, val_tree = split
     initial, m_oa, m_oaq, _, _ = _rank_candidate(fit_tree, columns_for(fit_tree, tests), len(tests), max_history,
-                                              refit_iterations, refine_iterations, refine_on)
+                                                 refit_iterations, refine_iterations, refine_on)
     return held_out_scores(val_tree, initial, m_oa, m_oaq)
 
 
