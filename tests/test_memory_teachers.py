@@ -496,15 +496,15 @@ def test_the_quadratic_score_keeps_what_predicts_better_where_the_log_score_is_c
     assert strict != loose[:len(strict)] and max(len(t) for t in strict) == 3
 
     def on_the_fifth(tests):
-        initial, m_oa, m_oaq, _ = _rank_candidate(fit_tree, columns_for(fit_tree, tests), len(tests),
-                                                  learner.max_history, learner.refit_iterations,
-                                                  learner.refine_iterations, True)
+        initial, m_oa, m_oaq, _, _ = _rank_candidate(fit_tree, columns_for(fit_tree, tests), len(tests),
+                                                     learner.max_history, learner.refit_iterations,
+                                                     learner.refine_iterations, True)
         log = node_log_probs(val_tree, m_oa, filter_states(val_tree, initial, m_oa, m_oaq), floor=1e-6)
         return log, held_out_scores(val_tree, initial, m_oa, m_oaq)
 
     def on_all_the_data(tests):
-        initial, m_oa, m_oaq, _ = _rank_candidate(tree, columns_for(tree, tests), len(tests), learner.max_history,
-                                                  learner.refit_iterations, learner.refine_iterations, True)
+        initial, m_oa, m_oaq, _, _ = _rank_candidate(tree, columns_for(tree, tests), len(tests), learner.max_history,
+                                                     learner.refit_iterations, learner.refine_iterations, True)
         model = PPRModel(data.observations, data.actions, [list(t) for t in tests], initial, m_oa, m_oaq)
         return evaluate(model, test.data.episodes, test.distributions)["rmsd"]
 
