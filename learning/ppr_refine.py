@@ -30,7 +30,7 @@ from learning.counting import PrefixTree
 from learning.policy_matrix import Column
 from learning.ppr import eq5_predict
 from learning.ppr_parameters import fit_parameters
-from learning.tree_filter import TreeFilter
+from learning.tree_filter import TreeFilter, run_slice
 
 #: Share of the uniform distribution mixed into eq. 5 in the likelihood optimised (an action the
 #: model calls impossible costs about log(1e-6), not infinity).
@@ -70,18 +70,17 @@ class TreeLikelihood:
         # row's entries in order from zero, as np.add.at did, at a sixth of its cost
         self.on_to_history = sparse.csr_matrix((np.ones(p), (tree.on_node, np.arange(p))), shape=(tree.n_nodes, p))
         # per level, how its rows add into their parents, in row order (as np.add.at and the
-        # sparse product before it did), so the gradient is the same bit for bit: a slice where
-        # the parents are one run of nodes each with one child; the parents where each row has
-        # its own; else each row's place among the parents for np.add.at
+        # sparse product before it did), so the gradient is the same bit for bit: where each row
+        # has a parent of its own, (the parents, None), as a slice where they are one run of nodes;
+        # else (the parents, each row's place among them) for np.add.at
         self.scatter = []
         for _idx, parent, _key in levels:
             parents, place = np.unique(parent, return_inverse=True)
             if len(parents) == len(parent):
-                contiguous = parents[-1] - parents[0] == len(parents) - 1 and (np.diff(parent) > 0).all()
-                self.scatter.append(("slice", slice(int(parents[0]), int(parents[-1]) + 1)) if contiguous
-                                    else ("rows", parent))
+                run = run_slice(parent)
+                self.scatter.append((parent if run is None else run, None))
             else:
-                self.scatter.append(("at", parents, place.ravel()))
+                self.scatter.append((parents, place.ravel()))
 
     @classmethod
     def of(cls, tree: PrefixTree) -> TreeLikelihood:
@@ -133,7 +132,7 @@ class TreeLikelihood:
         dP = self.on_to_history @ np.einsum("pak,pa->pk", rows_oa, dR)
         d_init = np.zeros(k)
         grads = []
-        for (idx, parent, _key), (ok, u, den, rows), scatter in zip(
+        for (idx, _parent, _key), (ok, u, den, rows), scatter in zip(
                 reversed(self.filter.levels), reversed(saved), reversed(self.scatter)):
             g = dP[idx] * ((u > 0.0) & (u < 1.0))
             g[:, 0] = 0.0
@@ -147,15 +146,13 @@ class TreeLikelihood:
                 a[:, 0] -= (a * u).sum(axis=1) * ok
             grads.append(a)
             back = np.einsum("nij,ni->nj", rows, a)
-            how = scatter[0]
-            if how == "slice":
-                dP[scatter[1]] += back
-            elif how == "rows":
-                dP[parent] += back
+            parents, place = scatter
+            if place is None:
+                dP[parents] += back
             else:
-                into = np.zeros((len(scatter[1]), k))
-                np.add.at(into, scatter[2], back)
-                dP[scatter[1]] += into
+                into = np.zeros((len(parents), k))
+                np.add.at(into, place, back)
+                dP[parents] += into
         # d M for every node at once: sum over the nodes of each (o, a) of outer(a, p(parent))
         a_all = np.concatenate(grads[::-1])
         outer = (a_all[:, :, None] * P.take(self.all_parent, axis=0)[:, None, :]).reshape(len(a_all), -1)

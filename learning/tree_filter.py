@@ -17,6 +17,14 @@ from learning.metrics import quadratic_score
 from learning.ppr import QUIET, eq4_update_quiet, eq5_predict
 
 
+def run_slice(indices: np.ndarray) -> slice | None:
+    """The slice equal to ``indices`` where they are one increasing run (i, i + 1, ...), else None:
+    indexing by it gives the same rows as a view."""
+    if len(indices) and (np.diff(indices) == 1).all():
+        return slice(int(indices[0]), int(indices[-1]) + 1)
+    return None
+
+
 class TreeFilter:
     """Eq. 4 over every node of a prefix tree, one depth at a time.
 
@@ -34,9 +42,8 @@ class TreeFilter:
             idx = order[bounds[d]: bounds[d + 1]]
             parent = tree.parent[idx]
             key = tree.obs[idx] * self.n_act + tree.act[idx]
-            if idx[-1] - idx[0] == len(idx) - 1 and (np.diff(idx) == 1).all():
-                idx = slice(int(idx[0]), int(idx[-1]) + 1)  # a tree built depth by depth: a view, not a copy
-            self.levels.append((idx, parent, key))
+            run = run_slice(idx)  # a tree built depth by depth: a view, not a copy
+            self.levels.append((idx if run is None else run, parent, key))
 
     @classmethod
     def of(cls, tree: PrefixTree) -> TreeFilter:

@@ -140,7 +140,7 @@ def summary(rows: list[dict], after: int, ratio: float) -> None:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sets", choices=("digests", "memory"), default="memory")
-    parser.add_argument("--json", metavar="FILE", help="also write every second start's row")
+    parser.add_argument("--json", metavar="FILE", help="also write every second start's and scan refinement's row")
     args = parser.parse_args(argv)
     import learning.ppr_refine as ppr_refine
     from learning.fileio import atomic_write_text
