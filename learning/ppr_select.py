@@ -267,12 +267,14 @@ def select_rank(split: tuple[PrefixTree, PrefixTree] | None, tests, max_history:
     comes before it) give the best score on held-out episodes, and for each number the
     refinement's iterations (0: none).
 
-    The fixed fifth decides unless a smaller number is within one standard error of its best
-    (:func:`fewest_within_one_se`): then, given the episodes ``data``, the other four folds are
-    held out in turn and the sum over the five decides (with the log score: a 600-step reactive
-    stream +0.15 nats on the fifth for a spurious second core test, -32 over five folds; a
-    1000-step flip teacher +5.7 on the fifth, standard error 18, for a real one, +96 over five
-    folds; docs/ppr.md). The numbers are scored in turn until two in a row are below the best,
+    The fixed fifth decides unless another number it scored, fewer core tests or more, is within
+    one standard error of its best: then, given the episodes ``data``, the other four folds are
+    held out in turn and the sum over the five decides by :func:`fewest_within_one_se` (with the
+    log score: a 600-step reactive stream +0.15 nats on the fifth for a spurious second core
+    test, -32 over five folds; a 1000-step flip teacher +5.7 on the fifth, standard error 18,
+    for a real one, +96 over five folds; with the quadratic score, a 1000-step
+    grid-observation-flip set -4.9 on the fifth, standard error 5.5, for a real second test,
+    +20.7 over five folds; docs/ppr.md). The numbers are scored in turn until two in a row are below the best,
     or until the refinement of 3 or more core tests is far behind those of fewer
     (``learning.ppr_refine.ABANDON_RATIO``).
     Without ``select`` only the full number is scored (for the refinement's stopping point).
@@ -315,8 +317,10 @@ def select_rank(split: tuple[PrefixTree, PrefixTree] | None, tests, max_history:
     if not select:
         return RankSelection(len(tests), scores, its, node_scores, models=models)
     keep = int(np.argmax(scores)) + 1
-    undecided = (data is not None and
-                 fewest_within_one_se([(val_tree.count, [node_scores[r] for r in range(1, len(scores) + 1)])]) < keep)
+    # the fifth cannot tell where another number scored is within one standard error of the best,
+    # fewer core tests or more: five folds, five times its episodes, decide (docs/ppr.md)
+    undecided = data is not None and any(within_one_se(val_tree.count, node_scores[keep], node_scores[r])
+                                         for r in node_scores if r != keep)
     selection = RankSelection(keep, scores, its, node_scores, [], undecided, models=models)
     if undecided and cross_validate:
         selection = ranks_over_folds(selection, val_tree, data, depth, tests, max_history, refit_iterations,

@@ -33,15 +33,6 @@ import sys
 from pathlib import Path
 
 
-def memory_sets():
-    from sim.memory_teachers import FAMILY, VARIANTS, bench_sets
-
-    plan = [(n, [6000, 30000]) for n in FAMILY] + [(n, [1000, 3000, 10000]) for n in VARIANTS]
-    for name, sizes in plan:
-        for _teacher, steps, trial, train, _test in bench_sets(name, sizes, 2):
-            yield f"{name}-{steps}-{trial}", train.data
-
-
 def measure(which: str) -> tuple[list[dict], list[dict]]:
     """Every second start and every rank-scan refinement of 3 or more core tests, run to its end."""
     import learning.ppr_learn as ppr_learn
@@ -49,11 +40,11 @@ def measure(which: str) -> tuple[list[dict], list[dict]]:
     import learning.ppr_select as ppr_select
     from learning.ppr_learn import PPRLearner
 
-    if which == "digests":
-        sys.path.insert(0, str(Path(__file__).resolve().parent))  # its sibling, from any folder
-        from model_digests import data_sets
-    else:
-        data_sets = memory_sets
+    sys.path.insert(0, str(Path(__file__).resolve().parent))  # its sibling, from any folder
+    from model_digests import data_sets, memory_sets
+
+    sets = (data_sets() if which == "digests"
+            else ((name, data) for name, data, _scored in memory_sets()))
     after, ratio = ppr_refine.ABANDON_AFTER, ppr_refine.ABANDON_RATIO
     plain_refine, plain_two = ppr_refine.refine, ppr_refine.refine_from_two_starts
     plain_candidate = ppr_select._rank_candidate
@@ -95,7 +86,7 @@ def measure(which: str) -> tuple[list[dict], list[dict]]:
     ppr_select.refine_from_two_starts = ppr_learn.refine_from_two_starts = two
     ppr_select._rank_candidate = candidate
     try:
-        for name, data in data_sets():
+        for name, data in sets:
             start, scan_start = len(seconds), len(scans)
             PPRLearner().fit(data)
             mine, scan = seconds[start:], scans[scan_start:]

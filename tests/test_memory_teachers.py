@@ -174,6 +174,31 @@ def test_deterministic_mode_teachers_within_twice_the_oracle(name, steps):
     assert s["default"] <= 2.0 * s["oracle"]
 
 
+@pytest.mark.slow  # 20 fits of 1000 steps, about 25 s
+def test_a_variant_at_1000_steps_is_within_twice_the_oracle_over_twenty_training_sets():
+    """grid-observation-flip at 1000 steps, the one variant cell with the oracle below 0.03
+    there (a teacher written after the learner, never used to choose a default): over the
+    bench's first 20 training sets (seeds 1000 k + 1000) the default's mean RMSD is 1.53 times
+    the oracle's mean 0.029 (the bench's two sets alone: 2.09, where one set's machine has two
+    of its transitions wrong, likelier on its training episodes than the teacher's, and 1.1
+    nats the difference). A sixth set kept one core test at 5 times the oracle before the five
+    folds decided where more core tests are within one standard error of fewer on the fifth
+    (docs/ppr.md; 1.74 over the 20 before). The 2x target leaves 0.47 of room, three standard
+    errors of the ratio over these sets (0.15, by the delta method)."""
+    from learning.ppr_learn import PPRLearner
+    from sim.memory_teachers import bench_sets
+
+    default, best = [], []
+    for teacher, _, _, train, test in bench_sets("grid-observation-flip", [1000], 20):
+        def score(model, test=test):
+            return evaluate(model, test.data.episodes, test.distributions)["rmsd"]
+
+        best.append(score(oracle(teacher, train)))
+        default.append(score(PPRLearner().fit(train.data).model_))
+    assert np.mean(best) < 0.03
+    assert np.mean(default) <= 2.0 * np.mean(best)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["flip", "three-mode", "grid-flip"])
 def test_ratio_to_the_oracle_does_not_grow_with_data(name):

@@ -509,17 +509,21 @@ def test_the_folds_over_ranks_wait_until_the_context_controller_could_lose(monke
 
 
 @pytest.mark.heavy
-@pytest.mark.parametrize("name, steps, seed", [("grid-flip", 1000, 1000)])
+@pytest.mark.parametrize("name, steps, seed", [("grid-flip", 1000, 1000), ("grid-observation-flip", 1000, 6000)])
 def test_five_folds_keep_a_real_second_core_test_the_fifth_cannot_tell(name, steps, seed):
-    """A teacher with memory (the memory bench's first grid-flip set at 1000 steps) where the
-    fifth prefers two core tests to one by less than one standard error: the five folds prefer
-    two by 45, beyond their standard error, and the model keeps the memory (the machine of two
-    states: the oracle's RMSD, 0.027; the counts per observation give 0.175). With the log score the fifth
-    could not tell on flip and random-switch sets instead; the quadratic score tells them."""
+    """Teachers with memory where the fifth cannot tell one core test from two. grid-flip (the
+    memory bench's first set at 1000 steps): the fifth prefers two by less than one standard
+    error, the five folds by 45, beyond theirs, and the model keeps the memory (the machine of
+    two states: the oracle's RMSD, 0.027; the counts per observation give 0.175). With the log
+    score the fifth could not tell on flip and random-switch sets instead; the quadratic score
+    tells them. grid-observation-flip (the bench's sixth set at 1000 steps, a variant): the fifth
+    prefers *one* by 4.9, within its standard error of 5.5, and kept it (RMSD 0.148, the oracle
+    0.0285) until the folds ran where a larger number is within one standard error too; they
+    prefer two by 20.7, and the machine of two states is the oracle's."""
     from learning.metrics import evaluate
-    from sim.memory_teachers import FAMILY, oracle, sample
+    from sim.memory_teachers import TEACHERS, oracle, sample
 
-    teacher = FAMILY[name]()
+    teacher = TEACHERS[name]()
     world = teacher.world()
     test = sample(teacher, 3000, seed=999, world=world)
     train = sample(teacher, steps, seed=seed, world=world)
