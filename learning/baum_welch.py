@@ -301,10 +301,13 @@ class ModeControllerEM(BaumWelch):
         b0 = rng.dirichlet(np.ones(k))
         pi = rng.dirichlet(np.ones(n_act), size=k * n_obs)  # (K O, A)
         T = rng.dirichlet(np.ones(k), size=(k, n_obs, n_act))  # (K, O, A, K)
-        return self._layout(b0, pi, T)
+        return self.layout(b0, pi, T)
 
-    def _layout(self, b0: np.ndarray, pi: np.ndarray, T: np.ndarray):
-        """(initial, psi, eta) of the FSC of modes x observations states."""
+    @staticmethod
+    def layout(b0: np.ndarray, pi: np.ndarray, T: np.ndarray):
+        """(initial, psi, eta) of the FSC of modes x observations states, from the first mode's
+        distribution ``b0`` (K), the actions ``pi`` (K |O|, |A|: row s |O| + o) and the moves
+        ``T`` (K, |O|, |A|, K): a start for ``init``."""
         k, n_obs, n_act, _ = T.shape
         initial = np.zeros((n_obs, k * n_obs))
         for o in range(n_obs):
@@ -325,4 +328,4 @@ class ModeControllerEM(BaumWelch):
         # (s, o) a -> (s', o''): summed over the next observation o' and the target's o''
         counts = s.eta.reshape(k, n_obs, n_act, n_obs, k, n_obs).sum(axis=(3, 5))
         T = normalise_rows(counts + alpha)
-        return self._layout(b0, pi, T)
+        return self.layout(b0, pi, T)

@@ -99,6 +99,11 @@ EM_SEED = 0
 #: reactive teacher's 60 steps (Figure 5, one training set of 80 at 60 and 120 steps), by its
 #: prior: it shrinks tiny counts better than the counts do. With 0.1 and with 0 none of the 80.
 EM_SMOOTHING = 0.1
+#: The EM candidate also starts from the machine of merged histories where a merge level gives
+#: one of ``EM_MODES`` states (:class:`ModesFromMachine`); the machine's deterministic moves,
+#: first state and action frequencies are mixed with uniform ones by this much, so that EM can
+#: move every probability (a zero stays zero under EM).
+MACHINE_START_SOFTENING = 0.05
 
 
 def context_core_tests(data: EpisodeSet, budget: int | None = None) -> int:
@@ -524,17 +529,62 @@ def machine_over_counts(val_tree: PrefixTree, counts_scores: np.ndarray, merged:
     return best, best_gain
 
 
+def machine_start(data: EpisodeSet, n_modes: int, softening: float = MACHINE_START_SOFTENING):
+    """The mode controller's start (b0, pi, T, as :class:`ModeControllerEM` lays them out) from the
+    machine of ``data``'s merged histories with ``n_modes`` states, the strictest level of
+    ``MERGE_ALPHAS`` that gives that many; None where no level does. The machine starts in state
+    0, acts with its counted frequencies and moves deterministically: each is mixed with the
+    uniform distribution by ``softening``."""
+    tree = PrefixTree.from_episodes(data)
+    for a in sorted(MERGE_ALPHAS):  # from the strictest: the fewest states
+        machine = merge_states(tree, a)
+        if machine.n_states > n_modes:
+            return None
+        if machine.n_states == n_modes:
+            break
+    else:
+        return None
+    k, n_obs, n_act = machine.pi.shape
+    keep = 1.0 - softening
+    b0 = keep * np.eye(k)[0] + softening / k
+    pi = (keep * machine.pi + softening / n_act).reshape(k * n_obs, n_act)
+    T = keep * np.eye(k)[machine.delta] + softening / k  # (K, O, A, K)
+    return b0, pi, T
+
+
+class ModesFromMachine:
+    """The EM candidate's learner, ``fit(data) -> self``: :class:`ModeControllerEM` with the EM
+    candidate's settings from its ``EM_RESTARTS`` random starts and, where merging the histories
+    gives a machine of ``EM_MODES`` states (:func:`machine_start`), from that machine too; the
+    fit with the higher training log-likelihood is kept (``model_``, ``log_likelihood_``).
+
+    Why: the machine is the deterministic case of the mode controller, and merging finds it
+    without EM's local optima; from random starts EM stopped far below it (grid-observation-flip
+    at 1000 steps, 20 training sets: with the machine's start the likelihood was as high or
+    higher on every one, by up to 15.6 nats, and the RMSD fell from 0.0875 to 0.0424 on one;
+    docs/ppr.md, "The mode controller from the machine")."""
+
+    def fit(self, data: EpisodeSet) -> ModesFromMachine:
+        args = dict(n_modes=EM_MODES, max_iter=EM_MAX_ITER, tol=EM_TOL, smoothing=EM_SMOOTHING, seed=EM_SEED)
+        best = ModeControllerEM(n_restarts=EM_RESTARTS, **args).fit(data)
+        start = machine_start(data, EM_MODES)
+        if start is not None:
+            other = ModeControllerEM(init=ModeControllerEM.layout(*start), **args).fit(data)
+            if other.log_likelihood_ > best.log_likelihood_:
+                best = other
+        self.model_, self.log_likelihood_ = best.model_, best.log_likelihood_
+        return self
+
+
 def em_controller(fit: EpisodeSet):
     """The EM candidate learned on ``fit``: the mode controller with ``EM_MODES`` modes
-    (:class:`learning.baum_welch.ModeControllerEM`, seeded: the same episodes give the same
-    controller), written as a PPR (:func:`learning.ppr_variants.fsc_to_ppr`, exact; the core tests
+    (:class:`ModesFromMachine`, seeded: the same episodes give the same controller), written as a PPR (:func:`learning.ppr_variants.fsc_to_ppr`, exact; the core tests
     searched over the observations seen; an observation never seen gets zero parameters, as in
     the counting model: a uniform prediction and eq. 4's restart, not the controller's guess from
     its modes). Returns (PPR model, number of FSC states)."""
     seen = np.unique(fit.steps()[:, 0])
     # fitted on the ids that occur (a route segment shows about ten of 272)
-    em = fit_fsc_seen(ModeControllerEM(n_modes=EM_MODES, n_restarts=EM_RESTARTS, max_iter=EM_MAX_ITER,
-                                          tol=EM_TOL, smoothing=EM_SMOOTHING, seed=EM_SEED), fit)
+    em = fit_fsc_seen(ModesFromMachine(), fit)
     ppr = fsc_to_ppr(em, observations=[int(o) for o in seen])
     unseen = np.ones(fit.n_observations, bool)
     unseen[seen] = False

@@ -394,6 +394,49 @@ def test_one_core_test_never_keeps_the_context_on_reactive_teachers(monkeypatch)
     assert len(verdicts) >= 15 and not any(verdicts)
 
 
+def test_the_mode_controller_starts_from_the_merged_machine_too():
+    """grid-observation-flip at 1000 steps, the bench's 19th training set (seed 19000): EM from
+    its three random starts stops at -727.3 nats and predicts at 0.0875 (the oracle 0.0324);
+    from the merged machine of two states, the deterministic case of the same form, it reaches
+    -711.8 and 0.0424, and the EM candidate keeps that fit. On reactive data merging gives one
+    state and there is no machine start."""
+    from learning.baum_welch import ModeControllerEM
+    from learning.ppr_select import (
+        EM_MAX_ITER,
+        EM_RESTARTS,
+        EM_SEED,
+        EM_SMOOTHING,
+        EM_TOL,
+        ModesFromMachine,
+        em_controller,
+        machine_start,
+    )
+    from learning.ppr_variants import fsc_to_ppr
+    from sim.rollout import obstacle_protocol
+
+    teacher = TEACHERS["grid-observation-flip"]()
+    world = teacher.world()
+    train = sample(teacher, 1000, seed=19000, world=world)
+    test = sample(teacher, 3000, seed=999, world=world)
+    b0, pi, T = machine_start(train.data, 2)
+    assert b0.shape == (2,) and pi.shape == (2 * 3, 3) and T.shape == (2, 3, 3, 2)
+    for p in (b0, pi, T):
+        assert (p > 0).all()
+        np.testing.assert_allclose(p.sum(axis=-1), 1.0)
+    random_only = ModeControllerEM(n_modes=2, n_restarts=EM_RESTARTS, max_iter=EM_MAX_ITER, tol=EM_TOL,
+                                   smoothing=EM_SMOOTHING, seed=EM_SEED).fit(train.data)
+    both = ModesFromMachine().fit(train.data)
+    assert both.log_likelihood_ > random_only.log_likelihood_ + 10.0
+
+    def rmsd(model):
+        return evaluate(model, test.data.episodes, test.distributions)["rmsd"]
+
+    best = rmsd(oracle(teacher, train))
+    assert rmsd(fsc_to_ppr(random_only.model_)) > 2.0 * best
+    assert rmsd(em_controller(train.data)[0]) < 1.5 * best
+    assert machine_start(obstacle_protocol(600, 7).data, 2) is None
+
+
 def test_one_core_test_keeps_memory_where_the_teacher_has_it():
     """three-mode at 1000 steps: discovery proposes one core test, yet candidates with memory
     beat the counts beyond the margin over five folds. Without the EM candidate the context
