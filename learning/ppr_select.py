@@ -578,10 +578,11 @@ class ModesFromMachine:
 
 def em_controller(fit: EpisodeSet):
     """The EM candidate learned on ``fit``: the mode controller with ``EM_MODES`` modes
-    (:class:`ModesFromMachine`, seeded: the same episodes give the same controller), written as a PPR (:func:`learning.ppr_variants.fsc_to_ppr`, exact; the core tests
-    searched over the observations seen; an observation never seen gets zero parameters, as in
-    the counting model: a uniform prediction and eq. 4's restart, not the controller's guess from
-    its modes). Returns (PPR model, number of FSC states)."""
+    (:class:`ModesFromMachine`, seeded: the same episodes give the same controller), written as
+    a PPR (:func:`learning.ppr_variants.fsc_to_ppr`, exact; the core tests searched over the
+    observations seen; an observation never seen gets zero parameters, as in the counting model:
+    a uniform prediction and eq. 4's restart, not the controller's guess from its modes).
+    Returns (PPR model, number of FSC states)."""
     seen = np.unique(fit.steps()[:, 0])
     # fitted on the ids that occur (a route segment shows about ten of 272)
     em = fit_fsc_seen(ModesFromMachine(), fit)
