@@ -306,6 +306,22 @@ def grid_observation_flip_teacher() -> MemoryTeacher:
     ]), GridHiddenWorld)
 
 
+def second_right_flip_teacher() -> MemoryTeacher:
+    """(a''') 2 modes flipped by every second right turn: the memory is the mode and a count of
+    right turns (4 states), so the two states of a mode act alike until the next right turn."""
+    pi_left = np.array([[0.6, 0.3, 0.1], [0.3, 0.5, 0.2], [0.1, 0.6, 0.3]])
+    pi_right = np.array([[0.6, 0.1, 0.3], [0.3, 0.2, 0.5], [0.1, 0.3, 0.6]])
+
+    def advance(s: int, a: int) -> int:  # s = 2 * mode + rights counted since the last flip
+        if a != 2:
+            return s
+        mode, counted = divmod(s, 2)
+        return 2 * (1 - mode) if counted else 2 * mode + 1
+
+    return MemoryTeacher("second-right-flip", np.stack([pi_left, pi_left, pi_right, pi_right]),
+                         _flip_T(4, 3, advance), np.eye(4)[0], synthetic_world, 8)
+
+
 #: Teachers of the same four kinds with other structure, written after the learner was built:
 #: a check that it generalises, not a target it was tuned on (docs/ppr.md, "Teachers it was not
 #: built on"). The scripts take their names as they take the family's.
@@ -316,6 +332,7 @@ VARIANTS: dict[str, Callable[[], MemoryTeacher]] = {
     "slow-switch": slow_switch_teacher,
     "four-mode": four_mode_teacher,
     "grid-observation-flip": grid_observation_flip_teacher,
+    "second-right-flip": second_right_flip_teacher,
 }
 #: Every teacher by name: the family and its variants.
 TEACHERS = FAMILY | VARIANTS

@@ -95,6 +95,38 @@ def test_random_switch_is_over_twice_the_oracle_even_in_the_true_class_from_the_
     assert bound == pytest.approx(oracle_rmsd, rel=1e-6)
 
 
+@pytest.mark.slow  # two default fits of 3000 steps and their merges, about 10 s
+def test_a_memory_that_counts_is_within_the_data_but_not_found_by_the_default():
+    """second-right-flip (a variant): the mode flips on every second right turn, so the memory is
+    the mode and a count of right turns, 4 states, and the two states of a mode act alike until
+    the next right turn. At 3000 steps (the bench's first two sets) the teacher's own form started
+    at the truth is the oracle (its moves are a function of the history), so the data allow the
+    oracle's RMSD; but the default's search for the structure does not find the 4 states:
+    discovery proposes at most 2 core tests (the truth's PPR has 4), merging the histories gives
+    fewer than 4 states at every level, and the default stays above twice the oracle (2.96 over
+    six sets, scripts/bench_memory_teachers.py; docs/ppr.md, "A memory that counts")."""
+    from learning.counting import PrefixTree
+    from learning.ppr_learn import PPRLearner
+    from learning.ppr_merge import merge_states
+    from learning.ppr_select import MERGE_ALPHAS
+    from sim.memory_teachers import bench_sets
+
+    best, bound, default = [], [], []
+    for teacher, _, _, train, test in bench_sets("second-right-flip", [3000], 2):
+        def score(model, test=test):
+            return evaluate(model, test.data.episodes, test.distributions)["rmsd"]
+
+        best.append(score(oracle(teacher, train)))
+        bound.append(score(em_controller_class(teacher, train.data)))
+        learner = PPRLearner().fit(train.data)
+        default.append(score(learner.model_))
+        assert len(learner.discovered_tests_) <= 2
+        tree = PrefixTree.from_episodes(train.data)
+        assert max(merge_states(tree, a).n_states for a in MERGE_ALPHAS) < teacher.n_states == 4
+    assert np.mean(bound) == pytest.approx(np.mean(best), rel=1e-3)
+    assert np.mean(best) < 0.03 and np.mean(default) > 2.0 * np.mean(best)
+
+
 # -- the default learner on the family (docs/ppr.md, scripts/bench_memory_teachers.py) ---------
 
 TRIALS = 2  # means over two training sets per size; the tolerances below come from those means
@@ -178,13 +210,13 @@ def test_deterministic_mode_teachers_within_twice_the_oracle(name, steps):
 def test_a_variant_at_1000_steps_is_within_twice_the_oracle_over_twenty_training_sets():
     """grid-observation-flip at 1000 steps, the one variant cell with the oracle below 0.03
     there (a teacher written after the learner, never used to choose a default): over the
-    bench's first 20 training sets (seeds 1000 k + 1000) the default's mean RMSD is 1.53 times
-    the oracle's mean 0.029 (the bench's two sets alone: 2.09, where one set's machine has two
+    bench's first 20 training sets (seeds 1000 k + 1000) the default's mean RMSD is 1.44 times
+    the oracle's mean 0.029 (1.53 before the mode controller also started from the merged machine) (the bench's two sets alone: 2.09, where one set's machine has two
     of its transitions wrong, likelier on its training episodes than the teacher's, and 1.1
     nats the difference). A sixth set kept one core test at 5 times the oracle before the five
     folds decided where more core tests are within one standard error of fewer on the fifth
-    (docs/ppr.md; 1.74 over the 20 before). The 2x target leaves 0.47 of room, three standard
-    errors of the ratio over these sets (0.15, by the delta method)."""
+    (docs/ppr.md; 1.74 over the 20 before). The 2x target leaves 0.56 of room, more than three
+    standard errors of the ratio over these sets (0.15 at 1.53, by the delta method)."""
     from learning.ppr_learn import PPRLearner
     from sim.memory_teachers import bench_sets
 
