@@ -211,9 +211,10 @@ def test_a_variant_at_1000_steps_is_within_twice_the_oracle_over_twenty_training
     """grid-observation-flip at 1000 steps, the one variant cell with the oracle below 0.03
     there (a teacher written after the learner, never used to choose a default): over the
     bench's first 20 training sets (seeds 1000 k + 1000) the default's mean RMSD is 1.44 times
-    the oracle's mean 0.029 (1.53 before the mode controller also started from the merged machine) (the bench's two sets alone: 2.09, where one set's machine has two
-    of its transitions wrong, likelier on its training episodes than the teacher's, and 1.1
-    nats the difference). A sixth set kept one core test at 5 times the oracle before the five
+    the oracle's mean 0.029, 1.53 before the mode controller also started from the merged
+    machine (the bench's two sets alone: 2.09, where one set's machine has two of its
+    transitions wrong, likelier on its training episodes than the teacher's, and 1.1 nats the
+    difference). A sixth set kept one core test at 5 times the oracle before the five
     folds decided where more core tests are within one standard error of fewer on the fifth
     (docs/ppr.md; 1.74 over the 20 before). The 2x target leaves 0.56 of room, more than three
     standard errors of the ratio over these sets (0.15 at 1.53, by the delta method)."""
