@@ -16,9 +16,10 @@ modes of the training data, run through the exact filter of the teacher's T (``o
 the best any learner of these data can hope for; the default PPR learner is measured against it
 (tests/test_memory_teachers.py, scripts/bench_memory_teachers.py).
 
-``FAMILY`` holds the five teachers the learner was built on; ``VARIANTS`` six of the same kinds
+``FAMILY`` holds the five teachers the learner was built on; ``VARIANTS`` seven of the same kinds
 with other structure, written afterwards to check that it generalises (docs/ppr.md, "Teachers it
-was not built on"); ``TEACHERS`` is both, by name.
+was not built on"); ``TEACHERS`` is both, by name. ``random_teacher`` draws teachers no one wrote
+(scripts/random_teachers.py).
 
     from sim.memory_teachers import FAMILY, TEACHERS, sample, oracle
 """
@@ -336,6 +337,25 @@ VARIANTS: dict[str, Callable[[], MemoryTeacher]] = {
 }
 #: Every teacher by name: the family and its variants.
 TEACHERS = FAMILY | VARIANTS
+
+
+def random_teacher(seed: int, n_modes: int, move: float = 0.3, episode_length: int = 8) -> MemoryTeacher:
+    """A teacher drawn at random, in the synthetic world of 3 observations: ``n_modes`` modes,
+    Pr(a | s, o) from a flat Dirichlet, and deterministic moves (its memory is a function of the
+    history): after each (s, o, a) it moves, with probability ``move`` when drawn, to another mode
+    drawn uniformly, else stays. Starts in mode 0. The same ``seed`` gives the same teacher."""
+    if n_modes < 1:
+        raise UserInputError(f"n_modes must be at least 1, got {n_modes}")
+    if not 0.0 <= move <= 1.0:
+        raise UserInputError(f"move must be in [0, 1], got {move}")
+    rng = np.random.default_rng(seed)
+    n_obs, n_act = 3, len(ACTIONS)
+    pi = rng.dirichlet(np.ones(n_act), size=(n_modes, n_obs))
+    moves = rng.random((n_modes, n_obs, n_act)) < move
+    other = (np.arange(n_modes)[:, None, None] + rng.integers(1, max(n_modes, 2), size=moves.shape)) % n_modes
+    target = np.where(moves & (n_modes > 1), other, np.arange(n_modes)[:, None, None])
+    T = np.eye(n_modes)[target]
+    return MemoryTeacher(f"random-{n_modes}-{seed}", pi, T, np.eye(n_modes)[0], synthetic_world, episode_length)
 
 
 def bench_sets(name: str, sizes, trials: int):

@@ -49,6 +49,25 @@ def test_observation_frequencies_depend_on_the_policy(name):
     assert max(gaps) > 0.1
 
 
+def test_random_teachers_are_seeded_and_their_memory_is_a_function_of_the_history():
+    """sim.memory_teachers.random_teacher (scripts/random_teachers.py): one seed, one teacher;
+    deterministic moves, so the truth is pi at the true mode, as for flip."""
+    from learning.errors import UserInputError
+    from sim.memory_teachers import random_teacher
+
+    a, b, c = random_teacher(5, 3), random_teacher(5, 3), random_teacher(6, 3)
+    assert np.array_equal(a.pi, b.pi) and np.array_equal(a.T, b.T) and not np.array_equal(a.pi, c.pi)
+    assert np.allclose(a.pi.sum(axis=-1), 1.0) and np.array_equal(a.T.max(axis=-1), np.ones((3, 3, 3)))
+    assert (a.T.argmax(axis=-1) != np.arange(3)[:, None, None]).any()  # some step moves the mode
+    test = sample(a, 600, seed=1)
+    for e, d, m in zip(test.data.episodes, test.distributions, test.modes):
+        np.testing.assert_allclose(d, a.pi[m, e[:, 0]])
+    with pytest.raises(UserInputError, match="n_modes"):
+        random_teacher(0, 0)
+    with pytest.raises(UserInputError, match="move"):
+        random_teacher(0, 2, move=1.5)
+
+
 def test_sampling_is_reproducible():
     a, b = (sample(FAMILY["random-switch"](), 1200, seed=7) for _ in range(2))
     assert all(np.array_equal(x, y) for x, y in zip(a.data.episodes, b.data.episodes))

@@ -1,0 +1,81 @@
+"""The default PPR learner on teachers with memory that no one wrote: drawn at random
+(``sim.memory_teachers.random_teacher``), against their oracles.
+
+The family and its variants were written by hand, so a learner could fit their kinds and fail on
+the next one (second-right-flip did; docs/ppr.md, "A memory that counts"). Here each teacher has
+``--modes`` modes, Pr(a | s, o) from a flat Dirichlet and deterministic moves drawn at random
+(its memory is a function of the history, so the oracle is what the data allow a learner told
+the modes), in the synthetic world of 3 observations, 8-step episodes; teacher k of a number of
+modes is drawn with seed ``--first-seed + k``. Per teacher and size: the default's RMSD on 3000
+fresh steps, the oracle's and the per-observation counts' (``refine=False, merge=False,
+context=False``: the learner without memory), means over ``--trials`` training sets (seeds
+1000 trial + steps), the ratio default / oracle and what the default kept. Then, per size, how
+many teachers meet issue 11's 2x where their oracle is below 0.03, and the worst.
+
+    .venv/bin/python scripts/random_teachers.py                            # 2..4 modes, 3000 steps
+    .venv/bin/python scripts/random_teachers.py --modes 4 --count 10 --sizes 3000,10000
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+
+def main(argv: list[str] | None = None) -> int:
+    from learning.errors import UserInputError
+    from sim.memory_teachers import step_counts
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--modes", default="2,3,4", help="comma-separated numbers of modes (default 2,3,4)")
+    parser.add_argument("--count", type=int, default=5, help="teachers per number of modes (default 5)")
+    parser.add_argument("--first-seed", type=int, default=0, help="seed of each number's first teacher")
+    parser.add_argument("--sizes", default="3000", help="comma-separated training steps (default 3000)")
+    parser.add_argument("--trials", type=int, default=2, help="training sets per teacher and size (default 2)")
+    args = parser.parse_args(argv)
+    try:
+        modes, sizes = step_counts(args.modes), step_counts(args.sizes)
+    except UserInputError as e:
+        parser.error(str(e).replace("sizes", "--modes and --sizes"))
+    if args.count < 1 or args.trials < 1:
+        parser.error("--count and --trials must be at least 1")
+    from learning.metrics import evaluate
+    from learning.ppr_learn import PPRLearner
+    from sim.memory_teachers import oracle, random_teacher, sample
+
+    print(f"{'teacher':<14} {'steps':>6} {'default':>8} {'oracle':>8} {'counts':>8} {'ratio':>6}  kept")
+    rows = []
+    for k in modes:
+        for i in range(args.count):
+            teacher = random_teacher(args.first_seed + i, k)
+            world = teacher.world()
+            test = sample(teacher, 3000, seed=999, world=world)
+
+            def score(model, test=test):
+                return evaluate(model, test.data.episodes, test.distributions)["rmsd"]
+
+            for steps in sizes:
+                got, kept = [], []
+                for trial in range(args.trials):
+                    train = sample(teacher, steps, seed=1000 * trial + steps, world=world)
+                    learner = PPRLearner().fit(train.data)
+                    counts = PPRLearner(refine=False, merge=False, context=False).fit(train.data)
+                    got.append([score(learner.model_), score(oracle(teacher, train)), score(counts.model_)])
+                    kept.append(f"{learner.kept_} {learner.rank_}")
+                default, best, plain = np.mean(got, axis=0)
+                rows.append((steps, default / best, best))
+                print(f"{teacher.name:<14} {steps:>6} {default:>8.4f} {best:>8.4f} {plain:>8.4f} "
+                      f"{default / best:>6.2f}  {', '.join(kept)}", flush=True)
+    for steps in sizes:
+        ratios = [(r, b) for s, r, b in rows if s == steps]
+        judged = [r for r, b in ratios if b < 0.03]
+        worst = max(judged) if judged else float("nan")
+        print(f"{steps} steps: {sum(r <= 2.0 for r in judged)} of {len(judged)} teachers with the oracle "
+              f"below 0.03 within 2x (worst {worst:.2f}); median ratio over all {len(ratios)} "
+              f"{np.median([r for r, _ in ratios]):.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
