@@ -34,10 +34,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sizes", default="3000", help="comma-separated training steps (default 3000)")
     parser.add_argument("--trials", type=int, default=2, help="training sets per teacher and size (default 2)")
     args = parser.parse_args(argv)
-    try:
-        modes, sizes = step_counts(args.modes), step_counts(args.sizes)
-    except UserInputError as e:
-        parser.error(str(e).replace("sizes", "--modes and --sizes"))
+    parsed = []
+    for flag, text in (("--modes", args.modes), ("--sizes", args.sizes)):
+        try:
+            parsed.append(step_counts(text))
+        except UserInputError as e:  # step_counts speaks of sizes; say which switch is wrong
+            parser.error(f"{flag}: {e}")
+    modes, sizes = parsed
     if args.count < 1 or args.trials < 1:
         parser.error("--count and --trials must be at least 1")
     from learning.metrics import evaluate
