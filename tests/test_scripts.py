@@ -29,3 +29,12 @@ def test_em_work_cap_says_what_is_wrong_with_its_switches(value, says, tmp_path)
     result = subprocess.run([sys.executable, str(script), "--switches", value], cwd=tmp_path,
                             capture_output=True, text=True, timeout=120)
     assert result.returncode == 2 and says in result.stderr and "Traceback" not in result.stderr
+
+
+@pytest.mark.parametrize("args, says", [(["--modes", "0"], "--modes"), (["--sizes", "a"], "--sizes"),
+                                        (["--count", "0"], "--count")])
+def test_random_teachers_says_which_switch_is_wrong(args, says, tmp_path):
+    script = SCRIPTS[0].parent / "random_teachers.py"
+    result = subprocess.run([sys.executable, str(script), *args], cwd=tmp_path, capture_output=True,
+                            text=True, timeout=120)
+    assert result.returncode == 2 and says in result.stderr and "Traceback" not in result.stderr
