@@ -503,18 +503,13 @@ def oracle(teacher: MemoryTeacher, train: Sample) -> BeliefPolicy:
 def teacher_as_fsc(teacher: MemoryTeacher, observations, actions):
     """The teacher as an ``fsc-model`` of modes x observations states, (s, o) -> index s |O| + o:
     it emits pi[s, o] and moves to (s', o') with probability T[s, o, a, s'] (o' being what the
-    world shows next), so its predictions are the truth's (the start of ``em_controller_class``)."""
+    world shows next), so its predictions are the truth's (the start of ``em_controller_class``).
+    The layout is the mode controller's own (``ModeControllerEM.layout``)."""
+    from learning.baum_welch import ModeControllerEM
     from learning.fsc import FSCModel
 
     K, n_obs, n_act = teacher.pi.shape
-    initial = np.zeros((n_obs, K * n_obs))
-    psi = teacher.pi.reshape(K * n_obs, n_act)
-    eta = np.zeros((K * n_obs, n_act, n_obs, K * n_obs))
-    for s in range(K):
-        for o in range(n_obs):
-            initial[o, s * n_obs + o] = teacher.b0[s]
-            for o2 in range(n_obs):
-                eta[s * n_obs + o, :, o2, o2::n_obs] = teacher.T[s, o]
+    initial, psi, eta = ModeControllerEM.layout(teacher.b0, teacher.pi.reshape(K * n_obs, n_act), teacher.T)
     return FSCModel(observations, actions, initial, psi, eta)
 
 
