@@ -39,7 +39,14 @@ import numpy as np
 
 from learning.episodes import EpisodeSet, check_episode_set
 from learning.errors import UserInputError
-from learning.forward_backward import Group, Stats, forward_backward, prepare_groups
+from learning.forward_backward import (
+    Group,
+    ModeStats,
+    Stats,
+    forward_backward,
+    mode_forward_backward,
+    prepare_groups,
+)
 from learning.fsc import FSCModel, validate_parameters
 from learning.probability import normalise_rows
 
@@ -187,15 +194,25 @@ class BaumWelch:
             eta = normalise_rows(s.eta + alpha)
         return initial, psi, eta
 
+    def _groups(self, data: EpisodeSet) -> list[Group]:
+        return prepare_groups(data, self.merge_duplicates, self._controller_states(data.n_observations))
+
+    def _e_step(self, params, groups: list[Group], stats: bool = True):
+        return forward_backward(*params, groups, stats=stats)
+
+    def _as_fsc(self, params):
+        """(initial, psi, eta) of the parameters EM works on."""
+        return params
+
     # ------------------------------------------------------------------- EM
     def _em(self, params, groups: list[Group], n_steps: int) -> RestartResult:
-        initial, psi, eta = params
         monitor = ConvergenceMonitor(self.tol, self.max_iter, n_steps)
         while not monitor.converged:
-            stats = forward_backward(initial, psi, eta, groups)
+            stats = self._e_step(params, groups)
             monitor.report(stats.log_likelihood)
-            initial, psi, eta = self._m_step(stats)
-        final = forward_backward(initial, psi, eta, groups, stats=False).log_likelihood
+            params = self._m_step(stats)
+        final = self._e_step(params, groups, stats=False).log_likelihood
+        initial, psi, eta = self._as_fsc(params)
         return RestartResult(
             log_likelihood=final,
             n_iter=monitor.iter,
@@ -210,7 +227,7 @@ class BaumWelch:
         check_episode_set(data)
         self._check()
         n_obs, n_act = data.n_observations, data.n_actions
-        groups = prepare_groups(data, self.merge_duplicates, self._controller_states(n_obs))
+        groups = self._groups(data)
         n_steps = data.n_steps
         if self.init is not None:
             starts = [self._explicit_start(n_obs, n_act)]
@@ -253,11 +270,11 @@ class ModeControllerEM(BaumWelch):
     K - 1 against K |O| states' K |O| (|A| - 1) + K |O|^2 |A| (K |O| - 1) + |O| (K |O| - 1).
     It is written as an :class:`FSCModel` of K |O| states, state (s, o) at index s |O| + o,
     which acts with pi[s, o] and moves to (s', o') with probability T[s, o, a, s'], o' being the
-    next observation; so the E-step is the baseline's forward-backward
-    (:mod:`learning.forward_backward`) and the EM loop, convergence and restarts are
-    :class:`BaumWelch`'s. The M-step ties the counts of each (s, o, a) -> s' over the next
-    observation, which the mode's move does not depend on; the layout's zeros (a state (s', o'')
-    reached when o' is perceived, o'' != o') get no mass and stay zero.
+    next observation (:meth:`layout`). EM works on (b0, pi, T) themselves: the E-step is the
+    forward-backward over the K modes (:func:`learning.forward_backward.mode_forward_backward`,
+    the same passes as the baseline's, equal to them on the laid-out FSC in K^2 rather than
+    (K |O|)^2 work a step), the EM loop, convergence and restarts are :class:`BaumWelch`'s, and the
+    M-step normalises the expected counts of the first mode, of (s, o) -> a and of (s, o, a) -> s'.
 
     Parameters
     ----------
@@ -296,12 +313,35 @@ class ModeControllerEM(BaumWelch):
     def _controller_states(self, n_obs: int) -> int:
         return self.n_modes * n_obs
 
+    def _groups(self, data: EpisodeSet) -> list[Group]:
+        return prepare_groups(data, self.merge_duplicates, self.n_modes, modes=True)
+
+    def _e_step(self, params, groups: list[Group], stats: bool = True) -> ModeStats:
+        return mode_forward_backward(*params, groups, stats=stats)
+
+    def _as_fsc(self, params):
+        b0, pi, T = params
+        return self.layout(b0, pi.reshape(-1, pi.shape[2]), T)
+
     def _random_start(self, rng: np.random.Generator, n_obs: int, n_act: int):
         k = self.n_modes
         b0 = rng.dirichlet(np.ones(k))
         pi = rng.dirichlet(np.ones(n_act), size=k * n_obs)  # (K O, A)
         T = rng.dirichlet(np.ones(k), size=(k, n_obs, n_act))  # (K, O, A, K)
-        return self.layout(b0, pi, T)
+        return b0, pi.reshape(k, n_obs, n_act), T
+
+    def _explicit_start(self, n_obs: int, n_act: int):
+        """The start ``init`` (an FSC of the :meth:`layout`) as (b0, pi, T); a
+        :class:`UserInputError` where it is not of that form."""
+        initial, psi, eta = super()._explicit_start(n_obs, n_act)
+        k = self.n_modes
+        b0 = initial[0, 0::n_obs].copy()
+        T = eta[:, :, 0, 0::n_obs].reshape(k, n_obs, n_act, k).copy()
+        laid_initial, _, laid_eta = self.layout(b0, psi, T)
+        if not (np.allclose(laid_initial, initial) and np.allclose(laid_eta, eta)):
+            raise UserInputError("<init>: the start is not a mode controller laid out as an FSC "
+                                 "(ModeControllerEM.layout)")
+        return b0, psi.reshape(k, n_obs, n_act), T
 
     @staticmethod
     def layout(b0: np.ndarray, pi: np.ndarray, T: np.ndarray):
@@ -318,14 +358,6 @@ class ModeControllerEM(BaumWelch):
             eta[:, :, o2, o2::n_obs] = moves
         return initial, pi, eta
 
-    def _m_step(self, s: Stats):
+    def _m_step(self, s: ModeStats):
         alpha = float(self.smoothing)
-        n_obs = s.initial.shape[0]
-        k = self.n_modes
-        n_act = s.psi.shape[1]
-        b0 = normalise_rows(sum(s.initial[o, o::n_obs] for o in range(n_obs)) + alpha)
-        pi = normalise_rows(s.psi + alpha)
-        # (s, o) a -> (s', o''): summed over the next observation o' and the target's o''
-        counts = s.eta.reshape(k, n_obs, n_act, n_obs, k, n_obs).sum(axis=(3, 5))
-        T = normalise_rows(counts + alpha)
-        return self.layout(b0, pi, T)
+        return normalise_rows(s.b0 + alpha), normalise_rows(s.pi + alpha), normalise_rows(s.T + alpha)

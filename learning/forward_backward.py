@@ -6,6 +6,11 @@ o_{i+1}]; the likelihood is Pr(a_1..a_n | o_1..o_n). Episodes of (about) the sam
 handled together in time-major arrays of shape (L, E, K), shorter ones padded with identity steps,
 the Python loop running over the L steps only; identical episodes are merged and weighted by their
 count (exact).
+
+The mode controller (``learning.baum_welch.ModeControllerEM``: in mode s, perceiving o, a ~ pi[s,
+o] and s' ~ T[s, o, a]) is an FSC of K |O| states of which only the K paired with the current
+observation can be occupied; :func:`mode_forward_backward` runs the same passes over its K modes
+alone (|O|^2 times less work per step), with the step matrices looked up by (o, a, o', a').
 """
 
 from __future__ import annotations
@@ -79,9 +84,13 @@ def _buckets(lengths: list[int]) -> list[list[int]]:
     return out
 
 
-def prepare_groups(data: EpisodeSet, merge_duplicates: bool, n_states: int) -> list[Group]:
+def prepare_groups(data: EpisodeSet, merge_duplicates: bool, n_states: int, modes: bool = False) -> list[Group]:
+    """The episodes of ``data`` in groups of (about) one length, for a controller of ``n_states``
+    states (which bounds a block's memory). With ``modes`` the groups are the mode controller's
+    (:func:`mode_forward_backward`): ``sum_act`` sums by (o_i, a_i), index o_i |A| + a_i, and
+    ``code`` indexes (o_i, a_i, o_{i+1}, a_{i+1}) as ((o_i |A| + a_i) |O| + o_{i+1}) |A| + a_{i+1}."""
     n_obs, n_act = data.n_observations, data.n_actions
-    n_codes = n_act * n_obs * n_act
+    n_codes = (n_obs * n_act if modes else n_act) * n_obs * n_act
     by_length: dict[int, list[np.ndarray]] = {}
     for i, episode in enumerate(data.episodes):
         if len(episode) == 0:
@@ -114,12 +123,13 @@ def prepare_groups(data: EpisodeSet, merge_duplicates: bool, n_states: int) -> l
             obs = np.ascontiguousarray(np.where(real, part[:, :, 0].T, 0))
             act = np.ascontiguousarray(np.where(real, part[:, :, 1].T, 0))
             w = weight[start : start + block]
-            code = (act[:-1] * n_obs + obs[1:]) * n_act + act[1:]
+            emit = obs * n_act + act if modes else act
+            code = (emit[:-1] * n_obs + obs[1:]) * n_act + act[1:]
             code = np.where(real[1:], code, n_codes)
             groups.append(Group(
                 obs=obs, act=act, weight=w, code=code,
                 sum_init=_one_hot_sum(obs[0], w, n_obs),
-                sum_act=_one_hot_sum(act, w[None, :] * real, n_act),
+                sum_act=_one_hot_sum(emit, w[None, :] * real, n_obs * n_act if modes else n_act),
                 sum_code=_one_hot_sum(np.minimum(code, n_codes - 1), w[None, :] * real[1:], n_codes),
             ))
     return groups
@@ -173,6 +183,38 @@ def _passes(w_table: np.ndarray, w_table_t: np.ndarray, g: Group, first: np.ndar
     return alpha, beta, scale[:, :n]
 
 
+def _group_counts(w_table: np.ndarray, w_table_t: np.ndarray, g: Group, first: np.ndarray, stats: bool,
+                  n_code: np.ndarray):
+    """One group's passes (:func:`_passes`) and, with ``stats``, its posteriors: returns the
+    log-likelihood and gamma (L E, K) (None without ``stats``), and adds to ``n_code`` (C, K, K)
+    the sums by code of the outer products alpha_i ⊗ beta_{i+1} / (c_{i+1} z_{i+1}), which times
+    W are the xi counts (see :func:`forward_backward`)."""
+    length, n = g.obs.shape
+    k = first.shape[1]
+    alpha, beta, scale = _passes(w_table, w_table_t, g, first, _RENORMALISE_EVERY, stats)
+    total = float((np.log(scale) @ g.weight).sum())
+    if not stats:
+        return total, None
+    # posteriors: gamma_i = alpha_i beta_i / z_i; xi_i = alpha_i(s) M_i(s, s') beta_{i+1}(s')
+    # over c_{i+1} z_{i+1}, since sum_s' (alpha_i M_i)(s') beta_{i+1}(s') = c_{i+1} z_{i+1}
+    prod = alpha * beta
+    z = prod @ np.ones(k)
+    z = np.where(z > 0, z, np.inf)  # 0 only where the episode is impossible
+    gamma = (prod / z[:, :, None]).reshape(length * n, k)
+    if length > 1:
+        right = (beta[1:] / (scale[1:] * z[1:])[:, :, None]).reshape(-1, k)
+        left = alpha[:-1].reshape(-1, k)
+        for s in range(k):  # sum of the outer products alpha_i ⊗ right_i, row s at a time
+            n_code[:, s, :] += g.sum_code @ (left[:, s : s + 1] * right)
+    return total, gamma
+
+
+def _with_identity(w_table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The step matrices with the identity appended (the code of a padded step), and transposed."""
+    w_table = np.concatenate([w_table, np.eye(w_table.shape[1])[None]])
+    return w_table, np.ascontiguousarray(w_table.transpose(0, 2, 1))
+
+
 def forward_backward(
     initial: np.ndarray, psi: np.ndarray, eta: np.ndarray, groups: list[Group], stats: bool = True
 ) -> Stats:
@@ -192,32 +234,19 @@ def forward_backward(
         eta.transpose(1, 2, 0, 3)[:, :, None, :, :] * psi.T[None, None, :, None, :]
     ).reshape(n_act * n_obs * n_act, k, k)
     n_code = np.zeros_like(w_table)
-    w_table = np.concatenate([w_table, np.eye(k)[None]])  # the last one for padded steps
-    w_table_t = np.ascontiguousarray(w_table.transpose(0, 2, 1))
+    w_table, w_table_t = _with_identity(w_table)
     n_init = np.zeros((n_obs, k))
     n_psi = np.zeros((n_act, k))
     total = 0.0
     with np.errstate(divide="ignore", invalid="ignore", over="ignore", under="ignore"):
         for g in groups:
-            length, n = g.obs.shape
+            n = g.obs.shape[1]
             first = initial[g.obs[0]] * psi.T[g.act[0]]
-            alpha, beta, scale = _passes(w_table, w_table_t, g, first, _RENORMALISE_EVERY, stats)
-            total += float((np.log(scale) @ g.weight).sum())
-            if not stats:
-                continue
-            # posteriors: gamma_i = alpha_i beta_i / z_i; xi_i = alpha_i(s) M_i(s, s') beta_{i+1}(s')
-            # over c_{i+1} z_{i+1}, since sum_s' (alpha_i M_i)(s') beta_{i+1}(s') = c_{i+1} z_{i+1}
-            prod = alpha * beta
-            z = prod @ np.ones(k)
-            z = np.where(z > 0, z, np.inf)  # 0 only where the episode is impossible
-            gamma = (prod / z[:, :, None]).reshape(length * n, k)
-            n_init += g.sum_init @ gamma[:n]
-            n_psi += g.sum_act @ gamma
-            if length > 1:
-                right = (beta[1:] / (scale[1:] * z[1:])[:, :, None]).reshape(-1, k)
-                left = alpha[:-1].reshape(-1, k)
-                for s in range(k):  # sum of the outer products alpha_i ⊗ right_i, row s at a time
-                    n_code[:, s, :] += g.sum_code @ (left[:, s : s + 1] * right)
+            log_likelihood, gamma = _group_counts(w_table, w_table_t, g, first, stats, n_code)
+            total += log_likelihood
+            if stats:
+                n_init += g.sum_init @ gamma[:n]
+                n_psi += g.sum_act @ gamma
     # xi summed by (a, o', a') is W ⊙ (sum of the outer products); summing a' gives the eta counts.
     n_eta = (n_code * w_table[:-1]).reshape(n_act, n_obs, n_act, k, k).sum(axis=2)
     return Stats(
@@ -225,6 +254,52 @@ def forward_backward(
         initial=n_init,
         psi=n_psi.T,
         eta=n_eta.transpose(2, 0, 1, 3),
+    )
+
+
+@dataclass
+class ModeStats:
+    """Expected counts of the mode controller from one E-step (:func:`mode_forward_backward`)."""
+
+    log_likelihood: float
+    b0: np.ndarray  # (K,) first modes
+    pi: np.ndarray  # (K, O, A) actions in (mode, observation)
+    T: np.ndarray  # (K, O, A, K) moves
+
+
+def mode_forward_backward(b0: np.ndarray, pi: np.ndarray, T: np.ndarray, groups: list[Group],
+                          stats: bool = True) -> ModeStats:
+    """:func:`forward_backward` of the mode controller over its K modes, on groups prepared with
+    ``modes=True``: M_i(s, s') = T[s, o_i, a_i, s'] pi[s', o_{i+1}, a_{i+1}], looked up in the table
+    W of the |O| |A| |O| |A| possible ones, and alpha_1 = b0 * pi[:, o_1, a_1]. The counts: gamma_1
+    summed for b0, gamma_i by (o_i, a_i) for pi, and xi_i by (o_i, a_i) for T (W times the sums of
+    the outer products by (o_i, a_i, o_{i+1}, a_{i+1}), summed over (o_{i+1}, a_{i+1})). Equal to
+    :func:`forward_backward` on the controller laid out as an FSC of K |O| states, in K^2 rather
+    than (K |O|)^2 work per step."""
+    k, n_obs, n_act = pi.shape
+    w_table = (T.transpose(1, 2, 0, 3)[:, :, None, None, :, :]
+               * pi.transpose(1, 2, 0)[None, None, :, :, None, :]).reshape(-1, k, k)
+    n_code = np.zeros_like(w_table)
+    w_table, w_table_t = _with_identity(w_table)
+    n_b0 = np.zeros(k)
+    n_pi = np.zeros((n_obs * n_act, k))
+    first_table = (b0[None, None, :] * pi.transpose(1, 2, 0)).reshape(n_obs * n_act, k)
+    total = 0.0
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore", under="ignore"):
+        for g in groups:
+            n = g.obs.shape[1]
+            first = first_table[g.obs[0] * n_act + g.act[0]]
+            log_likelihood, gamma = _group_counts(w_table, w_table_t, g, first, stats, n_code)
+            total += log_likelihood
+            if stats:
+                n_b0 += g.weight @ gamma[:n]
+                n_pi += g.sum_act @ gamma
+    n_T = (n_code * w_table[:-1]).reshape(n_obs, n_act, n_obs * n_act, k, k).sum(axis=2)
+    return ModeStats(
+        log_likelihood=total,
+        b0=n_b0,
+        pi=n_pi.reshape(n_obs, n_act, k).transpose(2, 0, 1),
+        T=n_T.transpose(2, 0, 1, 3),
     )
 
 
@@ -239,9 +314,8 @@ def forward_log_likelihood(initial: np.ndarray, psi: np.ndarray, eta: np.ndarray
     groups = prepare_groups(data, True, psi.shape[0])
     k, n_act = psi.shape
     n_obs = initial.shape[0]
-    w_table = (eta.transpose(1, 2, 0, 3)[:, :, None, :, :] * psi.T[None, None, :, None, :]).reshape(
-        n_act * n_obs * n_act, k, k)
-    w_table = np.concatenate([w_table, np.eye(k)[None]])
+    w_table, _ = _with_identity((eta.transpose(1, 2, 0, 3)[:, :, None, :, :] * psi.T[None, None, :, None, :])
+                                .reshape(n_act * n_obs * n_act, k, k))
     total = 0.0
     with np.errstate(divide="ignore", invalid="ignore", over="ignore", under="ignore"):
         for g in groups:

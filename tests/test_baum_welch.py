@@ -420,6 +420,47 @@ def test_mode_controller_keeps_its_form_and_its_likelihood_never_decreases():
     assert (em.n_modes, em.n_restarts, em.max_iter, em.smoothing, em.seed) == (3, 2, 80, 0.0, 3)
 
 
+def test_the_forward_backward_over_the_modes_equals_the_one_over_the_laid_out_fsc():
+    """``mode_forward_backward`` on (b0, pi, T) and ``forward_backward`` on the FSC of K |O|
+    states that ``ModeControllerEM.layout`` writes: the same log-likelihood and the same expected
+    counts once those of the FSC are summed as the mode controller ties them (random parameters,
+    episodes of lengths 1 to 9 so that groups are padded, 4 observations, 2 and 3 modes)."""
+    from learning.baum_welch import ModeControllerEM
+    from learning.forward_backward import forward_backward, mode_forward_backward, prepare_groups
+
+    rng = np.random.default_rng(21)
+    n_obs, n_act = 4, 3
+    data = EpisodeSet([f"o{i}" for i in range(n_obs)], [f"a{i}" for i in range(n_act)],
+                      [np.column_stack([rng.integers(0, n_obs, n), rng.integers(0, n_act, n)])
+                       for n in rng.integers(1, 10, 150)])
+    for k in (2, 3):
+        b0 = rng.dirichlet(np.ones(k))
+        pi = rng.dirichlet(np.ones(n_act), size=(k, n_obs))
+        T = rng.dirichlet(np.ones(k), size=(k, n_obs, n_act))
+        modes = mode_forward_backward(b0, pi, T, prepare_groups(data, True, k, modes=True))
+        fsc = forward_backward(*ModeControllerEM.layout(b0, pi.reshape(k * n_obs, n_act), T),
+                               prepare_groups(data, True, k * n_obs))
+        assert modes.log_likelihood == pytest.approx(fsc.log_likelihood, rel=1e-12)
+        first = fsc.initial.reshape(n_obs, k, n_obs)
+        assert np.allclose(modes.b0, sum(first[o, :, o] for o in range(n_obs)))
+        assert np.allclose(modes.pi, fsc.psi.reshape(k, n_obs, n_act))
+        assert np.allclose(modes.T, fsc.eta.reshape(k, n_obs, n_act, n_obs, k, n_obs).sum(axis=(3, 5)))
+        assert modes.b0.sum() == pytest.approx(len(data.episodes))
+
+
+def test_a_mode_controller_start_that_is_not_laid_out_is_a_user_error():
+    from learning.baum_welch import ModeControllerEM
+
+    rng = np.random.default_rng(3)
+    data = random_data(rng, 20, 4, 2, 2)
+    initial, psi, eta = ModeControllerEM.layout(np.array([0.5, 0.5]), np.full((4, 2), 0.5),
+                                                np.full((2, 2, 2, 2), 0.5))
+    ModeControllerEM(n_modes=2, init=(initial, psi, eta), max_iter=3).fit(data)  # laid out: fine
+    eta = np.full_like(eta, 0.25)  # every state reachable whatever is perceived
+    with pytest.raises(UserInputError, match="not a mode controller"):
+        ModeControllerEM(n_modes=2, init=(initial, psi, eta), max_iter=3).fit(data)
+
+
 def test_mode_controller_has_fewer_parameters_and_learns_a_switching_mode_better():
     """A teacher whose 2 modes switch at random (slow-switch, 3000 steps, the memory bench's two
     training sets): the mode controller of 2 modes, whose FSC has as many states as Baum-Welch is
