@@ -334,14 +334,28 @@ class ModeControllerEM(BaumWelch):
         """The start ``init`` (an FSC of the :meth:`layout`) as (b0, pi, T); a
         :class:`UserInputError` where it is not of that form."""
         initial, psi, eta = super()._explicit_start(n_obs, n_act)
-        k = self.n_modes
-        b0 = initial[0, 0::n_obs].copy()
-        T = eta[:, :, 0, 0::n_obs].reshape(k, n_obs, n_act, k).copy()
+        b0, pi, T = self.unlayout(initial, psi, eta, self.n_modes)
         laid_initial, _, laid_eta = self.layout(b0, psi, T)
         if not (np.allclose(laid_initial, initial) and np.allclose(laid_eta, eta)):
             raise UserInputError("<init>: the start is not a mode controller laid out as an FSC "
                                  "(ModeControllerEM.layout)")
-        return b0, psi.reshape(k, n_obs, n_act), T
+        return b0, pi, T
+
+    @staticmethod
+    def unlayout(initial: np.ndarray, psi: np.ndarray, eta: np.ndarray, n_modes: int):
+        """(b0, pi, T) of an FSC that :meth:`layout` wrote, pi as (K, |O|, |A|): the inverse of
+        :meth:`layout` (read where the layout puts them; other entries are not looked at)."""
+        n_obs, n_act = initial.shape[0], psi.shape[1]
+        b0 = initial[0, 0::n_obs].copy()
+        T = eta[:, :, 0, 0::n_obs].reshape(n_modes, n_obs, n_act, n_modes).copy()
+        return b0, psi.reshape(n_modes, n_obs, n_act).copy(), T
+
+    def fit(self, data: EpisodeSet) -> ModeControllerEM:
+        """:meth:`BaumWelch.fit`; ``modes_`` is then (b0, pi, T) of ``model_``, pi as (K, |O|, |A|)."""
+        super().fit(data)
+        m = self.model_
+        self.modes_ = self.unlayout(m.initial, m.psi, m.eta, self.n_modes)
+        return self
 
     @staticmethod
     def layout(b0: np.ndarray, pi: np.ndarray, T: np.ndarray):

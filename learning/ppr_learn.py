@@ -43,6 +43,8 @@ from learning.ppr_refine import refine_from_two_starts
 from learning.ppr_select import (
     MAX_CONTEXT_PARAMETERS,
     ContextCandidate,
+    EMCandidate,
+    ModesMachine,
     beats_counts_over_folds,
     choose,
     context_core_tests,
@@ -51,12 +53,14 @@ from learning.ppr_select import (
     em_beats_choice,
     em_controller,
     em_over_counts,
+    em_tried,
     final_machine,
     free_parameters,
     held_out_scores,
     held_out_split,
     machine_over_counts,
     machine_over_ppr,
+    machine_scores,
     merge_candidates,
     one_test_folds,
     one_test_scores,
@@ -97,8 +101,9 @@ class PPRLearner:
     (:meth:`learning.ppr_select.ContextCandidate.over_ppr`). Where discovery proposes one core test (a reactive teacher's
     case; with ``context`` on) the machines, the controller and, with ``em`` (None: on with the
     noise cutoff), the mode controller learned by EM
-    (:func:`learning.ppr_select.em_controller`: two hidden modes, acting on the current
-    observation, written as a PPR) are scored against the per-observation counts, and the five
+    (:func:`learning.ppr_select.em_controller`: hidden modes, acting on the current
+    observation, written as a PPR; its number of modes chosen on the fifth,
+    :class:`learning.ppr_select.EMCandidate`) are scored against the per-observation counts, and the five
     folds must confirm a gain by ``learning.ppr_select.ONE_TEST_MARGIN`` standard errors; of the
     machines and the EM controller confirmed, the one with the largest five-fold gain is the
     choice, which the context controller must exceed. Where more core tests are kept, the mode
@@ -125,7 +130,7 @@ class PPRLearner:
     PPR is kept); ``context_score_`` (the context candidate's held-out score: its PPR's
     where the controller won as itself and was converted, the controller's where it did not;
     None when not scored) and ``kept_`` (``"ppr"``, ``"machine"``, ``"em"`` (``n_states_`` is then
-    the EM controller's number of states) or ``"context"``: which candidate ``model_`` is;
+    the EM controller's number of states and ``n_modes_`` its number of modes, None otherwise) or ``"context"``: which candidate ``model_`` is;
     ``"groups"`` when the episodes were learned in groups: then ``groups_`` holds
     the learner of each group, in the order of their first episodes, with their own attributes,
     and only ``model_``, ``core_tests_``, ``rank_`` and ``n_steps_`` are set here; ``groups_`` is
@@ -280,11 +285,16 @@ class PPRLearner:
                                 cross_validate=not context_on, progress=progress)
         self.merge_scores_: dict[float, float] = {}
         self.n_states_ = None
+        self.n_modes_ = None
         merged = None
+        # the mode controller by EM, and its machine, on the fifth (each number of modes learned once)
+        em = EMCandidate(data, split) if em_on and split is not None and em_tried(data) else None
         if held_out and split is not None and merge_on:
             # merged histories against the refined PPR, on the same held-out fifth
             progress("merging histories")
             merged = merge_candidates(split, self.max_core_tests)
+            if em is not None:
+                em.add_machine(merged, self.max_core_tests)
             self.merge_scores_ = merged.scores
         candidate = (ContextCandidate(data, split[1], self.max_context_parameters, depth, progress)
                      if split is not None and context_on else None)
@@ -353,34 +363,40 @@ class PPRLearner:
             if merge_on:
                 if merged is None:
                     merged = merge_candidates(split, self.max_core_tests)
+                    if em is not None:
+                        em.add_machine(merged, self.max_core_tests)
                     self.merge_scores_ = merged.scores
                 alpha_merge, machine_gain = machine_over_counts(split[1], best_scores, merged, folds)
-            if em_on and one_test:  # EM is a candidate only where one test is proposed (its cost)
-                em_gain = em_over_counts(data, split[1], best_scores, folds)
+            if em is not None and one_test:  # not where the counts were kept over more tests
+                em_gain = em_over_counts(em, best_scores, folds)
                 if em_gain > machine_gain:  # the EM controller is the choice to beat now
                     alpha_merge, machine_gain, keep_em = None, em_gain, True
             over_folds = partial(beats_counts_over_folds, folds, machine_gain)
             lp, keep_context = (candidate.decide(best_scores, over_folds) if candidate is not None
                                 else (None, False))
-        elif (em_on and context_on and ranks is not None and len(tests) > 1 and best_scores is not None
-              and alpha_merge is None):
-            # more than one core test kept: the mode controller against the refined PPR, or the
-            # context controller where that is kept (docs/ppr.md, "The mode controller"). Beside
-            # the context controller, as where one test is proposed (context=False is the learner
-            # before both). Not against a machine, the estimator of a memory that is a function of
-            # the history: on folds of less data it is merged worse than on all of it (grid-flip
-            # at 1000 steps: a machine at the oracle's RMSD lost five folds to the mode controller
-            # at 2.6 times it).
+        elif (em is not None and context_on and ranks is not None and len(tests) > 1 and best_scores is not None
+              and (alpha_merge is None or isinstance(alpha_merge, ModesMachine))):
+            # more than one core test kept: the mode controller against the refined PPR, the
+            # context controller where that is kept, or the machine made from the mode controller
+            # (docs/ppr.md, "The mode controller"). Beside the context controller, as where one
+            # test is proposed (context=False is the learner before both). Not against a merged
+            # machine, the estimator of a memory that is a function of the history: on folds of
+            # less data it is merged worse than on all of it (grid-flip at 1000 steps: a machine
+            # at the oracle's RMSD lost five folds to the mode controller at 2.6 times it); the
+            # machine made from the mode controller is learned on the folds as on the fifth.
             progress("the mode controller by EM")
             n_obs, n_act = split[1].n_observations, split[1].n_actions
             # free parameters: the context controller counted as a PPR at its cap of core tests
             # (context_core_tests; the PPR kept may have fewer), the mode controller's fewer than
             # those of any PPR of two or more core tests
             if keep_context:
-                em_won = em_beats_choice(data, depth, split[1], lp, controller_fold_scores, free_parameters(
+                em_won = em_beats_choice(em, depth, lp, controller_fold_scores, free_parameters(
                     n_obs, n_act, ppr_rank=context_core_tests(data, self.max_context_parameters)))
+            elif alpha_merge is not None:
+                em_won = em_beats_choice(em, depth, best_scores, partial(machine_scores, key=alpha_merge),
+                                         free_parameters(n_obs, n_act, machine_states=merged.sizes[alpha_merge]))
             else:
-                em_won = em_beats_choice(data, depth, split[1], best_scores, ppr_of_fold(tests),
+                em_won = em_beats_choice(em, depth, best_scores, ppr_of_fold(tests),
                                          free_parameters(n_obs, n_act, ppr_rank=len(tests)))
             if em_won:
                 alpha_merge, keep_context, keep_em = None, False, True
@@ -406,12 +422,14 @@ class PPRLearner:
             self.n_states_ = None
             self.pivots_ = []
         elif keep_em:
-            model, self.n_states_ = em_controller(data)
+            model, self.n_states_ = em_controller(data, em.n_modes)
+            self.n_modes_ = em.n_modes
             tests = [tuple(tuple(s) for s in t) for t in model.core_tests]
             initial, m_oa, m_oaq = model.initial, model.m_oa, model.m_oaq
             self.pivots_ = []
         elif alpha_merge is not None:
-            machine = final_machine(tree, alpha_merge, merged.sizes[alpha_merge])
+            machine = (alpha_merge.learn(data, tree) if isinstance(alpha_merge, ModesMachine)
+                       else final_machine(tree, alpha_merge, merged.sizes[alpha_merge]))
             tests, initial, m_oa, m_oaq = machine_to_ppr(machine)
             tests = [tuple(t) for t in tests]
             self.n_states_ = machine.n_states

@@ -209,6 +209,45 @@ def _machine_pi(counts: np.ndarray, pooled: np.ndarray) -> np.ndarray:
     return np.where(tot > 0, counts / np.where(tot > 0, tot, 1.0), pooled[None])
 
 
+def _levels(tree: PrefixTree) -> tuple[np.ndarray, list[np.ndarray]]:
+    """The tree's nodes but the root, and the same by increasing depth."""
+    order = np.argsort(tree.depth, kind="stable")
+    nodes = order[order != 0]
+    cuts = np.flatnonzero(np.diff(tree.depth[nodes])) + 1
+    return nodes, np.split(nodes, cuts)
+
+
+def _node_states(tree: PrefixTree, levels: list[np.ndarray], delta: np.ndarray) -> np.ndarray:
+    """The machine's state at each node of the tree (the root in state 0)."""
+    state = np.zeros(tree.n_nodes, dtype=np.int64)
+    for lv in levels:
+        state[lv] = delta[state[tree.parent[lv]], tree.obs[lv], tree.act[lv]]
+    return state
+
+
+def _state_counts(tree: PrefixTree, nodes: np.ndarray, state: np.ndarray, n_states: int) -> np.ndarray:
+    """counts[s, o, a]: the steps (o, a) taken in state s."""
+    counts = np.zeros((n_states, tree.n_observations, tree.n_actions))
+    np.add.at(counts, (state[tree.parent[nodes]], tree.obs[nodes], tree.act[nodes]),
+              tree.count[nodes].astype(np.float64))
+    return counts
+
+
+def _counted_log_likelihood(counts: np.ndarray, pooled: np.ndarray) -> tuple[float, np.ndarray]:
+    """The log-likelihood of the steps counted, under the actions counted, and those actions."""
+    pi = _machine_pi(counts, pooled)
+    seen = counts > 0
+    return float((counts[seen] * np.log(pi[seen])).sum()), pi
+
+
+def machine_log_likelihood(tree: PrefixTree, machine: StateMachine) -> float:
+    """The log-likelihood of ``tree``'s episodes under ``machine``'s moves with its actions
+    counted on them (the quantity :func:`refine_transitions` raises)."""
+    nodes, levels = _levels(tree)
+    counts = _state_counts(tree, nodes, _node_states(tree, levels, machine.delta), machine.n_states)
+    return _counted_log_likelihood(counts, np.asarray(tree.pooled, dtype=np.float64))[0]
+
+
 def refine_transitions(tree: PrefixTree, machine: StateMachine, max_rounds: int = 50) -> StateMachine:
     """The machine with each transition re-chosen to maximise the likelihood of the tree's
     episodes (hard EM over the deterministic transitions, the number of states fixed).
@@ -226,29 +265,18 @@ def refine_transitions(tree: PrefixTree, machine: StateMachine, max_rounds: int 
     if K == 1 or tree.n_nodes <= 1:
         return machine
     pooled = np.asarray(tree.pooled, dtype=np.float64)
-    order = np.argsort(tree.depth, kind="stable")
-    nodes = order[order != 0]
-    depth = tree.depth[nodes]
-    cuts = np.flatnonzero(np.diff(depth)) + 1
-    levels = np.split(nodes, cuts)  # by increasing depth
+    nodes, levels = _levels(tree)
     parent, obs, act = tree.parent, tree.obs, tree.act
     w = tree.count.astype(np.float64)
 
     def assign(delta):
-        state = np.zeros(tree.n_nodes, dtype=np.int64)
-        for lv in levels:
-            state[lv] = delta[state[parent[lv]], obs[lv], act[lv]]
-        return state
+        return _node_states(tree, levels, delta)
 
     def counted(state):
-        counts = np.zeros((K, n_obs, n_act))
-        np.add.at(counts, (state[parent[nodes]], obs[nodes], act[nodes]), w[nodes])
-        return counts
+        return _state_counts(tree, nodes, state, K)
 
     def log_likelihood(counts):
-        pi = _machine_pi(counts, pooled)
-        seen = counts > 0
-        return float((counts[seen] * np.log(pi[seen])).sum()), pi
+        return _counted_log_likelihood(counts, pooled)
 
     delta = machine.delta.copy()
     state = assign(delta)
@@ -292,3 +320,26 @@ def refine_transitions(tree: PrefixTree, machine: StateMachine, max_rounds: int 
         K = len(used)
         pi = _machine_pi(counted(state), pooled)
     return StateMachine(pi, delta)
+
+
+def machine_of_modes(tree: PrefixTree, b0: np.ndarray, T: np.ndarray) -> StateMachine:
+    """The machine of a mode controller made deterministic: each (mode, o, a) moves to its most
+    likely next mode (``T``, (K, |O|, |A|, K)), the most likely first mode (``b0``) is state 0,
+    and then its transitions are refined and its actions counted on ``tree``'s episodes
+    (:func:`refine_transitions`; states no node reaches are dropped).
+
+    Why: merging joins histories greedily and cannot undo a join, and on teachers drawn at random
+    it kept machines of the wrong number of states; EM of the mode controller searches the
+    structure as a whole, and where the teacher's memory is a function of the history its moves
+    end near-deterministic. Made deterministic, its actions are counts per state, as a merged
+    machine's are, without the stochastic moves that EM fits to noise (on flip at 3000 steps the
+    mode controller predicts at twice the RMSD of the machine of the same two modes; docs/ppr.md,
+    "Machines from the mode controller")."""
+    k, n_obs, n_act, _ = T.shape
+    first = int(np.argmax(b0))
+    order = np.r_[first, np.delete(np.arange(k), first)]  # new state i is old mode order[i]
+    new = np.argsort(order)
+    delta = new[T.argmax(axis=3)[order]]
+    pooled = np.asarray(tree.pooled, dtype=np.float64)
+    machine = StateMachine(np.broadcast_to(pooled, (k, n_obs, n_act)).copy(), delta)
+    return refine_transitions(tree, machine)

@@ -27,10 +27,13 @@ from learning.baum_welch import ModeControllerEM
 from learning.compact import fit_fsc_seen
 from learning.counting import PrefixTree
 from learning.episodes import EpisodeSet
+from learning.fsc import FSCModel
 from learning.policy_matrix import columns_for
 from learning.ppr import PPRModel
 from learning.ppr_merge import (
     StateMachine,
+    machine_log_likelihood,
+    machine_of_modes,
     machine_to_ppr,
     merge_states,
     refine_transitions,
@@ -64,26 +67,27 @@ ONE_TEST_MARGIN = 3.0
 def silent(stage: str) -> None:
     """The progress callable of a fit that nobody watches (``PPRLearner.fit(data, progress)``)."""
 #: The EM candidate (:func:`em_controller`): the mode controller of :mod:`learning.baum_welch`
-#: (in mode s, perceiving o, a ~ pi[s, o] and s' ~ T[s, o, a]) with this many modes, learned by
-#: EM. It is the smallest controller that can carry a hidden mode beside the current observation,
-#: what a mode that switches at random needs and a merged machine (deterministic in the history)
-#: cannot give. Written as an FSC it has this many states per observation seen. A candidate where
-#: discovery proposes one core test (:func:`em_over_counts`) and where it proposes more
-#: (:func:`em_beats_choice`). Its random starts, iteration cap and seed are below.
-EM_MODES = 2
-#: ... and it is tried only up to this many FSC states (six observations seen): EM's work grows with
-#: the square of the states, and on a route segment (about ten observations seen, 20 to 22
-#: states) the candidate took 4 s of a 5 s fit, where it was refused (docs/ppr.md).
+#: (in mode s, perceiving o, a ~ pi[s, o] and s' ~ T[s, o, a]), learned by EM. It is the smallest
+#: controller that can carry a hidden mode beside the current observation, what a mode that
+#: switches at random needs and a merged machine (deterministic in the history) cannot give.
+#: Written as an FSC it has its number of modes times the observations seen states. Its number of
+#: modes is chosen on the fixed fifth (:class:`EMCandidate`): from 2 up, while one more mode
+#: predicts the fifth better, up to this many. A candidate where discovery proposes one core test
+#: (:func:`em_over_counts`) and where it proposes more (:func:`em_beats_choice`). Its random
+#: starts, iteration cap and seed are below.
+EM_MAX_MODES = 6
+#: ... and it is tried only up to this many FSC states (six observations seen at two modes): on a
+#: route segment (about ten observations seen, 20 to 22 states) the candidate of two modes took 4
+#: s of a 5 s fit, where it was refused (docs/ppr.md), when EM ran over all the FSC's states.
 EM_MAX_STATES = 12
-#: ... and only where EM's work, the steps of the distinct episodes (EM counts a repeated episode
-#: once) times the states squared, is at most this: about 0.6 to 0.9 s an EM fit on this
-#: project's 2-core machine (1.2 to 1.7 us a unit, 6 and 12 states), six fits where the fifth
-#: lets it to the folds. Slow random switches at 3000 steps (6 states, 108,000) need it: under a
-#: cap of 100,000 the candidate was never tried there and the default lost to Baum-Welch
-#: (docs/ppr.md). A reactive stream of 100-step episodes over 6 observations at 20,000 steps is
-#: 2.9 million (23 s of a 30 s fit). The obstacle protocol's 3-step episodes repeat: 10^5 and
-#: 10^6 steps of them are 37,000 and 40,000, the memory teachers at 1000 steps 16,000 to 36,000.
-EM_MAX_WORK = 500_000
+#: ... and only where EM's work (:func:`em_work`), the steps of the distinct episodes (EM counts a
+#: repeated episode once) times (modes + 2) squared, is at most this: about a second an EM fit of
+#: 100 iterations on this project's 2-core machine (``scripts/em_work_cap.py``). EM runs over the
+#: modes (:func:`learning.forward_backward.mode_forward_backward`): a step costs the passes' fixed
+#: work, about that of two modes more, plus the modes squared. So 10,000 steps of 8-step episodes
+#: allow six modes (640,000), 30,000 three (750,000); the obstacle protocol's 3-step episodes
+#: repeat, and 10^6 of their steps are about 1,100 distinct ones.
+EM_MAX_WORK = 1_000_000
 EM_RESTARTS = 3
 EM_MAX_ITER = 100
 #: EM stops when an iteration gains less than this log-likelihood per step (the baseline's default
@@ -100,7 +104,7 @@ EM_SEED = 0
 #: prior: it shrinks tiny counts better than the counts do. With 0.1 and with 0 none of the 80.
 EM_SMOOTHING = 0.1
 #: The EM candidate also starts from the machine of merged histories where a merge level gives
-#: one of ``EM_MODES`` states (:class:`ModesFromMachine`); the machine's deterministic moves,
+#: one of as many states as it has modes (:class:`ModesFromMachine`); the machine's deterministic moves,
 #: first state and action frequencies are mixed with uniform ones by this much, so that EM can
 #: move every probability (a zero stays zero under EM).
 MACHINE_START_SOFTENING = 0.05
@@ -357,15 +361,46 @@ def ranks_over_folds(selection: RankSelection, val_tree: PrefixTree, data: Episo
                    undecided=False)
 
 
+@dataclass(frozen=True)
+class ModesMachine:
+    """The key of the machine candidate made from the mode controller of ``n_modes`` modes
+    (:func:`learning.ppr_merge.machine_of_modes`), beside the merge levels (floats) that key the
+    merged machines in :class:`MergeCandidates`."""
+
+    n_modes: int
+
+    def learn(self, fit: EpisodeSet, tree: PrefixTree) -> StateMachine:
+        """The machine learned on the episodes ``fit`` (EM) and their prefix tree ``tree`` (its
+        transitions refined, its actions counted; the most likely of EM's runs)."""
+        _, learner, used = _mode_fit(fit, self.n_modes)
+        return _machine_of_runs(learner, used, tree)
+
+
+def machine_of(key, fit: EpisodeSet, tree: PrefixTree) -> StateMachine:
+    """The machine of candidate ``key`` learned on ``fit`` (the episodes of ``tree``): merged at
+    that level, or made from the mode controller (:class:`ModesMachine`)."""
+    return key.learn(fit, tree) if isinstance(key, ModesMachine) else merge_states(tree, key)
+
+
 @dataclass
 class MergeCandidates:
-    """Per level of the merge test scored: the held-out score, the scores per node, the
-    machine's number of states and the length of its PPR's longest core test."""
+    """Per machine candidate scored (a level of the merge test, or a :class:`ModesMachine`): the
+    held-out score, the scores per node, the machine's number of states and the length of its
+    PPR's longest core test."""
 
-    scores: dict[float, float] = field(default_factory=dict)
-    node_scores: dict[float, np.ndarray] = field(default_factory=dict)
-    sizes: dict[float, int] = field(default_factory=dict)
-    longest_tests: dict[float, int] = field(default_factory=dict)  # its PPR's longest core test
+    scores: dict = field(default_factory=dict)
+    node_scores: dict = field(default_factory=dict)
+    sizes: dict = field(default_factory=dict)
+    longest_tests: dict = field(default_factory=dict)  # its PPR's longest core test
+
+    def add(self, key, machine: StateMachine, val_tree: PrefixTree) -> None:
+        """Score ``machine`` on the fifth ``val_tree`` under ``key``."""
+        tests, initial, m_oa, m_oaq = machine_to_ppr(machine)
+        lp = held_out_scores(val_tree, initial, m_oa, m_oaq)
+        self.scores[key] = float((val_tree.count * lp).sum())
+        self.node_scores[key] = lp
+        self.sizes[key] = machine.n_states
+        self.longest_tests[key] = max(map(len, tests))
 
 
 def merge_candidates(split: tuple[PrefixTree, PrefixTree], max_core_tests: int) -> MergeCandidates:
@@ -387,12 +422,7 @@ def merge_candidates(split: tuple[PrefixTree, PrefixTree], max_core_tests: int) 
             continue  # one state is the PPR of rank 1, which the rank selection scored
         if K > max_core_tests or fit_tree.n_observations * fit_tree.n_actions * K * K > MAX_MERGED_PARAMETERS:
             continue
-        tests, initial, m_oa, m_oaq = machine_to_ppr(machine)
-        lp = held_out_scores(val_tree, initial, m_oa, m_oaq)
-        out.scores[a] = float((val_tree.count * lp).sum())
-        out.node_scores[a] = lp
-        out.sizes[a] = K
-        out.longest_tests[a] = max(map(len, tests))
+        out.add(a, machine, val_tree)
     return out
 
 
@@ -438,10 +468,10 @@ def _controller(fit: EpisodeSet, val_tree: PrefixTree):
     return learner, learner.controller_.node_scores(val_tree, learner.mapping_)
 
 
-def _machine_scores(split: tuple[PrefixTree, PrefixTree], alpha: float) -> np.ndarray:
-    """The held-out scores per node of the machine merged at level ``alpha`` on the
-    split's four fifths, as :func:`merge_candidates` merges it."""
-    _, initial, m_oa, m_oaq = machine_to_ppr(merge_states(split[0], alpha))
+def machine_scores(fit: EpisodeSet, split: tuple[PrefixTree, PrefixTree], key) -> np.ndarray:
+    """The held-out scores per node of the machine of candidate ``key`` (:func:`machine_of`)
+    learned on the split's four fifths (the episodes ``fit``), as the candidates were learned."""
+    _, initial, m_oa, m_oaq = machine_to_ppr(machine_of(key, fit, split[0]))
     return held_out_scores(split[1], initial, m_oa, m_oaq)
 
 
@@ -523,7 +553,7 @@ def machine_over_counts(val_tree: PrefixTree, counts_scores: np.ndarray, merged:
         first = _gain(val_tree.count, merged.node_scores[alpha], counts_scores)
         if first[0] <= 0:
             continue
-        gain = folds.gain(first, lambda fit, split, a=alpha: _machine_scores(split, a))
+        gain = folds.gain(first, lambda fit, split, a=alpha: machine_scores(fit, split, a))
         if _confirmed(gain) and gain[0] > best_gain:
             best, best_gain = alpha, gain[0]
     return best, best_gain
@@ -553,10 +583,11 @@ def machine_start(data: EpisodeSet, n_modes: int, softening: float = MACHINE_STA
 
 
 class ModesFromMachine:
-    """The EM candidate's learner, ``fit(data) -> self``: :class:`ModeControllerEM` with the EM
-    candidate's settings from its ``EM_RESTARTS`` random starts and, where merging the histories
-    gives a machine of ``EM_MODES`` states (:func:`machine_start`), from that machine too; the
-    fit with the higher training log-likelihood is kept (``model_``, ``log_likelihood_``).
+    """The EM candidate's learner, ``fit(data) -> self``: :class:`ModeControllerEM` of ``n_modes``
+    modes with the EM candidate's settings from its ``EM_RESTARTS`` random starts and, where
+    merging the histories gives a machine of ``n_modes`` states (:func:`machine_start`), from
+    that machine too; the fit with the higher training log-likelihood is kept (``model_``,
+    ``log_likelihood_``).
 
     Why: the machine is the deterministic case of the mode controller, and merging finds it
     without EM's local optima; from random starts EM stopped far below it (grid-observation-flip
@@ -564,73 +595,189 @@ class ModesFromMachine:
     higher on every one, by up to 15.6 nats, and the RMSD fell from 0.0875 to 0.0424 on one;
     docs/ppr.md, "The mode controller from the machine")."""
 
+    def __init__(self, n_modes: int = 2) -> None:
+        self.n_modes = n_modes
+
     def fit(self, data: EpisodeSet) -> ModesFromMachine:
-        args = dict(n_modes=EM_MODES, max_iter=EM_MAX_ITER, tol=EM_TOL, smoothing=EM_SMOOTHING, seed=EM_SEED)
+        args = dict(n_modes=self.n_modes, max_iter=EM_MAX_ITER, tol=EM_TOL, smoothing=EM_SMOOTHING, seed=EM_SEED)
         best = ModeControllerEM(n_restarts=EM_RESTARTS, **args).fit(data)
-        start = machine_start(data, EM_MODES)
+        k = self.n_modes
+        self.runs_ = [ModeControllerEM.unlayout(r.initial, r.psi, r.eta, k) for r in best.restarts_]
+        start = machine_start(data, k)
         if start is not None:
             other = ModeControllerEM(init=ModeControllerEM.layout(*start), **args).fit(data)
+            self.runs_.append(other.modes_)
             if other.log_likelihood_ > best.log_likelihood_:
                 best = other
         self.model_, self.log_likelihood_ = best.model_, best.log_likelihood_
         return self
 
 
-def em_controller(fit: EpisodeSet):
-    """The EM candidate learned on ``fit``: the mode controller with ``EM_MODES`` modes
-    (:class:`ModesFromMachine`, seeded: the same episodes give the same controller), written as
-    a PPR (:func:`learning.ppr_variants.fsc_to_ppr`, exact; the core tests searched over the
-    observations seen; an observation never seen gets zero parameters, as in the counting model:
-    a uniform prediction and eq. 4's restart, not the controller's guess from its modes).
-    Returns (PPR model, number of FSC states)."""
+def _mode_fit(fit: EpisodeSet, n_modes: int) -> tuple[FSCModel, ModesFromMachine, np.ndarray]:
+    """The EM candidate's mode controller of ``n_modes`` modes learned on ``fit``'s observations
+    seen (:func:`learning.compact.fit_fsc_seen`): the controller in ``fit``'s vocabulary, the
+    fitted :class:`ModesFromMachine` (its runs over the ids seen) and those ids."""
+    learner = ModesFromMachine(n_modes)
+    fsc = fit_fsc_seen(learner, fit)
+    return fsc, learner, np.unique(fit.steps()[:, 0])
+
+
+def _controller_ppr(fit: EpisodeSet, fsc: FSCModel) -> PPRModel:
+    """The mode controller ``fsc`` learned on ``fit`` written as a PPR (:func:`em_controller`)."""
     seen = np.unique(fit.steps()[:, 0])
-    # fitted on the ids that occur (a route segment shows about ten of 272)
-    em = fit_fsc_seen(ModesFromMachine(), fit)
-    ppr = fsc_to_ppr(em, observations=[int(o) for o in seen])
+    ppr = fsc_to_ppr(fsc, observations=[int(o) for o in seen])
     unseen = np.ones(fit.n_observations, bool)
     unseen[seen] = False
     m_oa, m_oaq = ppr.m_oa.copy(), ppr.m_oaq.copy()
     m_oa[unseen] = 0.0
     m_oaq[unseen] = 0.0
-    return PPRModel(ppr.observations, ppr.actions, ppr.core_tests, ppr.initial, m_oa, m_oaq), em.n_states
+    return PPRModel(ppr.observations, ppr.actions, ppr.core_tests, ppr.initial, m_oa, m_oaq)
 
 
-def em_states(data: EpisodeSet) -> int:
-    """The EM candidate's number of FSC states on ``data``: ``EM_MODES`` per observation seen."""
-    return EM_MODES * len(np.unique(data.steps()[:, 0]))
+def _machine_of_runs(learner: ModesFromMachine, used: np.ndarray, tree: PrefixTree) -> StateMachine:
+    """Of the machines made from each EM run of ``learner`` (fitted over the ids ``used``;
+    :func:`learning.ppr_merge.machine_of_modes` on ``tree``, a mode staying where an
+    observation is never seen), the one most likely on ``tree``'s episodes. By the machine's own
+    likelihood, not the mode controller's: the run EM prefers can move at random where another
+    run's moves are the teacher's."""
+    k = learner.n_modes
+    best, best_ll = None, -np.inf
+    for b0, _, T_seen in learner.runs_:
+        T = np.broadcast_to(np.eye(k)[:, None, None, :], (k, tree.n_observations, tree.n_actions, k)).copy()
+        T[:, used] = T_seen
+        machine = machine_of_modes(tree, b0, T)
+        ll = machine_log_likelihood(tree, machine)
+        if ll > best_ll:
+            best, best_ll = machine, ll
+    return best
+
+
+def em_controller(fit: EpisodeSet, n_modes: int = 2):
+    """The EM candidate of ``n_modes`` modes learned on ``fit``: the mode controller
+    (:class:`ModesFromMachine`, seeded: the same episodes give the same controller), written as
+    a PPR (:func:`learning.ppr_variants.fsc_to_ppr`, exact; the core tests searched over the
+    observations seen; an observation never seen gets zero parameters, as in the counting model:
+    a uniform prediction and eq. 4's restart, not the controller's guess from its modes).
+    Returns (PPR model, number of FSC states)."""
+    fsc, _, _ = _mode_fit(fit, n_modes)  # fitted on the ids that occur (a route segment shows about ten of 272)
+    return _controller_ppr(fit, fsc), fsc.n_states
+
+
+def em_states(data: EpisodeSet, n_modes: int = 2) -> int:
+    """The EM candidate's number of FSC states on ``data`` with ``n_modes`` modes: that many per
+    observation seen."""
+    return n_modes * len(np.unique(data.steps()[:, 0]))
+
+
+def em_mode_counts(data: EpisodeSet) -> list[int]:
+    """The numbers of modes the EM candidate may have on ``data``: 2 to ``EM_MAX_MODES``, those
+    within ``EM_MAX_STATES`` FSC states and ``EM_MAX_WORK`` of work (:func:`em_work`); none where
+    no episode has a step after another (in episodes of one step a mode carries nothing, and the
+    mixture of the modes' actions is the counts' prediction again, won by a smoothing's worth, a
+    few standard errors of a difference that small)."""
+    if max(len(e) for e in data.episodes) < 2:
+        return []
+    out = []
+    for k in range(2, EM_MAX_MODES + 1):
+        if em_states(data, k) > EM_MAX_STATES or em_work(data, k) > EM_MAX_WORK:
+            break
+        out.append(k)
+    return out
 
 
 def em_tried(data: EpisodeSet) -> bool:
-    """Whether the EM candidate is learned on ``data``: some episode has a step after another (in
-    episodes of one step a mode carries nothing, and the mixture of the modes' actions is the
-    counts' prediction again, won by a smoothing's worth, a few standard errors of a difference
-    that small), at most ``EM_MAX_STATES`` FSC states and ``EM_MAX_WORK`` of work
-    (:func:`em_work`)."""
-    if max(len(e) for e in data.episodes) < 2:
-        return False
-    k = em_states(data)
-    return k <= EM_MAX_STATES and em_work(data, k) <= EM_MAX_WORK
+    """Whether the EM candidate is learned on ``data``: where it may have two modes or more
+    (:func:`em_mode_counts`)."""
+    return bool(em_mode_counts(data))
 
 
-def em_work(data: EpisodeSet, n_states: int) -> int:
-    """EM's work per iteration on ``data``, up to a constant: the steps of its distinct episodes
-    (Baum-Welch merges repeated ones) times ``n_states`` squared."""
+def em_work(data: EpisodeSet, n_modes: int) -> int:
+    """EM's work per iteration on ``data`` with ``n_modes`` modes, up to a constant: the steps of
+    its distinct episodes (EM merges repeated ones) times (``n_modes`` + 2) squared."""
     distinct = {e.tobytes(): len(e) for e in data.episodes}
-    return sum(distinct.values()) * n_states * n_states
+    return sum(distinct.values()) * (n_modes + 2) ** 2
 
 
-def _em_scores(fit: EpisodeSet, val_tree: PrefixTree) -> np.ndarray:
-    model, _ = em_controller(fit)
+def _em_scores(fit: EpisodeSet, val_tree: PrefixTree, n_modes: int = 2) -> np.ndarray:
+    model, _ = em_controller(fit, n_modes)
     return held_out_scores(val_tree, model.initial, model.m_oa, model.m_oaq)
 
 
-def em_over_counts(data: EpisodeSet, val_tree: PrefixTree, counts_scores: np.ndarray,
-                   folds: OtherFolds) -> float:
-    """Where discovery proposes one core test: the five-fold gain of the EM candidate
-    (:func:`em_controller`) over the counts where it is beyond ``ONE_TEST_MARGIN`` standard
-    errors, -inf otherwise (the rule the machines and the context controller meet; the fixed fifth
-    screens first, a higher score than the counts'); -inf without trying where it would have more
-    than ``EM_MAX_STATES`` states or more work than ``EM_MAX_WORK`` (:func:`em_work`).
+class EMCandidate:
+    """The EM candidate on the fixed fifth, learned on the four fifths for each number of modes
+    it may have (:func:`em_mode_counts`), from 2 up until one more mode predicts the fifth better
+    neither as the mode controller nor as its machine: ``n_modes`` and ``scores`` (held-out
+    scores per node) of the mode controller, ``machine_modes``, ``machine`` and
+    ``machine_scores`` of the machine made from it (:func:`learning.ppr_merge.machine_of_modes`;
+    None where no number is tried), each the fewest modes within one standard error of its best
+    (:func:`within_one_se`, the rule the number of core tests is chosen by). ``fifth_scores``
+    holds the totals, by number of modes: (controller, machine). Chosen once and shared by every
+    comparison the candidates enter; the folds learn them with those numbers of modes.
+
+    Why chosen and not fixed: a teacher of three or four modes is predicted by the mode controller
+    of two at three to five times the oracle's RMSD, and the fifth picks the teacher's number on
+    the teachers drawn at random that the machines miss (docs/ppr.md, "Teachers drawn at
+    random"). Why the fewest within one standard error: the modes' parameters grow with their
+    square, and past the teacher's number they fit noise; the fifth of a small set cannot tell
+    (three-mode at 1000 steps, second set: four modes scored best and predict at 0.104, where
+    the oracle is at 0.036)."""
+
+    def __init__(self, data: EpisodeSet, split: tuple[PrefixTree, PrefixTree]) -> None:
+        self.data, (fit_tree, self.val_tree) = data, split
+        val_tree = self.val_tree
+        fit = four_fifths(data)
+        self.fifth_scores: dict[int, tuple[float, float]] = {}
+        controllers, machines = {}, {}
+        for k in em_mode_counts(data):
+            before = np.max(list(self.fifth_scores.values()), axis=0) if self.fifth_scores else (-np.inf, -np.inf)
+            fsc, learner, used = _mode_fit(fit, k)  # one EM fit for both
+            model = _controller_ppr(fit, fsc)
+            controllers[k] = held_out_scores(val_tree, model.initial, model.m_oa, model.m_oaq)
+            machine = _machine_of_runs(learner, used, fit_tree)
+            _, initial, m_oa, m_oaq = machine_to_ppr(machine)
+            machines[k] = (machine, held_out_scores(val_tree, initial, m_oa, m_oaq))
+            now = (float((val_tree.count * controllers[k]).sum()), float((val_tree.count * machines[k][1]).sum()))
+            self.fifth_scores[k] = now
+            if now[0] <= before[0] and now[1] <= before[1]:
+                break
+        self.n_modes = self._fewest({k: lp for k, lp in controllers.items()})
+        self.scores = controllers.get(self.n_modes)
+        self.machine_modes = self._fewest({k: lp for k, (_, lp) in machines.items()})
+        self.machine, self.machine_scores = machines.get(self.machine_modes, (None, None))
+
+    def _fewest(self, node_scores: dict[int, np.ndarray]) -> int | None:
+        if not node_scores:
+            return None
+        best = max(node_scores.values(), key=lambda lp: float((self.val_tree.count * lp).sum()))
+        return min(k for k, lp in node_scores.items() if lp is best or within_one_se(self.val_tree.count, best, lp))
+
+    def fold_scores(self, fit: EpisodeSet, split: tuple[PrefixTree, PrefixTree]) -> np.ndarray:
+        """The mode controller learned on a fold's four fifths ``fit``, scored on its fifth."""
+        return _em_scores(fit, split[1], self.n_modes)
+
+    def free_parameters(self) -> int:
+        return free_parameters(self.val_tree.n_observations, self.val_tree.n_actions, modes=self.n_modes)
+
+    def add_machine(self, merged: MergeCandidates, max_core_tests: int) -> None:
+        """The machine made from the mode controller, as a candidate beside the merged ones (key
+        :class:`ModesMachine`), within the bounds :func:`merge_candidates` applies."""
+        m = self.machine
+        if m is None or m.n_states == 1 or m.n_states > max_core_tests:
+            return
+        for key in [k for k, lp in merged.node_scores.items() if np.array_equal(lp, self.machine_scores)]:
+            # the same machine merged: one candidate, the one whose fit on all the episodes does
+            # not need a level that splits them into as many states (its EM starts from such a
+            # machine where there is one, and keeps the most likely)
+            for table in (merged.scores, merged.node_scores, merged.sizes, merged.longest_tests):
+                del table[key]
+        merged.add(ModesMachine(self.machine_modes), m, self.val_tree)
+
+
+def em_over_counts(em: EMCandidate, counts_scores: np.ndarray, folds: OtherFolds) -> float:
+    """Where discovery proposes one core test: the five-fold gain of the EM candidate ``em``
+    over the counts where it is beyond ``ONE_TEST_MARGIN`` standard errors, -inf otherwise (the
+    rule the machines and the context controller meet; the fixed fifth screens first, a higher
+    score than the counts').
 
     Why: a teacher whose mode switches at random (random-switch at 1000 steps) leaves discovery at
     one core test, and neither the merged machines (deterministic in the history) nor the context
@@ -638,30 +785,27 @@ def em_over_counts(data: EpisodeSet, val_tree: PrefixTree, counts_scores: np.nda
     observation does on some training sets (3.4 and 3.6 standard errors over five folds where the
     counts predict at 0.14 and it at 0.08). On the family's reactive null it loses to the counts
     (its largest gain on 36 sets 0.86 standard errors; ``scripts/memory_evidence.py --null``)."""
-    if not em_tried(data):
-        return -np.inf
-    fit = four_fifths(data)
-    first = _gain(val_tree.count, _em_scores(fit, val_tree), counts_scores)
+    first = _gain(em.val_tree.count, em.scores, counts_scores)
     if first[0] <= 0:
         return -np.inf
-    gain = folds.gain(first, lambda fit, split: _em_scores(fit, split[1]))
+    gain = folds.gain(first, em.fold_scores)
     return gain[0] if _confirmed(gain) else -np.inf
 
 
-def em_beats_choice(data: EpisodeSet, depth, val_tree: PrefixTree, choice_scores: np.ndarray,
+def em_beats_choice(em: EMCandidate, depth, choice_scores: np.ndarray,
                     choice_of_fold: Callable[[EpisodeSet, tuple[PrefixTree, PrefixTree]], np.ndarray],
                     choice_parameters: int) -> bool:
-    """Where discovery proposes more than one core test: whether the EM candidate
-    (:func:`em_controller`) is kept instead of the choice among the others (the refined PPR or
-    the context controller; not a machine, see the learner), by :func:`choose`'s rule applied to
-    the sums over five folds: where it predicts held-out episodes better by more than one
+    """Where discovery proposes more than one core test: whether the EM candidate ``em`` is kept
+    instead of the choice among the others (the refined PPR, the context controller or the machine
+    made from the mode controller; not a merged machine, see the learner), by :func:`choose`'s rule applied to the sums over five folds:
+    where it predicts held-out episodes better by more than one
     standard error, or where it is the simpler model (fewer free parameters than the choice's
     ``choice_parameters``, :func:`free_parameters`) and the choice is not better by more than
     one standard error. ``choice_scores`` are the choice's held-out scores per node on the fixed
     fifth, ``choice_of_fold(fit, split)`` the same choice learned on a fold's four fifths and
     scored on its fifth. The fixed fifth screens first: the folds run only where it does not find
     the EM candidate worse by more than ``ONE_TEST_MARGIN`` standard errors (where it is sure, as
-    in :func:`machine_over_ppr`). Not tried (False) where :func:`em_tried` says no.
+    in :func:`machine_over_ppr`).
 
     Why five folds and not the fifth alone: the fifth chose the number of core tests, so the
     refined PPR's score on it is the best of several, and on slow random switches (3000 and
@@ -684,14 +828,11 @@ def em_beats_choice(data: EpisodeSet, depth, val_tree: PrefixTree, choice_scores
     error it refused the mode controller on slow-switch at 10,000 steps (first set: behind by 1.1
     standard errors), which five folds then keep (ahead by 0.7) at 0.019 RMSD, where the refined
     PPR predicts at 0.024."""
-    if not em_tried(data):
-        return False
-    first = _gain(val_tree.count, _em_scores(four_fifths(data), val_tree), choice_scores)
+    first = _gain(em.val_tree.count, em.scores, choice_scores)
     if first[0] < -ONE_TEST_MARGIN * np.sqrt(first[1]):
         return False  # the fifth is sure
-    gain = OtherFolds(data, depth, choice_of_fold).gain(first, lambda fit, split: _em_scores(fit, split[1]))
-    simpler = free_parameters(val_tree.n_observations, val_tree.n_actions, modes=EM_MODES) < choice_parameters
-    return _kept_by_one_se_rule(gain, simpler)
+    gain = OtherFolds(em.data, depth, choice_of_fold).gain(first, em.fold_scores)
+    return _kept_by_one_se_rule(gain, em.free_parameters() < choice_parameters)
 
 
 def tests_scores(split: tuple[PrefixTree, PrefixTree], tests, max_history, refit_iterations: int,
@@ -732,7 +873,7 @@ def beats_machine_over_folds(data: EpisodeSet, depth, alpha: float, first: tuple
     chose the machine in two training sets of ten (one by 10 nats of the log score) that five folds reject by
     about 4 standard errors and that predicts 2 to 3 times worse on fresh traversals
     (docs/ppr.md, "The context candidate")."""
-    folds = OtherFolds(data, depth, lambda fit, split: _machine_scores(split, alpha))
+    folds = OtherFolds(data, depth, lambda fit, split: machine_scores(fit, split, alpha))
     total, var = folds.gain(first, controller_fold_scores)
     return bool(total > np.sqrt(var))
 
@@ -763,7 +904,7 @@ def machine_over_ppr(data: EpisodeSet, depth, split: tuple[PrefixTree, PrefixTre
         return None  # the fifth is sure
     if max_test is not None and merged.longest_tests[alpha] > max_test:
         return None
-    folds = OtherFolds(data, depth, lambda fit, fold: _machine_scores(fold, alpha))
+    folds = OtherFolds(data, depth, lambda fit, fold: machine_scores(fit, fold, alpha))
     total, var = folds.gain(first, lambda fit, fold: tests_scores(fold, tests, max_history, refit_iterations,
                                                                    refine_iterations, refine_on))
     n_obs, n_act = split[1].n_observations, split[1].n_actions

@@ -2,8 +2,8 @@
 that switch at random.
 
 Where discovery proposes one core test, the default learner tries the EM controller as a
-candidate only if EM's work, the steps of the distinct episodes times the states squared
-(``em_work``), is at most the cap: above it the candidate is never fitted, and a mode that
+candidate only if EM's work, the steps of the distinct episodes times (modes + 2) squared
+(``em_work``, at two modes), is at most the cap: above it the candidate is never fitted, and a mode that
 switches at random, which only a belief over modes carries, is lost. This script fits the
 default with each ``--caps`` value on teachers of random-switch's form (2 modes switching with
 probability P a step, episodes of L steps: ``--switches P:L,...``) and prints, per teacher and
@@ -65,7 +65,7 @@ def measure(pairs, sizes, trials: int, caps) -> list[dict]:
             bw, orc, work = [], [], []
             for trial in range(trials):
                 train = sample(teacher, steps, seed=7000 + 1000 * trial + steps, world=world)
-                work.append(ps.em_work(train.data, 2 * train.data.n_observations))
+                work.append(ps.em_work(train.data, 2))
                 with one_blas_thread():
                     for cap in caps:
                         ps.EM_MAX_WORK = cap
@@ -104,7 +104,7 @@ def main(argv=None) -> int:
                    help="P:L pairs, the switch probability a step and the episode length")
     p.add_argument("--sizes", default="3000,6000,10000", help="comma-separated training steps")
     p.add_argument("--trials", type=int, default=3, help="training sets per size")
-    p.add_argument("--caps", default="100000,500000", help="comma-separated values of EM_MAX_WORK")
+    p.add_argument("--caps", default="40000,1000000", help="comma-separated values of EM_MAX_WORK")
     a = p.parse_args(argv)
     try:
         pairs, sizes, caps = switches(a.switches), step_counts(a.sizes), step_counts(a.caps)

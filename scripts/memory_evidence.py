@@ -21,10 +21,11 @@ five-fold gain over the counts (the learner's held-out score, the quadratic scor
 the steps) and in standard errors. A gain below the margin is one the
 one-core-test rule cannot accept without accepting memory on reactive data by chance as often.
 
-``--null`` measures that chance: the learner's own EM candidate (``learning.ppr_select.em_controller``,
-the mode controller of two modes) on the family's null, reactive teachers whose counts per observation are
-their oracle (three worlds, six policies, the ``--sizes``; the sets of
-``tests/test_memory_teachers.py``), its five-fold gain over the counts in standard errors.
+``--null`` measures that chance: the learner's own EM candidates (``learning.ppr_select.EMCandidate``:
+the mode controller with the number of modes the fixed fifth picks, and the machine made from
+it) on the family's null, reactive teachers whose counts per observation are their oracle (three
+worlds, six policies, the ``--sizes``; the sets of ``tests/test_memory_teachers.py``), their
+five-fold gains over the counts in standard errors.
 
     .venv/bin/python scripts/memory_evidence.py                          # random-switch, 1000 steps
     .venv/bin/python scripts/memory_evidence.py --teachers random-switch,three-mode --trials 4
@@ -100,17 +101,35 @@ def measure(names, sizes, trials: int) -> list[dict]:
 
 
 def null_gains(sizes) -> list[float]:
-    """The learner's EM candidate's five-fold gains over the counts, in standard errors, on the
-    reactive null."""
-    from learning.ppr_select import EM_MODES, em_controller
+    """The learner's EM candidates' five-fold gains over the counts, in standard errors, on the
+    reactive null: the larger of the mode controller's and its machine's per set."""
+    from learning.counting import PrefixTree
+    from learning.ppr import PPRModel
+    from learning.ppr_merge import machine_to_ppr
+    from learning.ppr_select import (
+        EMCandidate,
+        ModesMachine,
+        em_controller,
+        em_tried,
+        held_out_split,
+    )
     from sim.memory_teachers import reactive_null
+
+    def machine(fit, k):
+        tests, initial, m_oa, m_oaq = machine_to_ppr(ModesMachine(k).learn(fit, PrefixTree.from_episodes(fit)))
+        return PPRModel(fit.observations, fit.actions, tests, initial, m_oa, m_oaq)
 
     out = []
     for world, seed, steps, data in reactive_null(sizes):
-        gain, se = five_fold_gain(data, lambda fit: em_controller(fit)[0])
-        out.append(gain / se)
-        print(f"reactive {world:>8s} policy {seed} {steps:6d} steps: "
-              f"mode controller ({EM_MODES} modes) {gain:+7.2f} = {gain / se:5.2f} se", flush=True)
+        if not em_tried(data):
+            continue
+        em = EMCandidate(data, held_out_split(data, None))
+        gain, se = five_fold_gain(data, lambda fit, k=em.n_modes: em_controller(fit, k)[0])
+        m_gain, m_se = five_fold_gain(data, lambda fit, k=em.machine_modes: machine(fit, k))
+        out.append(max(gain / se, m_gain / m_se))
+        print(f"reactive {world:>8s} policy {seed} {steps:6d} steps: mode controller ({em.n_modes} modes) "
+              f"{gain:+7.2f} = {gain / se:5.2f} se; its machine ({em.machine_modes} modes) "
+              f"{m_gain:+7.2f} = {m_gain / m_se:5.2f} se", flush=True)
     print(f"largest of {len(out)}: {max(out):.2f} se; above 2: {sum(g > 2 for g in out)}; "
           f"above 3: {sum(g > 3 for g in out)}")
     return out

@@ -491,22 +491,25 @@ def test_the_mode_controller_starts_from_the_merged_machine_too():
 
 def test_one_core_test_keeps_memory_where_the_teacher_has_it():
     """three-mode at 1000 steps: discovery proposes one core test, yet candidates with memory
-    beat the counts beyond the margin over five folds. Without the EM candidate the context
-    controller is kept and predicts better than the counts (measured: 0.200 -> 0.177,
-    Baum-Welch with the teacher's states 0.178); by default the EM candidate's five-fold gain
-    is the larger, it is kept and predicts better still (0.169 with the mode controller of two
-    modes, one fewer than the teacher's; 0.162 with the free FSC of 6 states it replaced)."""
+    beat the counts beyond the margin over five folds. Without the EM candidates the context
+    controller is kept and predicts better than the counts; by default the machine made from the
+    mode controller of three modes (the fifth's choice of its number of modes) has the largest
+    five-fold gain, is kept, and predicts at the oracle's RMSD (measured: 0.0265, the same to
+    1e-15; the mode controller of two modes this candidate was before, 1.5 times it)."""
     from learning.ppr_learn import PPRLearner
+    from learning.ppr_select import ModesMachine
 
     teacher = FAMILY["three-mode"]()
     w = teacher.world()
-    data = sample(teacher, 1000, seed=1000, world=w).data
+    train = sample(teacher, 1000, seed=1000, world=w)
+    data = train.data
     test = sample(teacher, 3000, seed=999, world=w)
     default, no_em, counts = PPRLearner().fit(data), PPRLearner(em=False).fit(data), PPRLearner(context=False, em=False).fit(data)
     assert counts.rank_ == 1 and no_em.kept_ == "context" and no_em.rank_ > 1
-    assert default.kept_ == "em" and default.n_states_ == 2 * 3
+    assert default.kept_ == "machine" and default.merge_alpha_ == ModesMachine(3) and default.n_states_ == 3
     rmsd = [evaluate(m.model_, test.data.episodes, test.distributions)["rmsd"] for m in (default, no_em, counts)]
     assert rmsd[1] < 0.95 * rmsd[2] and rmsd[0] < rmsd[1]
+    assert rmsd[0] < 1.05 * evaluate(oracle(teacher, train), test.data.episodes, test.distributions)["rmsd"]
 
 
 def test_one_core_test_keeps_the_em_controller_where_the_mode_switches_at_random():
@@ -532,22 +535,22 @@ def test_one_core_test_keeps_the_em_controller_where_the_mode_switches_at_random
 
 
 @pytest.mark.slow
-def test_the_em_candidate_is_refused_on_the_reactive_null_where_its_work_cap_now_lets_it_be_tried():
-    """The family's null (three worlds, six policies) at 3000 and 6000 steps: 20 of these 36 sets
-    have EM work between the old cap (100,000) and the new (500,000), so the candidate is tried
-    on them now; the default must still be the per-observation counts, the model of
-    ``context=False``, on every one (measured: all 36, each 0.1 to 0.55 s longer a fit)."""
+def test_the_em_candidates_are_refused_on_the_reactive_null_at_3000_and_6000_steps():
+    """The family's null (three worlds, six policies) at 3000 and 6000 steps: the EM candidates
+    (the mode controller and the machine made from it, each with the number of modes the fifth
+    picks) are tried on every one of these 36 sets, and the default must still be the
+    per-observation counts, the model of ``context=False``, on every one."""
     import learning.ppr_select as ps
     from learning.ppr_learn import PPRLearner
     from sim.memory_teachers import reactive_null
 
-    newly_tried = 0
+    tried = 0
     for world, seed, steps, data in reactive_null((3000, 6000)):
-        newly_tried += 100_000 < ps.em_work(data, 2 * data.n_observations) <= ps.EM_MAX_WORK
+        tried += ps.em_tried(data)
         default = PPRLearner().fit(data)
         assert default.kept_ == "ppr" and default.rank_ == 1, (world, seed, steps, default.kept_)
         np.testing.assert_array_equal(default.model_.m_oaq, PPRLearner(context=False).fit(data).model_.m_oaq)
-    assert newly_tried >= 15
+    assert tried == 36
 
 
 @pytest.mark.slow
@@ -572,11 +575,11 @@ def test_slow_random_switches_at_3000_steps_are_learned_as_baum_welch_learns_the
     got = []
     for trial in range(3):
         data = sample(teacher, 3000, seed=7000 + 1000 * trial + 3000, world=world).data
-        assert ps.em_work(data, 6) > 100_000
+        assert ps.em_work(data, 2) > 40_000
         bw = BaumWelch(n_states=6, n_restarts=3, max_iter=300, seed=trial).fit(data)
         default = PPRLearner().fit(data)
         with monkeypatch.context() as m:
-            m.setattr(ps, "EM_MAX_WORK", 100_000)
+            m.setattr(ps, "EM_MAX_WORK", 40_000)  # below these data's work: never tried
             capped = PPRLearner().fit(data)
         got.append([evaluate(x, test.data.episodes, test.distributions)["rmsd"]
                     for x in (default.model_, bw.model_, capped.model_)])
@@ -650,14 +653,16 @@ def test_a_memory_of_what_was_perceived_is_learned_by_contexts_of_observations_a
     more a step back, were kept before. At 10,000 steps three-back kept the strict level's four
     core tests (a candidate since retired) at 1.81 times; the contexts are kept there now, at
     1.56 times (0.0252 and 0.0233 against the oracle's 0.0179 and 0.0132), so its ratio no longer
-    grows from 3000 steps. Asserted: the issue's 2x, on the mean over the two sets."""
+    grows from 3000 steps. Asserted: the issue's 2x, on the mean over the two sets. On two-back at
+    1000 steps the second set keeps the machine made from the mode controller of four modes (1.80
+    times the oracle against 1.53 with the contexts; mean over the two sets 1.51)."""
     from learning.ppr_learn import PPRLearner
     from sim.memory_teachers import bench_sets
 
     got = []
-    for teacher, _, _, train, test in bench_sets(name, [steps], 2):
+    for trial, (teacher, _, _, train, test) in enumerate(bench_sets(name, [steps], 2)):
         learner = PPRLearner().fit(train.data)
-        assert learner.kept_ == "context"
+        assert learner.kept_ == ("machine" if (name, steps, trial) == ("two-back", 1000, 1) else "context")
         got.append([evaluate(m, test.data.episodes, test.distributions)["rmsd"]
                     for m in (learner.model_, oracle(teacher, train))])
     default, best = np.mean(got, axis=0)

@@ -713,24 +713,38 @@ def test_em_work_counts_a_repeated_episode_once():
 
     e, f = np.array([[0, 1], [1, 2]]), np.array([[1, 0], [0, 0], [1, 1]])
     data = EpisodeSet(["x", "y"], ["a", "b", "c"], [e, f, e.copy(), e.copy()])
-    assert em_work(data, 4) == (2 + 3) * 16
+    assert em_work(data, 4) == (2 + 3) * (4 + 2) ** 2
+
+
+def test_the_em_candidate_tries_the_numbers_of_modes_within_its_states_and_its_work():
+    """``em_mode_counts``: from 2 modes up to EM_MAX_MODES, while the FSC has at most EM_MAX_STATES
+    states (3 observations: 4 modes) and EM's work is within EM_MAX_WORK: 30,000 distinct steps
+    allow 3 modes (25 x 30,000 = 750,000), not 4 (36 x 30,000); none with 7 observations (14
+    states at 2 modes) or in episodes of one step."""
+    import learning.ppr_select as ps
+
+    assert ps.em_mode_counts(_reactive_stream(3, 3000, 8, seed=1)) == [2, 3, 4]
+    assert ps.em_mode_counts(_reactive_stream(3, 30_000, 8, seed=1)) == [2, 3]
+    assert ps.em_mode_counts(_reactive_stream(7, 400, 2, seed=3)) == []
+    assert ps.em_mode_counts(_reactive_stream(3, 400, 1, seed=3)) == []
 
 
 @pytest.mark.parametrize("n_obs, length, steps, reason", [(7, 2, 400, "states"), (6, 100, 6000, "work")])
 def test_the_em_candidate_is_not_tried_beyond_its_states_or_its_work(monkeypatch, n_obs, length, steps, reason):
     """Where one core test is proposed, EM is skipped with more than EM_MAX_STATES states (7
-    observations seen: 14) or more than EM_MAX_WORK (100-step episodes over 6 observations at
-    6000 steps: 6000 x 12^2 = 864,000), where it would cost seconds to be refused."""
+    observations seen: 14) or more than EM_MAX_WORK (here lowered to 50,000: 100-step episodes
+    over 6 observations at 6000 steps are 6000 x 16 = 96,000), where it would cost seconds to be
+    refused."""
     import learning.ppr_select as ps
 
+    if reason == "work":
+        monkeypatch.setattr(ps, "EM_MAX_WORK", 50_000)
     data = _reactive_stream(n_obs, steps, length, seed=3)
-    k = ps.em_states(data)
-    assert k == ps.EM_MODES * n_obs
-    assert (k > ps.EM_MAX_STATES) == (reason == "states")
-    assert (ps.em_work(data, k) > ps.EM_MAX_WORK) == (reason == "work")
+    assert (ps.em_states(data, 2) > ps.EM_MAX_STATES) == (reason == "states")
+    assert (ps.em_work(data, 2) > ps.EM_MAX_WORK) == (reason == "work")
     assert not ps.em_tried(data)
 
-    def never(fit):
+    def never(fit, n_modes=2):
         raise AssertionError("the EM candidate was learned")
 
     monkeypatch.setattr(ps, "em_controller", never)

@@ -89,7 +89,13 @@ def test_default_keeps_the_machine_only_when_held_out_episodes_prefer_it():
     the history) it keeps the refined PPR or the mode controller, not a machine. ``merge=False``
     and a fixed epsilon never merge."""
     from learning.ppr_learn import PPRLearner
-    from learning.ppr_select import held_out_split, merge_candidates, select_rank, within_one_se
+    from learning.ppr_select import (
+        four_fifths,
+        held_out_split,
+        machine_scores,
+        select_rank,
+        within_one_se,
+    )
 
     kept = []
     for seed in range(4):
@@ -98,7 +104,7 @@ def test_default_keeps_the_machine_only_when_held_out_episodes_prefer_it():
         kept.append(learner.n_states_ == 2)
         if learner.n_states_ is not None and max(learner.merge_scores_.values()) < max(learner.validation_scores_):
             split = held_out_split(flip, None)
-            machine = merge_candidates(split, learner.max_core_tests).node_scores[learner.merge_alpha_]
+            machine = machine_scores(four_fifths(flip), split, learner.merge_alpha_)  # as the fifth scored it
             tests = [tuple(map(tuple, t)) for t in learner.discovered_tests_]
             ranks = select_rank(split, tests, learner.max_history, learner.refit_iterations,
                                 learner.refine_iterations, True, True)
@@ -264,7 +270,7 @@ def test_the_machine_is_judged_over_folds_only_where_the_fifth_is_not_sure(faked
     assert sel.machine_over_ppr(data, None, split, ppr, merged, tests, None, 20, 300, True) == 0.01
 
 
-def test_the_mode_controller_is_kept_by_the_one_standard_error_rule_over_five_folds(monkeypatch, faked_folds):
+def test_the_mode_controller_is_kept_by_the_one_standard_error_rule_over_five_folds(faked_folds):
     """:func:`em_beats_choice`: where the fixed fifth finds the mode controller worse than the
     choice (the refined PPR or the context controller) by more than ONE_TEST_MARGIN standard
     errors, no fold is run; otherwise the five folds' sums decide by :func:`choose`'s rule: the mode controller
@@ -276,15 +282,16 @@ def test_the_mode_controller_is_kept_by_the_one_standard_error_rule_over_five_fo
     split = sel.held_out_split(data, None)
     n = len(split[1].count)
     em = np.random.default_rng(1).normal(0.0, 0.1, n)
-    monkeypatch.setattr(sel, "_em_scores", lambda fit, val_tree: em)
+    candidate = sel.EMCandidate.__new__(sel.EMCandidate)  # its scores on the fifth, without EM
+    candidate.data, candidate.val_tree, candidate.n_modes, candidate.scores = data, split[1], 2, em
     asked = faked_folds.asked
     n_obs, n_act = split[1].n_observations, split[1].n_actions
-    modes = sel.free_parameters(n_obs, n_act, modes=sel.EM_MODES)
+    modes = candidate.free_parameters()
     ppr = sel.free_parameters(n_obs, n_act, ppr_rank=2)
     assert modes == 2 * n_obs * (n_act - 1) + 2 * n_obs * n_act + 1 < ppr  # simpler than 2 core tests
 
     def kept(choice_scores, parameters):
-        return sel.em_beats_choice(data, None, split[1], choice_scores, None, parameters)
+        return sel.em_beats_choice(candidate, None, choice_scores, None, parameters)
 
     faked_folds.verdict = (100.0, 1.0)
     assert not kept(em + 1.0, ppr) and asked == []  # the choice a whole point ahead at every node
