@@ -111,6 +111,8 @@ class BaumWelch:
     init : ``None`` (random starts) or an explicit start, an :class:`FSCModel` or a tuple
         ``(initial, psi, eta)``; then a single run starts from it and ``n_restarts`` is ignored.
     merge_duplicates : merge identical episodes before EM (exact; off only to measure its effect).
+    extra_inits : explicit starts (as ``init``) run besides the random ones, after them; the
+        best of all the runs is kept (a tie goes to the earlier).
 
     Attributes set by :meth:`fit`: ``model_`` (:class:`FSCModel`), ``log_likelihood_`` (of
     ``model_`` on the training data), ``history_`` (E-step log-likelihood of each iteration of the
@@ -129,6 +131,7 @@ class BaumWelch:
         tied_transitions: bool = False,
         init=None,
         merge_duplicates: bool = True,
+        extra_inits=(),
     ) -> None:
         self.n_states = n_states
         self.n_restarts = n_restarts
@@ -139,6 +142,7 @@ class BaumWelch:
         self.tied_transitions = tied_transitions
         self.init = init
         self.merge_duplicates = merge_duplicates
+        self.extra_inits = extra_inits
 
     # ------------------------------------------------------------------ checks
     def _check_size(self) -> None:
@@ -172,8 +176,8 @@ class BaumWelch:
             eta = rng.dirichlet(np.ones(k), size=(k, n_act, n_obs))
         return initial, psi, eta
 
-    def _explicit_start(self, n_obs: int, n_act: int):
-        init = self.init
+    def _explicit_start(self, n_obs: int, n_act: int, init=None):
+        init = self.init if init is None else init
         if isinstance(init, FSCModel):
             init = (init.initial, init.psi, init.eta)
         initial, psi, eta = validate_parameters("<init>", n_obs, n_act, *init)
@@ -234,6 +238,7 @@ class BaumWelch:
         else:
             rng = np.random.default_rng(self.seed)
             starts = [self._random_start(rng, n_obs, n_act) for _ in range(self.n_restarts)]
+            starts += [self._explicit_start(n_obs, n_act, init) for init in self.extra_inits]
         self.restarts_ = [self._em(start, groups, n_steps) for start in starts]
         scores = [r.log_likelihood if np.isfinite(r.log_likelihood) else -np.inf for r in self.restarts_]
         self.best_restart_ = int(np.argmax(scores))
@@ -279,7 +284,7 @@ class ModeControllerEM(BaumWelch):
     Parameters
     ----------
     n_modes : number of modes K.
-    n_restarts, max_iter, tol, smoothing, seed, init, merge_duplicates : as for
+    n_restarts, max_iter, tol, smoothing, seed, init, merge_duplicates, extra_inits : as for
         :class:`BaumWelch`; ``smoothing`` is added to the counts of pi, of T and of b0.
 
     Attributes set by :meth:`fit`: those of :class:`BaumWelch`; ``model_`` has ``n_modes`` x
@@ -296,6 +301,7 @@ class ModeControllerEM(BaumWelch):
         seed: int | None = None,
         init=None,
         merge_duplicates: bool = True,
+        extra_inits=(),
     ) -> None:
         self.n_modes = n_modes
         self.n_restarts = n_restarts
@@ -305,6 +311,7 @@ class ModeControllerEM(BaumWelch):
         self.seed = seed
         self.init = init
         self.merge_duplicates = merge_duplicates
+        self.extra_inits = extra_inits
 
     def _check_size(self) -> None:
         if not isinstance(self.n_modes, (int, np.integer)) or self.n_modes < 1:
@@ -330,10 +337,10 @@ class ModeControllerEM(BaumWelch):
         T = rng.dirichlet(np.ones(k), size=(k, n_obs, n_act))  # (K, O, A, K)
         return b0, pi.reshape(k, n_obs, n_act), T
 
-    def _explicit_start(self, n_obs: int, n_act: int):
+    def _explicit_start(self, n_obs: int, n_act: int, init=None):
         """The start ``init`` (an FSC of the :meth:`layout`) as (b0, pi, T); a
         :class:`UserInputError` where it is not of that form."""
-        initial, psi, eta = super()._explicit_start(n_obs, n_act)
+        initial, psi, eta = super()._explicit_start(n_obs, n_act, init)
         b0, pi, T = self.unlayout(initial, psi, eta, self.n_modes)
         laid_initial, _, laid_eta = self.layout(b0, psi, T)
         if not (np.allclose(laid_initial, initial) and np.allclose(laid_eta, eta)):

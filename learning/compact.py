@@ -37,6 +37,8 @@ def fit_fsc_seen(learner, data: EpisodeSet) -> FSCModel:
     id's rows are when no step has it). For a learner whose states grow with the observations it
     is fitted on (the mode controller has K states per observation: an unseen id would add K
     states that no step reaches, and EM's work grows with the square of the states)."""
+    if len(np.unique(data.steps()[:, 0])) == data.n_observations:
+        return learner.fit(data).model_  # every id occurs: nothing to compact
     used, mapping, episodes = data.compact_observations()
     small = EpisodeSet([data.observations[i] for i in used], data.actions, episodes, dict(data.meta))
     model = learner.fit(small).model_

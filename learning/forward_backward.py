@@ -92,16 +92,29 @@ def prepare_groups(data: EpisodeSet, merge_duplicates: bool, n_states: int, mode
     n_obs, n_act = data.n_observations, data.n_actions
     n_codes = (n_obs * n_act if modes else n_act) * n_obs * n_act
     by_length: dict[int, list[np.ndarray]] = {}
-    for i, episode in enumerate(data.episodes):
-        if len(episode) == 0:
-            continue
-        if episode[:, 0].min() < 0 or episode[:, 0].max() >= n_obs:
-            raise UserInputError(f"episode {i}: observation id out of range 0..{n_obs - 1}")
-        if episode[:, 1].min() < 0 or episode[:, 1].max() >= n_act:
-            raise UserInputError(f"episode {i}: action id out of range 0..{n_act - 1}")
-        by_length.setdefault(len(episode), []).append(episode)
-    if not by_length:
+    # the ids checked over all the steps at once (per episode it was most of a fit's time on
+    # 10^6 steps of 3-step episodes), the first episode at fault named
+    steps = data.steps()
+    if len(steps) == 0:
         raise UserInputError("no steps to learn from: every episode is empty")
+    ends = np.cumsum([len(e) for e in data.episodes])
+    for column, n, what in ((0, n_obs, "observation"), (1, n_act, "action")):
+        wrong = np.flatnonzero((steps[:, column] < 0) | (steps[:, column] >= n))
+        if len(wrong):
+            i = int(np.searchsorted(ends, wrong[0], side="right"))
+            raise UserInputError(f"episode {i}: {what} id out of range 0..{n - 1}")
+    repeats: dict[bytes, list] = {}
+    for episode in data.episodes:
+        if not len(episode):
+            continue
+        if merge_duplicates:  # counted first, so that only the distinct ones are laid out
+            key = np.asarray(episode, dtype=np.int64).tobytes()
+            if key in repeats:
+                repeats[key][1] += 1
+                continue
+            repeats[key] = [episode, 1]
+        by_length.setdefault(len(episode), []).append(episode)
+    counts = {id(e): n for e, n in repeats.values()}
     groups = []
     for bucket in _buckets(list(by_length)):
         length = bucket[0]
@@ -110,9 +123,10 @@ def prepare_groups(data: EpisodeSet, merge_duplicates: bool, n_states: int, mode
         for j, e in enumerate(episodes):
             x[j, : len(e)] = e
         if merge_duplicates:
-            x, weight = np.unique(x.reshape(len(x), 2 * length), axis=0, return_counts=True)
+            # sorted as before the count came first (the same sums in the same order)
+            x, inverse = np.unique(x.reshape(len(x), 2 * length), axis=0, return_inverse=True)
             x = x.reshape(len(x), length, 2)
-            weight = weight.astype(np.float64)
+            weight = np.bincount(inverse.ravel(), weights=[counts[id(e)] for e in episodes], minlength=len(x))
         else:
             weight = np.ones(len(x))
         # Blocks of episodes so that the (L, E, K, K) arrays stay bounded in memory.

@@ -52,8 +52,8 @@ from learning.ppr_select import (
     controller_fold_scores,
     em_beats_choice,
     em_controller,
+    em_mode_counts,
     em_over_counts,
-    em_tried,
     final_machine,
     free_parameters,
     held_out_scores,
@@ -288,7 +288,8 @@ class PPRLearner:
         self.n_modes_ = None
         merged = None
         # the mode controller by EM, and its machine, on the fifth (each number of modes learned once)
-        em = EMCandidate(data, split) if em_on and split is not None and em_tried(data) else None
+        mode_counts = em_mode_counts(data) if em_on and split is not None else []
+        em = EMCandidate(data, split, mode_counts) if mode_counts else None
         if held_out and split is not None and merge_on:
             # merged histories against the refined PPR, on the same held-out fifth
             progress("merging histories")

@@ -599,17 +599,13 @@ class ModesFromMachine:
         self.n_modes = n_modes
 
     def fit(self, data: EpisodeSet) -> ModesFromMachine:
-        args = dict(n_modes=self.n_modes, max_iter=EM_MAX_ITER, tol=EM_TOL, smoothing=EM_SMOOTHING, seed=EM_SEED)
-        best = ModeControllerEM(n_restarts=EM_RESTARTS, **args).fit(data)
         k = self.n_modes
-        self.runs_ = [ModeControllerEM.unlayout(r.initial, r.psi, r.eta, k) for r in best.restarts_]
         start = machine_start(data, k)
-        if start is not None:
-            other = ModeControllerEM(init=ModeControllerEM.layout(*start), **args).fit(data)
-            self.runs_.append(other.modes_)
-            if other.log_likelihood_ > best.log_likelihood_:
-                best = other
-        self.model_, self.log_likelihood_ = best.model_, best.log_likelihood_
+        em = ModeControllerEM(n_modes=k, n_restarts=EM_RESTARTS, max_iter=EM_MAX_ITER, tol=EM_TOL,
+                              smoothing=EM_SMOOTHING, seed=EM_SEED,
+                              extra_inits=() if start is None else (ModeControllerEM.layout(*start),)).fit(data)
+        self.runs_ = [ModeControllerEM.unlayout(r.initial, r.psi, r.eta, k) for r in em.restarts_]
+        self.model_, self.log_likelihood_ = em.model_, em.log_likelihood_
         return self
 
 
@@ -666,7 +662,11 @@ def em_controller(fit: EpisodeSet, n_modes: int = 2):
 def em_states(data: EpisodeSet, n_modes: int = 2) -> int:
     """The EM candidate's number of FSC states on ``data`` with ``n_modes`` modes: that many per
     observation seen."""
-    return n_modes * len(np.unique(data.steps()[:, 0]))
+    return n_modes * _observations_seen(data)
+
+
+def _observations_seen(data: EpisodeSet) -> int:
+    return len(np.unique(data.steps()[:, 0]))
 
 
 def em_mode_counts(data: EpisodeSet) -> list[int]:
@@ -677,9 +677,10 @@ def em_mode_counts(data: EpisodeSet) -> list[int]:
     few standard errors of a difference that small)."""
     if max(len(e) for e in data.episodes) < 2:
         return []
+    seen, distinct = _observations_seen(data), _distinct_steps(data)
     out = []
     for k in range(2, EM_MAX_MODES + 1):
-        if em_states(data, k) > EM_MAX_STATES or em_work(data, k) > EM_MAX_WORK:
+        if k * seen > EM_MAX_STATES or distinct * (k + 2) ** 2 > EM_MAX_WORK:  # em_states, em_work
             break
         out.append(k)
     return out
@@ -694,8 +695,11 @@ def em_tried(data: EpisodeSet) -> bool:
 def em_work(data: EpisodeSet, n_modes: int) -> int:
     """EM's work per iteration on ``data`` with ``n_modes`` modes, up to a constant: the steps of
     its distinct episodes (EM merges repeated ones) times (``n_modes`` + 2) squared."""
-    distinct = {e.tobytes(): len(e) for e in data.episodes}
-    return sum(distinct.values()) * (n_modes + 2) ** 2
+    return _distinct_steps(data) * (n_modes + 2) ** 2
+
+
+def _distinct_steps(data: EpisodeSet) -> int:
+    return sum({e.tobytes(): len(e) for e in data.episodes}.values())
 
 
 def _em_scores(fit: EpisodeSet, val_tree: PrefixTree, n_modes: int = 2) -> np.ndarray:
@@ -713,6 +717,7 @@ class EMCandidate:
     (:func:`within_one_se`, the rule the number of core tests is chosen by). ``fifth_scores``
     holds the totals, by number of modes: (controller, machine). Chosen once and shared by every
     comparison the candidates enter; the folds learn them with those numbers of modes.
+    ``mode_counts`` are the numbers of modes to try (None: :func:`em_mode_counts` of ``data``).
 
     Why chosen and not fixed: a teacher of three or four modes is predicted by the mode controller
     of two at three to five times the oracle's RMSD, and the fifth picks the teacher's number on
@@ -722,13 +727,13 @@ class EMCandidate:
     (three-mode at 1000 steps, second set: four modes scored best and predict at 0.104, where
     the oracle is at 0.036)."""
 
-    def __init__(self, data: EpisodeSet, split: tuple[PrefixTree, PrefixTree]) -> None:
+    def __init__(self, data: EpisodeSet, split: tuple[PrefixTree, PrefixTree], mode_counts=None) -> None:
         self.data, (fit_tree, self.val_tree) = data, split
         val_tree = self.val_tree
         fit = four_fifths(data)
         self.fifth_scores: dict[int, tuple[float, float]] = {}
         controllers, machines = {}, {}
-        for k in em_mode_counts(data):
+        for k in em_mode_counts(data) if mode_counts is None else mode_counts:
             before = np.max(list(self.fifth_scores.values()), axis=0) if self.fifth_scores else (-np.inf, -np.inf)
             fsc, learner, used = _mode_fit(fit, k)  # one EM fit for both
             model = _controller_ppr(fit, fsc)

@@ -515,3 +515,18 @@ def test_fit_on_the_observations_seen_gives_the_same_controller_in_the_full_voca
     np.testing.assert_allclose(full.initial[2], 1.0 / 6)
     np.testing.assert_allclose(full.eta[:, :, 2, :], 1.0 / 6)
     assert e_step_log_likelihood(full, data) == pytest.approx(alone.log_likelihood_, rel=1e-12)
+
+
+def test_prepare_groups_names_the_first_episode_with_an_id_out_of_range():
+    """The ids are checked over all the steps at once; the error still names the episode (an
+    empty one before it counted), and data with no step are refused."""
+    from learning.forward_backward import prepare_groups
+
+    good, empty = np.array([[0, 1], [1, 0]]), np.zeros((0, 2), np.int64)
+    for bad, what in ((np.array([[0, 0], [2, 1]]), "observation"), (np.array([[1, 3]]), "action")):
+        data = EpisodeSet(["x", "y"], ["a", "b"], [good, empty, good, good, good])
+        data.episodes[3] = data.episodes[4] = bad  # past the set's own check: the E-step's
+        with pytest.raises(UserInputError, match=f"episode 3: {what} id out of range"):
+            prepare_groups(data, True, 2)
+    with pytest.raises(UserInputError, match="no steps"):
+        prepare_groups(EpisodeSet(["x"], ["a"], [empty]), True, 2)
