@@ -430,7 +430,7 @@ class PPRLearner:
             self.pivots_ = []
         elif alpha_merge is not None:
             machine = (alpha_merge.learn(data, tree) if isinstance(alpha_merge, ModesMachine)
-                       else final_machine(tree, alpha_merge, merged.sizes[alpha_merge]))
+                       else final_machine(tree, alpha_merge, merged.sizes[alpha_merge], data if em is not None else None))
             tests, initial, m_oa, m_oaq = machine_to_ppr(machine)
             tests = [tuple(t) for t in tests]
             self.n_states_ = machine.n_states

@@ -754,7 +754,8 @@ class EMCandidate:
         if not node_scores:
             return None
         best = max(node_scores.values(), key=lambda lp: float((self.val_tree.count * lp).sum()))
-        return min(k for k, lp in node_scores.items() if lp is best or within_one_se(self.val_tree.count, best, lp))
+        return min(k for k, lp in node_scores.items()
+                   if _same_scores(lp, best) or within_one_se(self.val_tree.count, best, lp))
 
     def fold_scores(self, fit: EpisodeSet, split: tuple[PrefixTree, PrefixTree]) -> np.ndarray:
         """The mode controller learned on a fold's four fifths ``fit``, scored on its fifth."""
@@ -769,12 +770,14 @@ class EMCandidate:
         m = self.machine
         if m is None or m.n_states == 1 or m.n_states > max_core_tests:
             return
-        for key in [k for k, lp in merged.node_scores.items() if np.array_equal(lp, self.machine_scores)]:
-            # the same machine merged: one candidate, the one whose fit on all the episodes does
-            # not need a level that splits them into as many states (its EM starts from such a
-            # machine where there is one, and keeps the most likely)
-            for table in (merged.scores, merged.node_scores, merged.sizes, merged.longest_tests):
-                del table[key]
+        if any(_same_scores(lp, self.machine_scores) for lp in merged.node_scores.values()):
+            # the same machine merged: one candidate, the merged one, whose folds merge as the
+            # fifth's four fifths were (on two-back at 30,000 steps, second set, the machine
+            # made from the mode controller of 5 modes, learned on the folds, lost five folds to
+            # the context controller, the same machine merged won them; 0.0126 against the
+            # oracle's 0.0063); where no level splits all the episodes into as many states, its
+            # fit on them is this one's (final_machine)
+            return
         merged.add(ModesMachine(self.machine_modes), m, self.val_tree)
 
 
@@ -795,6 +798,12 @@ def em_over_counts(em: EMCandidate, counts_scores: np.ndarray, folds: OtherFolds
         return -np.inf
     gain = folds.gain(first, em.fold_scores)
     return gain[0] if _confirmed(gain) else -np.inf
+
+
+def _same_scores(a: np.ndarray, b: np.ndarray) -> bool:
+    """Held-out scores per node equal to rounding: the same predictions (the same machine learned
+    two ways differs in the last bits of its PPR)."""
+    return bool(np.allclose(a, b, rtol=0.0, atol=1e-9))
 
 
 def em_beats_choice(em: EMCandidate, depth, choice_scores: np.ndarray,
@@ -1057,17 +1066,25 @@ class ContextCandidate:
         return lp, fifth(val_tree.count, lp, best_scores)
 
 
-def final_machine(tree: PrefixTree, alpha: float, n_states: int) -> StateMachine:
+def final_machine(tree: PrefixTree, alpha: float, n_states: int, data: EpisodeSet | None = None) -> StateMachine:
     """The machine of all the episodes with as many states as the held-out fifth chose: the
     number of states is what the fifth judged, and a level that splits the four fifths
     into K states can split more data into more (on a teacher whose memory is not finite
-    state the machine grows with data). The level chosen when no level gives K states."""
+    state the machine grows with data). Where no level gives K states: the machine made from
+    the mode controller of K modes learned on ``data`` (the tree's episodes;
+    :class:`ModesMachine`) where EM may have K modes there and it gives K states, else the
+    level chosen. Why: on random-3-2 at 10,000 steps (second set) the fifth chose 3 states
+    merged at one level, no level split all the episodes into 3, and the level's 2 states
+    predicted at 0.0699, where the teacher's 3 modes give the oracle's 0.0095."""
     chosen = merge_states(tree, alpha)
     if chosen.n_states != n_states:
         for a in sorted(MERGE_ALPHAS):
             if a != alpha:
                 m = merge_states(tree, a)
                 if m.n_states == n_states:
-                    chosen = m
-                    break
+                    return refine_transitions(tree, m)
+        if data is not None and n_states in em_mode_counts(data):
+            modes = ModesMachine(n_states).learn(data, tree)
+            if modes.n_states == n_states:
+                return modes
     return refine_transitions(tree, chosen)
