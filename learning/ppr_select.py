@@ -587,7 +587,8 @@ class ModesFromMachine:
     modes with the EM candidate's settings from its ``EM_RESTARTS`` random starts and, where
     merging the histories gives a machine of ``n_modes`` states (:func:`machine_start`), from
     that machine too; the fit with the higher training log-likelihood is kept (``model_``,
-    ``log_likelihood_``).
+    ``log_likelihood_``), and ``runs_`` holds (b0, pi, T) of every run, for the machine made
+    from them (:class:`ModesMachine`).
 
     Why: the machine is the deterministic case of the mode controller, and merging finds it
     without EM's local optima; from random starts EM stopped far below it (grid-observation-flip

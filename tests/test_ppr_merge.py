@@ -342,3 +342,26 @@ def test_the_context_controller_is_judged_against_the_refined_ppr_over_folds_whe
     cut["scores"] = close - 1.0  # the cut PPR a point behind the refined PPR at every node
     faked_folds.verdict = (2.0, 1.0)
     assert candidate.over_ppr(close, None)[1] is False
+
+
+def test_the_machine_made_from_a_mode_controller_is_its_likeliest_moves_from_its_likeliest_first_mode():
+    """``machine_of_modes`` on a teacher's own (b0, T) (random-3-2, whose deterministic moves no
+    refinement changes on 3000 steps): the teacher's machine, with state 0 its first mode, even
+    when that mode is not mode 0 (the modes renamed), and its actions counted on the episodes;
+    moves given as probabilities (mixed with uniform ones) give the same machine."""
+    from learning.counting import PrefixTree
+    from learning.ppr_merge import machine_log_likelihood, machine_of_modes
+    from sim.memory_teachers import random_teacher
+
+    teacher = random_teacher(2, 3)
+    data = sample(teacher, 3000, seed=4, world=teacher.world()).data
+    tree = PrefixTree.from_episodes(data)
+    truth = teacher.T.argmax(axis=3)
+    machine = machine_of_modes(tree, teacher.b0, teacher.T)
+    np.testing.assert_array_equal(machine.delta, truth)
+    assert machine.pi.shape == teacher.pi.shape and np.abs(machine.pi - teacher.pi).max() < 0.15
+    perm = np.array([1, 2, 0])  # mode i of the controller is the teacher's perm[i]: its first is 2
+    T = 0.8 * teacher.T[perm][:, :, :, perm] + 0.2 / 3
+    other = machine_of_modes(tree, np.array([0.1, 0.1, 0.8]), T)
+    np.testing.assert_array_equal(other.delta, truth)  # state 0 its first mode, the others in order
+    assert machine_log_likelihood(tree, other) == pytest.approx(machine_log_likelihood(tree, machine))
