@@ -619,9 +619,9 @@ def _mode_fit(fit: EpisodeSet, n_modes: int) -> tuple[FSCModel, ModesFromMachine
     return fsc, learner, np.unique(fit.steps()[:, 0])
 
 
-def _controller_ppr(fit: EpisodeSet, fsc: FSCModel) -> PPRModel:
-    """The mode controller ``fsc`` learned on ``fit`` written as a PPR (:func:`em_controller`)."""
-    seen = np.unique(fit.steps()[:, 0])
+def _controller_ppr(fit: EpisodeSet, fsc: FSCModel, seen: np.ndarray) -> PPRModel:
+    """The mode controller ``fsc`` learned on ``fit`` (whose observation ids ``seen`` occur)
+    written as a PPR (:func:`em_controller`)."""
     ppr = fsc_to_ppr(fsc, observations=[int(o) for o in seen])
     unseen = np.ones(fit.n_observations, bool)
     unseen[seen] = False
@@ -656,8 +656,8 @@ def em_controller(fit: EpisodeSet, n_modes: int = 2):
     observations seen; an observation never seen gets zero parameters, as in the counting model:
     a uniform prediction and eq. 4's restart, not the controller's guess from its modes).
     Returns (PPR model, number of FSC states)."""
-    fsc, _, _ = _mode_fit(fit, n_modes)  # fitted on the ids that occur (a route segment shows about ten of 272)
-    return _controller_ppr(fit, fsc), fsc.n_states
+    fsc, _, seen = _mode_fit(fit, n_modes)  # fitted on the ids that occur (a route segment shows about ten of 272)
+    return _controller_ppr(fit, fsc, seen), fsc.n_states
 
 
 def em_states(data: EpisodeSet, n_modes: int = 2) -> int:
@@ -737,7 +737,7 @@ class EMCandidate:
         for k in em_mode_counts(data) if mode_counts is None else mode_counts:
             before = np.max(list(self.fifth_scores.values()), axis=0) if self.fifth_scores else (-np.inf, -np.inf)
             fsc, learner, used = _mode_fit(fit, k)  # one EM fit for both
-            model = _controller_ppr(fit, fsc)
+            model = _controller_ppr(fit, fsc, used)
             controllers[k] = held_out_scores(val_tree, model.initial, model.m_oa, model.m_oaq)
             machine = _machine_of_runs(learner, used, fit_tree)
             _, initial, m_oa, m_oaq = machine_to_ppr(machine)
