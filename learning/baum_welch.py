@@ -44,7 +44,7 @@ from learning.forward_backward import (
     ModeStats,
     Stats,
     forward_backward,
-    mode_forward_backward,
+    mode_forward_backward_runs,
     prepare_groups,
 )
 from learning.fsc import FSCModel, validate_parameters
@@ -198,40 +198,49 @@ class BaumWelch:
             eta = normalise_rows(s.eta + alpha)
         return initial, psi, eta
 
-    def _groups(self, data: EpisodeSet) -> list[Group]:
+    def _groups(self, data: EpisodeSet, runs: int) -> list[Group]:
         return prepare_groups(data, self.merge_duplicates, self._controller_states(data.n_observations))
 
-    def _e_step(self, params, groups: list[Group], stats: bool = True):
-        return forward_backward(*params, groups, stats=stats)
+    def _e_steps(self, params: list, groups: list[Group], stats: bool = True) -> list:
+        """The E-step of each of the runs ``params`` (one at a time here; together where the model
+        has a batched pass, :class:`ModeControllerEM`)."""
+        return [forward_backward(*p, groups, stats=stats) for p in params]
 
     def _as_fsc(self, params):
         """(initial, psi, eta) of the parameters EM works on."""
         return params
 
     # ------------------------------------------------------------------- EM
-    def _em(self, params, groups: list[Group], n_steps: int) -> RestartResult:
-        monitor = ConvergenceMonitor(self.tol, self.max_iter, n_steps)
-        while not monitor.converged:
-            stats = self._e_step(params, groups)
-            monitor.report(stats.log_likelihood)
-            params = self._m_step(stats)
-        final = self._e_step(params, groups, stats=False).log_likelihood
-        initial, psi, eta = self._as_fsc(params)
-        return RestartResult(
-            log_likelihood=final,
-            n_iter=monitor.iter,
-            converged=monitor.gain_converged,
-            history=monitor.history,
-            initial=initial,
-            psi=psi,
-            eta=eta,
-        )
+    def _em(self, starts: list, groups: list[Group], n_steps: int) -> list[RestartResult]:
+        """EM from each of ``starts``, the runs stepped together (each its own monitor; a run
+        leaves the batch once it has converged, so each follows the path it would alone)."""
+        params = list(starts)
+        monitors = [ConvergenceMonitor(self.tol, self.max_iter, n_steps) for _ in starts]
+        active = list(range(len(starts)))
+        while active:
+            for i, stats in zip(active, self._e_steps([params[i] for i in active], groups)):
+                monitors[i].report(stats.log_likelihood)
+                params[i] = self._m_step(stats)
+            active = [i for i in active if not monitors[i].converged]
+        finals = self._e_steps(params, groups, stats=False)
+        results = []
+        for p, monitor, final in zip(params, monitors, finals):
+            initial, psi, eta = self._as_fsc(p)
+            results.append(RestartResult(
+                log_likelihood=final.log_likelihood,
+                n_iter=monitor.iter,
+                converged=monitor.gain_converged,
+                history=monitor.history,
+                initial=initial,
+                psi=psi,
+                eta=eta,
+            ))
+        return results
 
     def fit(self, data: EpisodeSet) -> BaumWelch:
         check_episode_set(data)
         self._check()
         n_obs, n_act = data.n_observations, data.n_actions
-        groups = self._groups(data)
         n_steps = data.n_steps
         if self.init is not None:
             starts = [self._explicit_start(n_obs, n_act)]
@@ -239,7 +248,7 @@ class BaumWelch:
             rng = np.random.default_rng(self.seed)
             starts = [self._random_start(rng, n_obs, n_act) for _ in range(self.n_restarts)]
             starts += [self._explicit_start(n_obs, n_act, init) for init in self.extra_inits]
-        self.restarts_ = [self._em(start, groups, n_steps) for start in starts]
+        self.restarts_ = self._em(starts, self._groups(data, len(starts)), n_steps)
         scores = [r.log_likelihood if np.isfinite(r.log_likelihood) else -np.inf for r in self.restarts_]
         self.best_restart_ = int(np.argmax(scores))
         best = self.restarts_[self.best_restart_]
@@ -320,11 +329,11 @@ class ModeControllerEM(BaumWelch):
     def _controller_states(self, n_obs: int) -> int:
         return self.n_modes * n_obs
 
-    def _groups(self, data: EpisodeSet) -> list[Group]:
-        return prepare_groups(data, self.merge_duplicates, self.n_modes, modes=True)
+    def _groups(self, data: EpisodeSet, runs: int) -> list[Group]:
+        return prepare_groups(data, self.merge_duplicates, self.n_modes, modes=True, runs=runs)
 
-    def _e_step(self, params, groups: list[Group], stats: bool = True) -> ModeStats:
-        return mode_forward_backward(*params, groups, stats=stats)
+    def _e_steps(self, params: list, groups: list[Group], stats: bool = True) -> list[ModeStats]:
+        return mode_forward_backward_runs(params, groups, stats=stats)
 
     def _as_fsc(self, params):
         b0, pi, T = params

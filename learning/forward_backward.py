@@ -84,9 +84,10 @@ def _buckets(lengths: list[int]) -> list[list[int]]:
     return out
 
 
-def prepare_groups(data: EpisodeSet, merge_duplicates: bool, n_states: int, modes: bool = False) -> list[Group]:
+def prepare_groups(data: EpisodeSet, merge_duplicates: bool, n_states: int, modes: bool = False,
+                   runs: int = 1) -> list[Group]:
     """The episodes of ``data`` in groups of (about) one length, for a controller of ``n_states``
-    states (which bounds a block's memory). With ``modes`` the groups are the mode controller's
+    states run from ``runs`` starts at once (which bound a block's memory). With ``modes`` the groups are the mode controller's
     (:func:`mode_forward_backward`): ``sum_act`` sums by (o_i, a_i), index o_i |A| + a_i, and
     ``code`` indexes (o_i, a_i, o_{i+1}, a_{i+1}) as ((o_i |A| + a_i) |O| + o_{i+1}) |A| + a_{i+1}."""
     n_obs, n_act = data.n_observations, data.n_actions
@@ -130,7 +131,7 @@ def prepare_groups(data: EpisodeSet, merge_duplicates: bool, n_states: int, mode
         else:
             weight = np.ones(len(x))
         # Blocks of episodes so that the (L, E, K, K) arrays stay bounded in memory.
-        block = max(1, _BLOCK_ELEMENTS // (length * n_states * n_states))
+        block = max(1, _BLOCK_ELEMENTS // (length * n_states * n_states * runs))
         for start in range(0, len(x), block):
             part = x[start : start + block]
             real = part[:, :, 0].T >= 0  # (L, E)
@@ -155,9 +156,10 @@ _RENORMALISE_EVERY = 8
 _SAFE_SCALE = 1e-200
 
 
-def _passes(w_table: np.ndarray, w_table_t: np.ndarray, g: Group, first: np.ndarray,
+def _passes(w_table: np.ndarray, w_table_t: np.ndarray, code: np.ndarray, first: np.ndarray,
             every: int, backward: bool):
-    """Forward and backward passes of one group, run together, one step at a time.
+    """Forward and backward passes of one group, run together, one step at a time: ``code``
+    (L-1, N) indexes the step matrices in ``w_table``, ``first`` (N, K) is alpha_1 unnormalised.
 
     alpha_1 = ``first`` / c_1 and alpha_{i+1} = alpha_i M_i / c_{i+1}; beta_L = 1 and
     beta_i = M_i beta_{i+1} / d_i. Rows are normalised every ``every`` steps (c = d = 1 elsewhere)
@@ -170,13 +172,12 @@ def _passes(w_table: np.ndarray, w_table_t: np.ndarray, g: Group, first: np.ndar
     Returns alpha (L, E, K), beta (L, E, K) or None, and c (L, E): sum_i log c_i is the
     log-likelihood.
     """
-    length, n = g.obs.shape
-    k = first.shape[1]
+    length, (n, k) = code.shape[0] + 1, first.shape
     rows = 2 * n if backward else n
     mats = np.empty((length - 1, rows, k, k))
-    np.take(w_table, g.code, axis=0, out=mats[:, :n])
+    np.take(w_table, code, axis=0, out=mats[:, :n])
     if backward:  # M_{L-1-t}^T at step t
-        np.take(w_table_t, g.code[::-1], axis=0, out=mats[:, n:])
+        np.take(w_table_t, code[::-1], axis=0, out=mats[:, n:])
     state = np.empty((length, rows, k))
     scale = np.ones((length, rows))
     ones = np.ones(k)  # row sums as products: much faster than sum(axis=-1) over K = 3
@@ -191,36 +192,41 @@ def _passes(w_table: np.ndarray, w_table_t: np.ndarray, g: Group, first: np.ndar
             scale[t] = c
             state[t] /= np.where(c > 0, c, 1.0)[:, None]
     if not np.all(scale >= _SAFE_SCALE) and every > 1:  # tiny or zero probabilities
-        return _passes(w_table, w_table_t, g, first, 1, backward)
+        return _passes(w_table, w_table_t, code, first, 1, backward)
     alpha = state[:, :n]
     beta = state[::-1, n:] if backward else None
     return alpha, beta, scale[:, :n]
 
 
-def _group_counts(w_table: np.ndarray, w_table_t: np.ndarray, g: Group, first: np.ndarray, stats: bool,
-                  n_code: np.ndarray):
-    """One group's passes (:func:`_passes`) and, with ``stats``, its posteriors: returns the
-    log-likelihood and gamma (L E, K) (None without ``stats``), and adds to ``n_code`` (C, K, K)
-    the sums by code of the outer products alpha_i ⊗ beta_{i+1} / (c_{i+1} z_{i+1}), which times
-    W are the xi counts (see :func:`forward_backward`)."""
+def _group_counts(w_table: np.ndarray, w_table_t: np.ndarray, g: Group, code: np.ndarray, first: np.ndarray,
+                  stats: bool, n_code: np.ndarray):
+    """One group's passes (:func:`_passes`) for R runs side by side (columns r E + e: ``code``
+    (L-1, R E) and ``first`` (R E, K); ``g.code`` itself for one run) and, with ``stats``, their
+    posteriors: returns the log-likelihood of each run (R,) and gamma (L E, R K) (None without
+    ``stats``), and adds to ``n_code`` (C, R, K, K) the sums by code of the outer products
+    alpha_i ⊗ beta_{i+1} / (c_{i+1} z_{i+1}), which times W are the xi counts (see
+    :func:`forward_backward`)."""
     length, n = g.obs.shape
     k = first.shape[1]
-    alpha, beta, scale = _passes(w_table, w_table_t, g, first, _RENORMALISE_EVERY, stats)
-    total = float((np.log(scale) @ g.weight).sum())
+    runs = first.shape[0] // n
+    alpha, beta, scale = _passes(w_table, w_table_t, code, first, _RENORMALISE_EVERY, stats)
+    totals = (np.log(scale).reshape(length, runs, n) @ g.weight).sum(axis=0)
     if not stats:
-        return total, None
+        return totals, None
     # posteriors: gamma_i = alpha_i beta_i / z_i; xi_i = alpha_i(s) M_i(s, s') beta_{i+1}(s')
     # over c_{i+1} z_{i+1}, since sum_s' (alpha_i M_i)(s') beta_{i+1}(s') = c_{i+1} z_{i+1}
     prod = alpha * beta
     z = prod @ np.ones(k)
     z = np.where(z > 0, z, np.inf)  # 0 only where the episode is impossible
-    gamma = (prod / z[:, :, None]).reshape(length * n, k)
+    # the runs side by side in the columns, so that each sum over positions is one product
+    gamma = (prod / z[:, :, None]).reshape(length, runs, n, k).transpose(0, 2, 1, 3).reshape(length * n, runs * k)
     if length > 1:
-        right = (beta[1:] / (scale[1:] * z[1:])[:, :, None]).reshape(-1, k)
-        left = alpha[:-1].reshape(-1, k)
+        right = (beta[1:] / (scale[1:] * z[1:])[:, :, None]).reshape(length - 1, runs, n, k)
+        left = alpha[:-1].reshape(length - 1, runs, n, k)
         for s in range(k):  # sum of the outer products alpha_i ⊗ right_i, row s at a time
-            n_code[:, s, :] += g.sum_code @ (left[:, s : s + 1] * right)
-    return total, gamma
+            outer = (left[..., s : s + 1] * right).transpose(0, 2, 1, 3).reshape((length - 1) * n, runs * k)
+            n_code[:, :, s, :] += (g.sum_code @ outer).reshape(-1, runs, k)
+    return totals, gamma
 
 
 def _with_identity(w_table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -247,7 +253,7 @@ def forward_backward(
     w_table = (
         eta.transpose(1, 2, 0, 3)[:, :, None, :, :] * psi.T[None, None, :, None, :]
     ).reshape(n_act * n_obs * n_act, k, k)
-    n_code = np.zeros_like(w_table)
+    n_code = np.zeros((len(w_table), 1, k, k))
     w_table, w_table_t = _with_identity(w_table)
     n_init = np.zeros((n_obs, k))
     n_psi = np.zeros((n_act, k))
@@ -256,13 +262,13 @@ def forward_backward(
         for g in groups:
             n = g.obs.shape[1]
             first = initial[g.obs[0]] * psi.T[g.act[0]]
-            log_likelihood, gamma = _group_counts(w_table, w_table_t, g, first, stats, n_code)
-            total += log_likelihood
+            log_likelihood, gamma = _group_counts(w_table, w_table_t, g, g.code, first, stats, n_code)
+            total += float(log_likelihood[0])
             if stats:
                 n_init += g.sum_init @ gamma[:n]
                 n_psi += g.sum_act @ gamma
     # xi summed by (a, o', a') is W ⊙ (sum of the outer products); summing a' gives the eta counts.
-    n_eta = (n_code * w_table[:-1]).reshape(n_act, n_obs, n_act, k, k).sum(axis=2)
+    n_eta = (n_code[:, 0] * w_table[:-1]).reshape(n_act, n_obs, n_act, k, k).sum(axis=2)
     return Stats(
         log_likelihood=total,
         initial=n_init,
@@ -289,32 +295,62 @@ def mode_forward_backward(b0: np.ndarray, pi: np.ndarray, T: np.ndarray, groups:
     summed for b0, gamma_i by (o_i, a_i) for pi, and xi_i by (o_i, a_i) for T (W times the sums of
     the outer products by (o_i, a_i, o_{i+1}, a_{i+1}), summed over (o_{i+1}, a_{i+1})). Equal to
     :func:`forward_backward` on the controller laid out as an FSC of K |O| states, in K^2 rather
-    than (K |O|)^2 work per step."""
-    k, n_obs, n_act = pi.shape
-    w_table = (T.transpose(1, 2, 0, 3)[:, :, None, None, :, :]
-               * pi.transpose(1, 2, 0)[None, None, :, :, None, :]).reshape(-1, k, k)
-    n_code = np.zeros_like(w_table)
-    w_table, w_table_t = _with_identity(w_table)
-    n_b0 = np.zeros(k)
-    n_pi = np.zeros((n_obs * n_act, k))
-    first_table = (b0[None, None, :] * pi.transpose(1, 2, 0)).reshape(n_obs * n_act, k)
-    total = 0.0
+    than (K |O|)^2 work per step. One run of :func:`mode_forward_backward_runs`."""
+    return mode_forward_backward_runs([(b0, pi, T)], groups, stats)[0]
+
+
+#: Step matrices (L x R E x K x K floats) of the runs handled side by side in one pass: beyond
+#: this many the arrays leave the cache and side by side is slower than one run at a time.
+_RUNS_ELEMENTS = 1 << 14
+
+
+def mode_forward_backward_runs(params: list[tuple[np.ndarray, np.ndarray, np.ndarray]], groups: list[Group],
+                               stats: bool = True) -> list[ModeStats]:
+    """:func:`mode_forward_backward` of several mode controllers ``params`` (b0, pi, T) of one
+    size on the same groups at once, one :class:`ModeStats` each: their step tables stacked, run
+    r's codes offset by r C, and the passes run over R E rows (the runs side by side).
+
+    Why together: on the short episodes EM meets most (3-step obstacle episodes, a hundred
+    distinct ones) a pass is a few array operations of a few hundred numbers, and their fixed
+    cost, not the arithmetic, is the E-step's time; the restarts of one fit share it."""
+    runs = len(params)
+    k, n_obs, n_act = params[0][1].shape
+    n_emit = n_obs * n_act
+    n_codes = n_emit * n_emit
+    tables = [(T.transpose(1, 2, 0, 3)[:, :, None, None, :, :]
+               * pi.transpose(1, 2, 0)[None, None, :, :, None, :]).reshape(n_codes, k, k) for _, pi, T in params]
+    w_table, w_table_t = _with_identity(np.concatenate(tables))  # the identity at R C
+    first_table = np.concatenate([(b0[None, None, :] * pi.transpose(1, 2, 0)).reshape(n_emit, k)
+                                  for b0, pi, _ in params])
+    n_code = np.zeros((n_codes, runs, k, k))
+    n_b0 = np.zeros(runs * k)
+    n_pi = np.zeros((n_emit, runs * k))
+    totals = np.zeros(runs)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore", under="ignore"):
         for g in groups:
-            n = g.obs.shape[1]
-            first = first_table[g.obs[0] * n_act + g.act[0]]
-            log_likelihood, gamma = _group_counts(w_table, w_table_t, g, first, stats, n_code)
-            total += log_likelihood
-            if stats:
-                n_b0 += g.weight @ gamma[:n]
-                n_pi += g.sum_act @ gamma
-    n_T = (n_code * w_table[:-1]).reshape(n_obs, n_act, n_obs * n_act, k, k).sum(axis=2)
-    return ModeStats(
-        log_likelihood=total,
-        b0=n_b0,
-        pi=n_pi.reshape(n_obs, n_act, k).transpose(2, 0, 1),
-        T=n_T.transpose(2, 0, 1, 3),
-    )
+            length, n = g.obs.shape
+            chunk = max(1, _RUNS_ELEMENTS // (length * n * k * k))
+            for r0 in range(0, runs, chunk):  # runs r0 .. r1 - 1 side by side
+                r1 = min(runs, r0 + chunk)
+                offsets = np.arange(r0, r1)[:, None]
+                first = first_table[(offsets * n_emit + (g.obs[0] * n_act + g.act[0])).ravel()]
+                padded = (g.code == n_codes)[:, None, :]
+                code = np.where(padded, runs * n_codes, g.code[:, None, :] + offsets * n_codes).reshape(length - 1, (r1 - r0) * n)
+                log_likelihood, gamma = _group_counts(w_table, w_table_t, g, code, first, stats, n_code[:, r0:r1])
+                totals[r0:r1] += log_likelihood
+                if stats:
+                    n_b0[r0 * k:r1 * k] += g.weight @ gamma[:n]
+                    n_pi[:, r0 * k:r1 * k] += g.sum_act @ gamma
+    out = []
+    for r in range(runs):
+        n_T = (n_code[:, r] * tables[r]).reshape(n_obs, n_act, n_emit, k, k).sum(axis=2)
+        out.append(ModeStats(
+            log_likelihood=float(totals[r]),
+            b0=n_b0[r * k:(r + 1) * k],
+            pi=n_pi[:, r * k:(r + 1) * k].reshape(n_obs, n_act, k).transpose(2, 0, 1),
+            T=n_T.transpose(2, 0, 1, 3),
+        ))
+    return out
 
 
 def forward_log_likelihood(initial: np.ndarray, psi: np.ndarray, eta: np.ndarray, data: EpisodeSet,
@@ -334,7 +370,7 @@ def forward_log_likelihood(initial: np.ndarray, psi: np.ndarray, eta: np.ndarray
     with np.errstate(divide="ignore", invalid="ignore", over="ignore", under="ignore"):
         for g in groups:
             first = initial[g.obs[0]] * psi.T[g.act[0]]
-            _, _, scale = _passes(w_table, w_table, g, first, 1, False)
+            _, _, scale = _passes(w_table, w_table, g.code, first, 1, False)
             if not np.all(scale > floor):
                 return None
             total += float((np.log(scale) @ g.weight).sum())

@@ -448,6 +448,34 @@ def test_the_forward_backward_over_the_modes_equals_the_one_over_the_laid_out_fs
         assert modes.b0.sum() == pytest.approx(len(data.episodes))
 
 
+@pytest.mark.parametrize("chunk", [1, 2, 3])
+def test_the_runs_side_by_side_equal_each_run_alone(monkeypatch, chunk):
+    """``mode_forward_backward_runs`` on three controllers at once, side by side in chunks of
+    ``chunk`` runs (its cache bound lowered to give them): each run's log-likelihood and counts
+    are those of the run alone (episodes of lengths 1 to 9, so groups are padded and one is of
+    one step)."""
+    import learning.forward_backward as fb
+
+    rng = np.random.default_rng(8)
+    n_obs, n_act, k = 3, 2, 2
+    data = EpisodeSet([f"o{i}" for i in range(n_obs)], [f"a{i}" for i in range(n_act)],
+                      [np.column_stack([rng.integers(0, n_obs, n), rng.integers(0, n_act, n)])
+                       for n in rng.integers(1, 10, 80)])
+    groups = fb.prepare_groups(data, True, k, modes=True, runs=3)
+    params = [(rng.dirichlet(np.ones(k)), rng.dirichlet(np.ones(n_act), size=(k, n_obs)),
+               rng.dirichlet(np.ones(k), size=(k, n_obs, n_act))) for _ in range(3)]
+    alone = [fb.mode_forward_backward(*p, groups) for p in params]
+    longest = max(g.obs.shape[0] * g.obs.shape[1] for g in groups)
+    monkeypatch.setattr(fb, "_RUNS_ELEMENTS", chunk * longest * k * k)
+    together = fb.mode_forward_backward_runs(params, groups)
+    for a, b in zip(alone, together):
+        assert b.log_likelihood == pytest.approx(a.log_likelihood, rel=1e-13)
+        for name in ("b0", "pi", "T"):
+            np.testing.assert_allclose(getattr(b, name), getattr(a, name), rtol=1e-12, atol=1e-14)
+    without = fb.mode_forward_backward_runs(params, groups, stats=False)
+    assert [s.log_likelihood for s in without] == pytest.approx([s.log_likelihood for s in alone], rel=1e-13)
+
+
 def test_a_mode_controller_start_that_is_not_laid_out_is_a_user_error():
     from learning.baum_welch import ModeControllerEM
 
