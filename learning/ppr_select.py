@@ -27,7 +27,6 @@ from learning.baum_welch import ModeControllerEM
 from learning.compact import fit_fsc_seen
 from learning.counting import PrefixTree
 from learning.episodes import EpisodeSet
-from learning.fsc import FSCModel
 from learning.policy_matrix import columns_for
 from learning.ppr import PPRModel
 from learning.ppr_merge import (
@@ -40,7 +39,7 @@ from learning.ppr_merge import (
 )
 from learning.ppr_parameters import counting_parameters
 from learning.ppr_refine import ABANDON_RATIO, refine_from_two_starts
-from learning.ppr_variants import ContextPPRLearner, fsc_to_ppr
+from learning.ppr_variants import ContextPPRLearner, modes_to_ppr
 from learning.tree_filter import filter_states, node_scores
 
 #: Seed of the fixed split of episodes used to choose the number of core tests.
@@ -372,7 +371,7 @@ class ModesMachine:
     def learn(self, fit: EpisodeSet, tree: PrefixTree) -> StateMachine:
         """The machine learned on the episodes ``fit`` (EM) and their prefix tree ``tree`` (its
         transitions refined, its actions counted; the most likely of EM's runs)."""
-        _, learner, used = _mode_fit(fit, self.n_modes)
+        learner, used = _mode_fit(fit, self.n_modes)
         return _machine_of_runs(learner, used, tree)
 
 
@@ -606,29 +605,23 @@ class ModesFromMachine:
                               smoothing=EM_SMOOTHING, seed=EM_SEED,
                               extra_inits=() if start is None else (ModeControllerEM.layout(*start),)).fit(data)
         self.runs_ = [ModeControllerEM.unlayout(r.initial, r.psi, r.eta, k) for r in em.restarts_]
-        self.model_, self.log_likelihood_ = em.model_, em.log_likelihood_
+        self.model_, self.modes_, self.log_likelihood_ = em.model_, em.modes_, em.log_likelihood_
         return self
 
 
-def _mode_fit(fit: EpisodeSet, n_modes: int) -> tuple[FSCModel, ModesFromMachine, np.ndarray]:
+def _mode_fit(fit: EpisodeSet, n_modes: int) -> tuple[ModesFromMachine, np.ndarray]:
     """The EM candidate's mode controller of ``n_modes`` modes learned on ``fit``'s observations
-    seen (:func:`learning.compact.fit_fsc_seen`): the controller in ``fit``'s vocabulary, the
-    fitted :class:`ModesFromMachine` (its runs over the ids seen) and those ids."""
+    seen (:func:`learning.compact.fit_fsc_seen`): the fitted :class:`ModesFromMachine` (its
+    modes and runs over the ids seen) and those ids."""
     learner = ModesFromMachine(n_modes)
-    fsc = fit_fsc_seen(learner, fit)
-    return fsc, learner, np.unique(fit.steps()[:, 0])
+    fit_fsc_seen(learner, fit)
+    return learner, np.unique(fit.steps()[:, 0])
 
 
-def _controller_ppr(fit: EpisodeSet, fsc: FSCModel, seen: np.ndarray) -> PPRModel:
-    """The mode controller ``fsc`` learned on ``fit`` (whose observation ids ``seen`` occur)
+def _controller_ppr(fit: EpisodeSet, learner: ModesFromMachine, seen: np.ndarray) -> PPRModel:
+    """The mode controller ``learner`` learned on ``fit`` (whose observation ids ``seen`` occur)
     written as a PPR (:func:`em_controller`)."""
-    ppr = fsc_to_ppr(fsc, observations=[int(o) for o in seen])
-    unseen = np.ones(fit.n_observations, bool)
-    unseen[seen] = False
-    m_oa, m_oaq = ppr.m_oa.copy(), ppr.m_oaq.copy()
-    m_oa[unseen] = 0.0
-    m_oaq[unseen] = 0.0
-    return PPRModel(ppr.observations, ppr.actions, ppr.core_tests, ppr.initial, m_oa, m_oaq)
+    return modes_to_ppr(*learner.modes_, fit.observations, fit.actions, seen)
 
 
 def _machine_of_runs(learner: ModesFromMachine, used: np.ndarray, tree: PrefixTree) -> StateMachine:
@@ -652,12 +645,12 @@ def _machine_of_runs(learner: ModesFromMachine, used: np.ndarray, tree: PrefixTr
 def em_controller(fit: EpisodeSet, n_modes: int = 2):
     """The EM candidate of ``n_modes`` modes learned on ``fit``: the mode controller
     (:class:`ModesFromMachine`, seeded: the same episodes give the same controller), written as
-    a PPR (:func:`learning.ppr_variants.fsc_to_ppr`, exact; the core tests searched over the
+    a PPR (:func:`learning.ppr_variants.modes_to_ppr`, exact; the core tests searched over the
     observations seen; an observation never seen gets zero parameters, as in the counting model:
     a uniform prediction and eq. 4's restart, not the controller's guess from its modes).
     Returns (PPR model, number of FSC states)."""
-    fsc, _, seen = _mode_fit(fit, n_modes)  # fitted on the ids that occur (a route segment shows about ten of 272)
-    return _controller_ppr(fit, fsc, seen), fsc.n_states
+    learner, seen = _mode_fit(fit, n_modes)  # fitted on the ids that occur (a route segment shows about ten of 272)
+    return _controller_ppr(fit, learner, seen), n_modes * len(seen)
 
 
 def em_states(data: EpisodeSet, n_modes: int = 2) -> int:
@@ -736,8 +729,8 @@ class EMCandidate:
         controllers, machines = {}, {}
         for k in em_mode_counts(data) if mode_counts is None else mode_counts:
             before = np.max(list(self.fifth_scores.values()), axis=0) if self.fifth_scores else (-np.inf, -np.inf)
-            fsc, learner, used = _mode_fit(fit, k)  # one EM fit for both
-            model = _controller_ppr(fit, fsc, used)
+            learner, used = _mode_fit(fit, k)  # one EM fit for both
+            model = _controller_ppr(fit, learner, used)
             controllers[k] = held_out_scores(val_tree, model.initial, model.m_oa, model.m_oaq)
             machine = _machine_of_runs(learner, used, fit_tree)
             _, initial, m_oa, m_oaq = machine_to_ppr(machine)

@@ -265,6 +265,37 @@ def fsc_to_ppr(model: FSCModel, observations: list[int] | None = None, tol: floa
     return PPRModel(model.observations, model.actions, [list(t) for t in tests_full], initial, m_oa, m_oaq)
 
 
+def modes_to_ppr(b0: np.ndarray, pi: np.ndarray, T: np.ndarray, observations: list[str], actions: list[str],
+                 ids: np.ndarray, tol: float = TOLERANCE) -> PPRModel:
+    """The PPR that predicts what the mode controller (b0, pi, T) predicts
+    (:class:`learning.baum_welch.ModeControllerEM`: in mode s, perceiving o, a ~ pi[s, o] and
+    s' ~ T[s, o, a]), in the vocabulary ``observations`` x ``actions``: the controller's
+    observation j is the id ``ids[j]``, and an id not among them gets zero parameters (a uniform
+    prediction and eq. 4's restart, as the counting model gives an observation it never saw).
+
+    The state before an observation is the mode's distribution, K numbers: x0 = b0 and
+    (A_oa x)[s'] = sum_s x[s] pi[s, o, a] T[s, o, a, s']. Why not :func:`fsc_to_ppr` of the
+    controller laid out as an FSC: its state has 1 + K |O| |A| numbers, and finding the
+    reachable ones took more time than EM itself on short episodes (3-step obstacle episodes,
+    40 conversions: 2.5 s against EM's 8 s)."""
+    k, n_seen, n_act = pi.shape
+
+    def forward(o: int, a: int, x: np.ndarray) -> np.ndarray:  # A_oa x
+        return (x * pi[:, o, a]) @ T[:, o, a, :]
+
+    def transpose(o: int, a: int, u: np.ndarray) -> np.ndarray:  # A_oa' u
+        return pi[:, o, a] * (T[:, o, a, :] @ u)
+
+    basis = _reachable_basis(n_seen, n_act, b0, forward, tol)
+    tests, initial, m_oa, m_oaq = linear_to_ppr(LinearPolicy(n_seen, n_act, b0, transpose, basis), tol)
+    ids = np.asarray(ids, dtype=np.int64)
+    full_oa = np.zeros((len(observations),) + m_oa.shape[1:])
+    full_oaq = np.zeros((len(observations),) + m_oaq.shape[1:])
+    full_oa[ids], full_oaq[ids] = m_oa, m_oaq
+    full_tests = [[(int(ids[o]), int(a)) for o, a in t] for t in tests]
+    return PPRModel(observations, actions, full_tests, initial, full_oa, full_oaq)
+
+
 # ------------------------------------------------------------------------- the context controller
 
 

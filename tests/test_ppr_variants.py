@@ -8,7 +8,7 @@ import pytest
 from learning.episodes import EpisodeSet
 from learning.fsc import FSCModel
 from learning.ppr import PPRModel
-from learning.ppr_variants import MEMORIES, ContextPPRLearner, fsc_to_ppr
+from learning.ppr_variants import MEMORIES, ContextPPRLearner, fsc_to_ppr, modes_to_ppr
 
 
 def random_fsc(rng, k=3, n_obs=4, n_act=3) -> FSCModel:
@@ -54,6 +54,31 @@ def test_fsc_to_ppr_of_a_reactive_controller_has_one_core_test():
     ppr = fsc_to_ppr(fsc)
     assert ppr.n_core_tests == 1
     np.testing.assert_allclose(ppr.m_oa[:, :, 0], table, atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_modes_to_ppr_predicts_what_the_mode_controller_predicts(seed):
+    """The PPR written from the mode controller's K modes (``modes_to_ppr``) predicts what the
+    same controller laid out as an FSC predicts (``ModeControllerEM.layout``, ``fsc_to_ppr``),
+    with as many core tests, on the observations it was given (ids 1, 3 and 4 of a vocabulary of
+    6); the other ids get zero parameters, the counting model's unseen observation."""
+    from learning.baum_welch import ModeControllerEM
+
+    rng = np.random.default_rng(seed)
+    k, n_seen, n_act = 3, 3, 2
+    b0 = rng.dirichlet(np.ones(k))
+    pi = rng.dirichlet(np.ones(n_act), size=(k, n_seen))
+    T = rng.dirichlet(np.ones(k), size=(k, n_seen, n_act))
+    names = [f"o{i}" for i in range(n_seen)]
+    fsc = FSCModel(names, ["x", "y"], *ModeControllerEM.layout(b0, pi.reshape(k * n_seen, n_act), T))
+    ids = np.array([1, 3, 4])
+    ppr = modes_to_ppr(b0, pi, T, [f"v{i}" for i in range(6)], ["x", "y"], ids)
+    assert ppr.n_core_tests == fsc_to_ppr(fsc).n_core_tests
+    assert all(o in ids for t in ppr.core_tests for o, _ in t)
+    assert not ppr.m_oaq[[0, 2, 5]].any()
+    for episode in sample_episodes(fsc, rng, n_obs=n_seen):
+        mapped = np.column_stack([ids[episode[:, 0]], episode[:, 1]])
+        assert np.abs(ppr.predict_episode(mapped) - fsc.predict_episode(episode)).max() < 1e-9
 
 
 def test_the_ppr_is_saved_and_read_back(tmp_path):
