@@ -24,7 +24,6 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from learning.baum_welch import ModeControllerEM
-from learning.compact import fit_fsc_seen
 from learning.counting import PrefixTree
 from learning.episodes import EpisodeSet
 from learning.policy_matrix import columns_for
@@ -558,15 +557,17 @@ def machine_over_counts(val_tree: PrefixTree, counts_scores: np.ndarray, merged:
     return best, best_gain
 
 
-def machine_start(data: EpisodeSet, n_modes: int, softening: float = MACHINE_START_SOFTENING):
+def machine_start(data: EpisodeSet, n_modes: int, softening: float = MACHINE_START_SOFTENING,
+                  tree: PrefixTree | None = None):
     """The mode controller's start (b0, pi, T, as :class:`ModeControllerEM` lays them out) from the
     machine of ``data``'s merged histories with ``n_modes`` states, the strictest level of
     ``MERGE_ALPHAS`` that gives that many; None where no level does. The machine starts in state
     0, acts with its counted frequencies and moves deterministically: each is mixed with the
-    uniform distribution by ``softening``."""
-    tree = PrefixTree.from_episodes(data)
+    uniform distribution by ``softening``. ``tree``: ``data``'s prefix tree (None: built here),
+    whose merges are kept with it (:func:`_merged`) for the next number of modes."""
+    tree = PrefixTree.from_episodes(data) if tree is None else tree
     for a in sorted(MERGE_ALPHAS):  # from the strictest: the fewest states
-        machine = merge_states(tree, a)
+        machine = _merged(tree, a)
         if machine.n_states > n_modes:
             return None
         if machine.n_states == n_modes:
@@ -579,6 +580,12 @@ def machine_start(data: EpisodeSet, n_modes: int, softening: float = MACHINE_STA
     pi = (keep * machine.pi + softening / n_act).reshape(k * n_obs, n_act)
     T = keep * np.eye(k)[machine.delta] + softening / k  # (K, O, A, K)
     return b0, pi, T
+
+
+def _merged(tree: PrefixTree, alpha: float) -> StateMachine:
+    """``merge_states(tree, alpha)``, kept with the tree: the EM candidate's scan starts EM from
+    the machines of one tree for every number of modes it tries."""
+    return tree.derived(f"merge_states {alpha!r}", lambda t: merge_states(t, alpha))
 
 
 class ModesFromMachine:
@@ -598,9 +605,10 @@ class ModesFromMachine:
     def __init__(self, n_modes: int = 2) -> None:
         self.n_modes = n_modes
 
-    def fit(self, data: EpisodeSet) -> ModesFromMachine:
+    def fit(self, data: EpisodeSet, tree: PrefixTree | None = None) -> ModesFromMachine:
+        """Fit on ``data``; ``tree`` is its prefix tree where the caller has it (None: built)."""
         k = self.n_modes
-        start = machine_start(data, k)
+        start = machine_start(data, k, tree=tree)
         em = ModeControllerEM(n_modes=k, n_restarts=EM_RESTARTS, max_iter=EM_MAX_ITER, tol=EM_TOL,
                               smoothing=EM_SMOOTHING, seed=EM_SEED,
                               extra_inits=() if start is None else (ModeControllerEM.layout(*start),)).fit(data)
@@ -609,13 +617,29 @@ class ModesFromMachine:
         return self
 
 
-def _mode_fit(fit: EpisodeSet, n_modes: int) -> tuple[ModesFromMachine, np.ndarray]:
+@dataclass
+class _Seen:
+    """Episodes over the observation ids they show (``data``; no unseen id: the mode controller
+    has K states per observation, and EM's work grows with their square), those ids (``ids``)
+    and the prefix tree of ``data`` (``tree``), made once for every number of modes tried."""
+
+    data: EpisodeSet
+    ids: np.ndarray
+    tree: PrefixTree
+
+    @classmethod
+    def of(cls, fit: EpisodeSet) -> _Seen:
+        used, _, episodes = fit.compact_observations()
+        small = EpisodeSet([fit.observations[i] for i in used], fit.actions, episodes, dict(fit.meta))
+        return cls(small, np.asarray(used), PrefixTree.from_episodes(small))
+
+
+def _mode_fit(fit: EpisodeSet | _Seen, n_modes: int) -> tuple[ModesFromMachine, np.ndarray]:
     """The EM candidate's mode controller of ``n_modes`` modes learned on ``fit``'s observations
-    seen (:func:`learning.compact.fit_fsc_seen`): the fitted :class:`ModesFromMachine` (its
-    modes and runs over the ids seen) and those ids."""
-    learner = ModesFromMachine(n_modes)
-    fit_fsc_seen(learner, fit)
-    return learner, np.unique(fit.steps()[:, 0])
+    seen (:class:`_Seen`, which ``fit`` may already be): the fitted :class:`ModesFromMachine`
+    (its modes and runs over the ids seen) and those ids."""
+    seen = fit if isinstance(fit, _Seen) else _Seen.of(fit)
+    return ModesFromMachine(n_modes).fit(seen.data, seen.tree), seen.ids
 
 
 def _controller_ppr(fit: EpisodeSet, learner: ModesFromMachine, seen: np.ndarray) -> PPRModel:
@@ -725,11 +749,12 @@ class EMCandidate:
         self.data, (fit_tree, self.val_tree) = data, split
         val_tree = self.val_tree
         fit = four_fifths(data)
+        seen = _Seen.of(fit)
         self.fifth_scores: dict[int, tuple[float, float]] = {}
         controllers, machines = {}, {}
         for k in em_mode_counts(data) if mode_counts is None else mode_counts:
             before = np.max(list(self.fifth_scores.values()), axis=0) if self.fifth_scores else (-np.inf, -np.inf)
-            learner, used = _mode_fit(fit, k)  # one EM fit for both
+            learner, used = _mode_fit(seen, k)  # one EM fit for both
             model = _controller_ppr(fit, learner, used)
             controllers[k] = held_out_scores(val_tree, model.initial, model.m_oa, model.m_oaq)
             machine = _machine_of_runs(learner, used, fit_tree)
