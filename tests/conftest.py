@@ -45,11 +45,17 @@ def learned_obstacle(folder, steps: int, seed: int) -> None:
 def pytest_collection_modifyitems(items):
     """Every test that runs on the local Ray (the ``ray_cluster`` fixture, or a ``backend`` of
     "ray") is marked ``ray``: starting Ray and its workers is seconds of CPU per test, which
-    `make test-fast` leaves to `make test`."""
+    `make test-fast` leaves to `make test`.
+
+    The statistical acceptance tests (marked ``slow``, 20 s to 150 s each) then come first, the
+    rest in their order: the two workers take tests one at a time, and a long test taken last
+    keeps one worker busy while the other has nothing left (the longest first is the classic
+    rule for filling two machines)."""
     for item in items:
         params = getattr(getattr(item, "callspec", None), "params", {})
         if "ray_cluster" in getattr(item, "fixturenames", ()) or params.get("backend") == "ray":
             item.add_marker(pytest.mark.ray)
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)  # stable: the rest keep their order
 
 
 @pytest.fixture(scope="session")
