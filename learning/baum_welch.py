@@ -21,6 +21,8 @@ convergence monitor (:class:`ConvergenceMonitor`), in the manner of hmmlearn's `
   before that iteration's M-step, as hmmlearn's ``monitor_.history`` does.
 - Restarts: ``n_restarts`` random starts (rows drawn uniformly from the simplex, one
   ``numpy.random.Generator`` seeded with ``seed``), keeping the best training log-likelihood.
+  The runs are stepped together, each with its own monitor (``_e_steps`` takes the list of
+  runs: one at a time for the FSC, side by side in one pass for the mode controller).
 
 :class:`ModeControllerEM` is the same EM for a controller of a few hidden modes that acts on the
 current observation, written as an FSC of modes x observations states with its M-step tied to

@@ -87,9 +87,10 @@ def _buckets(lengths: list[int]) -> list[list[int]]:
 def prepare_groups(data: EpisodeSet, merge_duplicates: bool, n_states: int, modes: bool = False,
                    runs: int = 1) -> list[Group]:
     """The episodes of ``data`` in groups of (about) one length, for a controller of ``n_states``
-    states run from ``runs`` starts at once (which bound a block's memory). With ``modes`` the groups are the mode controller's
-    (:func:`mode_forward_backward`): ``sum_act`` sums by (o_i, a_i), index o_i |A| + a_i, and
-    ``code`` indexes (o_i, a_i, o_{i+1}, a_{i+1}) as ((o_i |A| + a_i) |O| + o_{i+1}) |A| + a_{i+1}."""
+    states run from ``runs`` starts at once (which bound a block's memory). With ``modes`` the
+    groups are the mode controller's (:func:`mode_forward_backward`): ``sum_act`` sums by
+    (o_i, a_i), index o_i |A| + a_i, and ``code`` indexes (o_i, a_i, o_{i+1}, a_{i+1}) as
+    ((o_i |A| + a_i) |O| + o_{i+1}) |A| + a_{i+1}."""
     n_obs, n_act = data.n_observations, data.n_actions
     n_codes = (n_obs * n_act if modes else n_act) * n_obs * n_act
     by_length: dict[int, list[np.ndarray]] = {}
@@ -169,7 +170,7 @@ def _passes(w_table: np.ndarray, w_table_t: np.ndarray, code: np.ndarray, first:
     forward one: step t computes alpha_{t+1} and beta_{L-t} in one batched product over the
     stacked (2E, K) rows, with the transposed matrices M^T for the beta half.
 
-    Returns alpha (L, E, K), beta (L, E, K) or None, and c (L, E): sum_i log c_i is the
+    Returns alpha (L, N, K), beta (L, N, K) or None, and c (L, N): sum_i log c_i is the
     log-likelihood.
     """
     length, (n, k) = code.shape[0] + 1, first.shape
