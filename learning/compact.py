@@ -39,11 +39,12 @@ def fit_fsc_seen(learner, data: EpisodeSet) -> FSCModel:
     states that no step reaches, and EM's work grows with the square of the states)."""
     if len(np.unique(data.steps()[:, 0])) == data.n_observations:
         return learner.fit(data).model_  # every id occurs: nothing to compact
-    used, mapping, episodes = data.compact_observations()
-    small = EpisodeSet([data.observations[i] for i in used], data.actions, episodes, dict(data.meta))
+    small, used = data.over_seen_observations()
     model = learner.fit(small).model_
-    seen = mapping < len(used)
-    at = np.where(seen, mapping, 0)
+    seen = np.zeros(data.n_observations, bool)
+    seen[used] = True
+    at = np.zeros(data.n_observations, np.int64)
+    at[used] = np.arange(len(used))
     uniform = 1.0 / model.n_states
     initial = np.where(seen[:, None], model.initial[at], uniform)
     eta = np.where(seen[None, None, :, None], model.eta[:, :, at, :], uniform)

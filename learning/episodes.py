@@ -72,12 +72,36 @@ class EpisodeSet:
         ends = np.cumsum([len(e) for e in self.episodes])[:-1]
         return used, mapping, np.split(steps, ends) if len(self.episodes) else []
 
+    def subset(self, indices) -> EpisodeSet:
+        """The episodes at ``indices``, in that order, with this set's names (no meta). They
+        are not checked again: they were when this set was made, and a check of a 10^6-step
+        stream of 3-step episodes is a loop over 333,000 arrays (0.26 s; the learner's folds
+        make a dozen subsets)."""
+        return _checked(self.observations, self.actions, [self.episodes[i] for i in indices], {})
+
+    def over_seen_observations(self) -> tuple[EpisodeSet, np.ndarray]:
+        """The episodes over the observation ids they show, numbered in order (no unseen id),
+        with those ids' names and this set's meta, not checked again (:meth:`subset`); and
+        those ids."""
+        used, _, episodes = self.compact_observations()
+        if not len(used):
+            return EpisodeSet([], self.actions, episodes, dict(self.meta)), used  # no names: the usual error
+        return _checked([self.observations[i] for i in used], self.actions, episodes, dict(self.meta)), used
+
     def to_json(self) -> dict[str, Any]:
         return {
             **header(FORMAT, VERSION, self.observations, self.actions),
             "episodes": [e.tolist() for e in self.episodes],
             "meta": self.meta,
         }
+
+
+def _checked(observations: list[str], actions: list[str], episodes: list[np.ndarray], meta: dict) -> EpisodeSet:
+    """An :class:`EpisodeSet` of episodes already checked (``int64`` ``(n, 2)`` arrays of ids
+    within the names), made without checking them again."""
+    out = object.__new__(EpisodeSet)
+    out.observations, out.actions, out.episodes, out.meta = observations, actions, episodes, meta
+    return out
 
 
 def _check_names(names: Any, key: str) -> None:

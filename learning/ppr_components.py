@@ -58,7 +58,7 @@ def observation_groups(data: EpisodeSet) -> list[list[int]]:
 def subset(data: EpisodeSet, episodes: list[int]) -> EpisodeSet:
     """The episodes of one group, over the whole vocabulary (no ``meta``: its per-episode lists,
     such as pathfinding's ``segments``, would no longer line up)."""
-    return EpisodeSet(data.observations, data.actions, [data.episodes[i] for i in episodes])
+    return data.subset(episodes)
 
 
 def block_diagonal(models: list[PPRModel], groups: list[EpisodeSet]) -> PPRModel:

@@ -127,15 +127,9 @@ def _observation_blocks(data: EpisodeSet) -> int:
     return seen + (seen < len(data.observations))
 
 
-def _fold_episodes(data: EpisodeSet, fold: np.ndarray, k: int) -> tuple[list, list]:
-    """The episodes of fold ``k`` and those of the other folds."""
-    return ([e for e, f in zip(data.episodes, fold) if f == k],
-            [e for e, f in zip(data.episodes, fold) if f != k])
-
-
 def four_fifths(data: EpisodeSet) -> EpisodeSet:
     """The episodes learned on when the fixed fifth is held out (:func:`held_out_split`)."""
-    return EpisodeSet(data.observations, data.actions, _fold_episodes(data, _folds(len(data.episodes)), 0)[1])
+    return data.subset(np.flatnonzero(_folds(len(data.episodes)) != 0))
 
 
 def _folds(n_episodes: int) -> np.ndarray:
@@ -149,10 +143,10 @@ def _folds(n_episodes: int) -> np.ndarray:
 
 def _fold_sets(data: EpisodeSet, fold: np.ndarray, k: int) -> tuple[EpisodeSet, EpisodeSet] | None:
     """(the other folds, fold ``k``) as episode sets; None when either is empty."""
-    held, rest = _fold_episodes(data, fold, k)
-    if not held or not rest:
+    held, rest = np.flatnonzero(fold == k), np.flatnonzero(fold != k)
+    if not len(held) or not len(rest):
         return None
-    return EpisodeSet(data.observations, data.actions, rest), EpisodeSet(data.observations, data.actions, held)
+    return data.subset(rest), data.subset(held)
 
 
 def _fold_split(data: EpisodeSet, depth, fold: np.ndarray, k: int) -> tuple[PrefixTree, PrefixTree] | None:
@@ -629,9 +623,8 @@ class _Seen:
 
     @classmethod
     def of(cls, fit: EpisodeSet) -> _Seen:
-        used, _, episodes = fit.compact_observations()
-        small = EpisodeSet([fit.observations[i] for i in used], fit.actions, episodes, dict(fit.meta))
-        return cls(small, np.asarray(used), PrefixTree.from_episodes(small))
+        small, used = fit.over_seen_observations()
+        return cls(small, used, PrefixTree.from_episodes(small))
 
 
 def _mode_fit(fit: EpisodeSet | _Seen, n_modes: int) -> tuple[ModesFromMachine, np.ndarray]:

@@ -126,3 +126,26 @@ def test_compact_observations_maps_every_step_and_keeps_episode_bounds():
     used, mapping, compact = data.compact_observations()
     assert used.tolist() == [1, 4] and mapping.tolist() == [2, 0, 2, 2, 1, 2]
     assert [c.tolist() for c in compact] == [[[1, 0], [0, 1]], [], [[0, 0]], [[1, 1]] * 3]
+
+
+def test_subsets_and_the_seen_observations_equal_the_sets_made_and_checked_anew():
+    """``subset`` and ``over_seen_observations`` skip the check of each episode (their episodes
+    were checked when the set was made): what they give equals the set built by the checking
+    constructor from the same episodes, names and meta."""
+    episodes = [np.array([[4, 0], [1, 1]]), np.zeros((0, 2), np.int64), np.array([[1, 0]]), np.array([[4, 1]] * 3)]
+    data = EpisodeSet([f"o{i}" for i in range(6)], ["x", "y"], episodes, {"source": "test"})
+
+    def same(a: EpisodeSet, b: EpisodeSet) -> bool:
+        return ((a.observations, a.actions, a.meta) == (b.observations, b.actions, b.meta)
+                and len(a.episodes) == len(b.episodes)
+                and all(x.dtype == y.dtype and np.array_equal(x, y) for x, y in zip(a.episodes, b.episodes)))
+
+    part = data.subset([3, 0])
+    assert same(part, EpisodeSet(data.observations, data.actions, [episodes[3].copy(), episodes[0].copy()]))
+    assert part.episodes[0] is data.episodes[3]
+    seen, used = data.over_seen_observations()
+    assert used.tolist() == [1, 4]
+    assert same(seen, EpisodeSet(["o1", "o4"], ["x", "y"], [[[1, 0], [0, 1]], [], [[0, 0]], [[1, 1]] * 3],
+                                 {"source": "test"}))
+    with pytest.raises(UserInputError, match="observations"):  # no step: no names, the usual error
+        EpisodeSet(["o0"], ["x"], [np.zeros((0, 2), np.int64)]).over_seen_observations()
