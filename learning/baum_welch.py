@@ -215,7 +215,9 @@ class BaumWelch:
     # ------------------------------------------------------------------- EM
     def _em(self, starts: list, groups: list[Group], n_steps: int) -> list[RestartResult]:
         """EM from each of ``starts``, the runs stepped together (each its own monitor; a run
-        leaves the batch once it has converged, so each follows the path it would alone)."""
+        leaves the batch once it has converged, so each follows the path it would alone, to
+        rounding: a batch's passes are rescaled at every step for all its runs where one run's
+        probabilities get tiny, see :func:`learning.forward_backward._passes`)."""
         params = list(starts)
         monitors = [ConvergenceMonitor(self.tol, self.max_iter, n_steps) for _ in starts]
         active = list(range(len(starts)))
