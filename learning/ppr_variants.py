@@ -276,7 +276,7 @@ def modes_to_ppr(b0: np.ndarray, pi: np.ndarray, T: np.ndarray, observations: li
     The state before an observation is the mode's distribution, K numbers: x0 = b0 and
     (A_oa x)[s'] = sum_s x[s] pi[s, o, a] T[s, o, a, s']. Why not :func:`fsc_to_ppr` of the
     controller laid out as an FSC: its state has 1 + K |O| |A| numbers, and finding the
-    reachable ones took more time than EM itself on short episodes (3-step obstacle episodes,
+    reachable ones cost a third of EM's own time on short episodes (3-step obstacle episodes,
     40 conversions: 2.5 s against EM's 8 s)."""
     k, n_seen, n_act = pi.shape
 

@@ -47,7 +47,7 @@ def pytest_collection_modifyitems(items):
     "ray") is marked ``ray``: starting Ray and its workers is seconds of CPU per test, which
     `make test-fast` leaves to `make test`.
 
-    The statistical acceptance tests (marked ``slow``, 20 s to 150 s each) then come first, the
+    The statistical acceptance tests (marked ``slow``, up to 150 s each) then come first, the
     rest in their order: the two workers take tests one at a time, and a long test taken last
     keeps one worker busy while the other has nothing left (the longest first is the classic
     rule for filling two machines)."""
