@@ -331,12 +331,14 @@ def mode_forward_backward_runs(params: list[tuple[np.ndarray, np.ndarray, np.nda
         for g in groups:
             length, n = g.obs.shape
             chunk = max(1, _RUNS_ELEMENTS // (length * n * k * k))
+            emit = g.obs[0] * n_act + g.act[0]
+            padded = (g.code == n_codes)[:, None, :]  # the identity's code, shared by the runs
             for r0 in range(0, runs, chunk):  # runs r0 .. r1 - 1 side by side
                 r1 = min(runs, r0 + chunk)
                 offsets = np.arange(r0, r1)[:, None]
-                first = first_table[(offsets * n_emit + (g.obs[0] * n_act + g.act[0])).ravel()]
-                padded = (g.code == n_codes)[:, None, :]
-                code = np.where(padded, runs * n_codes, g.code[:, None, :] + offsets * n_codes).reshape(length - 1, (r1 - r0) * n)
+                first = first_table[(offsets * n_emit + emit).ravel()]
+                code = np.where(padded, runs * n_codes, g.code[:, None, :] + offsets * n_codes)
+                code = code.reshape(length - 1, (r1 - r0) * n)
                 log_likelihood, gamma = _group_counts(w_table, w_table_t, g, code, first, stats, n_code[:, r0:r1])
                 totals[r0:r1] += log_likelihood
                 if stats:
