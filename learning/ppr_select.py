@@ -673,11 +673,15 @@ def em_controller(fit: EpisodeSet, n_modes: int = 2):
 def em_states(data: EpisodeSet, n_modes: int = 2) -> int:
     """The EM candidate's number of FSC states on ``data`` with ``n_modes`` modes: that many per
     observation seen."""
-    return n_modes * _observations_seen(data)
+    return _states(_observations_seen(data), n_modes)
 
 
 def _observations_seen(data: EpisodeSet) -> int:
     return len(np.unique(data.steps()[:, 0]))
+
+
+def _states(observations_seen: int, n_modes: int) -> int:
+    return n_modes * observations_seen
 
 
 def em_mode_counts(data: EpisodeSet) -> list[int]:
@@ -691,7 +695,7 @@ def em_mode_counts(data: EpisodeSet) -> list[int]:
     seen, distinct = _observations_seen(data), _distinct_steps(data)
     out = []
     for k in range(2, EM_MAX_MODES + 1):
-        if k * seen > EM_MAX_STATES or distinct * (k + 2) ** 2 > EM_MAX_WORK:  # em_states, em_work
+        if _states(seen, k) > EM_MAX_STATES or _work(distinct, k) > EM_MAX_WORK:  # each counted once
             break
         out.append(k)
     return out
@@ -706,11 +710,15 @@ def em_tried(data: EpisodeSet) -> bool:
 def em_work(data: EpisodeSet, n_modes: int) -> int:
     """EM's work per iteration on ``data`` with ``n_modes`` modes, up to a constant: the steps of
     its distinct episodes (EM merges repeated ones) times (``n_modes`` + 2) squared."""
-    return _distinct_steps(data) * (n_modes + 2) ** 2
+    return _work(_distinct_steps(data), n_modes)
 
 
 def _distinct_steps(data: EpisodeSet) -> int:
     return sum({e.tobytes(): len(e) for e in data.episodes}.values())
+
+
+def _work(distinct_steps: int, n_modes: int) -> int:
+    return distinct_steps * (n_modes + 2) ** 2
 
 
 def _em_scores(fit: EpisodeSet, val_tree: PrefixTree, n_modes: int = 2) -> np.ndarray:
