@@ -78,8 +78,13 @@ class PPRLearner:
 
     Parameters are stored unchanged. ``method`` is ``"gauss-jordan"`` (Algorithm 1) or ``"svd"``;
     ``epsilon`` None takes the cutoff from the sampling noise of the counts, a number is the
-    paper's fixed pivot cutoff (0.9 in section 6.2). ``max_history`` limits the histories used as
-    rows, ``max_test`` the length of core tests, ``max_core_tests`` their number; ``alpha`` is the
+    paper's fixed pivot cutoff (0.9 in section 6.2). ``max_history`` and ``max_test`` bound what is
+    counted: the histories used as rows and the tests discovery proposes (the prefix tree is cut
+    at their sum); ``max_core_tests`` bounds the core tests discovery finds and a merged machine's
+    states. They do not bound the core tests of a controller written as a PPR (a merged machine,
+    the context or the mode controller): its exact conversion has the tests its states need,
+    however long, and the context controller's PPR is bounded by ``max_context_parameters``
+    instead (docs/ppr.md, "Limits"). ``alpha`` is the
     false-discovery level of the noise cutoff over all candidates of one round.
     ``refit_iterations`` bounds the refit on the model's own states; ``select_rank`` (None: on
     when ``epsilon`` is None) cuts the core tests found to the number that best predicts a fixed

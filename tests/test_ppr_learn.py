@@ -383,10 +383,22 @@ def test_constructor_keeps_its_arguments_and_fit_returns_self():
 
 
 def test_limits_on_history_and_test_length():
-    data, _ = sample_stream(random_teacher(3, 3, 1, 2), 30_000, 12, seed=1)
-    learner = PPRLearner(max_history=3, max_test=1).fit(data)
-    assert all(len(q) <= 1 for q in learner.core_tests_)
-    assert learner.tree_.depth.max() <= 4
+    """``max_history`` and ``max_test`` bound what is counted: the prefix tree's depth and the
+    tests discovery proposes. two-back at 1000 steps: discovery alone finds a core test of two
+    steps, so the bound of one step binds. (A controller written as a PPR, the default's other
+    candidates, has the core tests its states need: the docstring says so.)"""
+    from sim.memory_teachers import TEACHERS, sample
+
+    teacher = TEACHERS["two-back"]()
+    data = sample(teacher, 1000, seed=1000, world=teacher.world()).data
+    counting = dict(merge=False, context=False, refine=False, em=False)
+    assert max(map(len, PPRLearner(**counting).fit(data).core_tests_)) == 2
+    bounded = [PPRLearner(max_history=3, max_test=1, **counting).fit(data),
+               PPRLearner(max_history=3, max_test=1).fit(data)]
+    for learner in bounded:
+        assert max(map(len, learner.discovered_tests_)) == 1
+        assert learner.tree_.depth.max() <= 4
+    assert max(map(len, bounded[0].core_tests_)) == 1  # the counting learner's model: a discovered prefix
 
 
 def test_corner_teacher_of_pathfinding_is_learned():
