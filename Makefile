@@ -16,6 +16,10 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(VENV)/bin/wheelchair-ppr demo --out $(OUT)
 
+# pytest keeps the test modules it rewrote in __pycache__: where PYTHONDONTWRITEBYTECODE is set
+# (it turns that off too), each test process rewrote them all again, about 3 s of its start.
+test test-fast: export PYTHONDONTWRITEBYTECODE =
+
 # pytest exits 5 when it collected no test: that fails here like any other non-zero status.
 test: $(STAMP)
 	$(VENV)/bin/ruff check .

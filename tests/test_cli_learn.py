@@ -36,7 +36,7 @@ def memory_episodes(steps: int = 6000, seed: int = 0) -> EpisodeSet:
 @pytest.fixture
 def episodes_file(tmp_path):
     path = tmp_path / "episodes.json"
-    write_episodes(path, memory_episodes(3000))  # enough for a second core test, a fit of ~1 s
+    write_episodes(path, memory_episodes(3000))  # enough for a second core test (a default fit: about 5 s)
     return path
 
 
@@ -46,11 +46,37 @@ def run(capsys, *argv):
     return code, out, err
 
 
-@pytest.mark.parametrize("method", ["ppr", pytest.param("ppr-svd", marks=pytest.mark.heavy)])
-def test_learn_writes_a_model_that_inspect_describes(tmp_path, capsys, episodes_file, method):
-    out = tmp_path / "model.json"
-    code, stdout, _ = run(capsys, "learn", episodes_file, "--out", out, "--method", method)
-    assert code == 0 and out.exists() and "core test" in stdout
+@pytest.fixture(scope="module")
+def default_learn(tmp_path_factory):
+    """`learn` with no option on the episodes of :func:`episodes_file`, run once for the tests
+    that read what it wrote (a fit of about 5 s): the episodes file, the model file, the
+    standard output and the learner the command fitted."""
+    import contextlib
+    import io
+
+    from learning.ppr_learn import PPRLearner
+
+    folder = tmp_path_factory.mktemp("default_learn")
+    episodes, out = folder / "episodes.json", folder / "model.json"
+    write_episodes(episodes, memory_episodes(3000))
+    fitted = []
+    real_fit = PPRLearner.fit
+
+    def recording_fit(self, data, progress=None):
+        fitted.append(self)
+        return real_fit(self, data, progress)
+
+    stdout = io.StringIO()
+    with pytest.MonkeyPatch.context() as patch, contextlib.redirect_stdout(stdout):
+        patch.setattr(PPRLearner, "fit", recording_fit)
+        assert main(["learn", str(episodes), "--out", str(out)]) == 0
+    (learner,) = fitted
+    return episodes, out, stdout.getvalue(), learner
+
+
+def _described_by_inspect(capsys, out, stdout) -> None:
+    """``out``, the model `learn` wrote saying ``stdout``, is described by `inspect`."""
+    assert out.exists() and "core test" in stdout
     model = PPRModel.load(out)
     assert model.n_core_tests >= 2
     code, stdout, _ = run(capsys, "inspect", out)
@@ -63,6 +89,20 @@ def test_learn_writes_a_model_that_inspect_describes(tmp_path, capsys, episodes_
     assert "initial predictions" in stdout and "parameters" in stdout
 
 
+@pytest.mark.xdist_group("default_learn")
+def test_learn_writes_a_model_that_inspect_describes(capsys, default_learn):
+    _, out, stdout, _ = default_learn
+    _described_by_inspect(capsys, out, stdout)
+
+
+@pytest.mark.heavy
+def test_learn_svd_writes_a_model_that_inspect_describes(tmp_path, capsys, episodes_file):
+    out = tmp_path / "model.json"
+    code, stdout, _ = run(capsys, "learn", episodes_file, "--out", out, "--method", "ppr-svd")
+    assert code == 0
+    _described_by_inspect(capsys, out, stdout)
+
+
 def test_learn_options_reach_the_learner(tmp_path, capsys, episodes_file):
     out = tmp_path / "model.json"
     code, _, _ = run(capsys, "learn", episodes_file, "--out", out, "--epsilon", "0.999",
@@ -73,23 +113,14 @@ def test_learn_options_reach_the_learner(tmp_path, capsys, episodes_file):
     assert model.n_core_tests == 1  # no pivot reaches 0.999
 
 
-def test_learned_model_file_predicts_like_the_learner(tmp_path, capsys, episodes_file, monkeypatch):
+@pytest.mark.xdist_group("default_learn")
+def test_learned_model_file_predicts_like_the_learner(default_learn):
     """`learn` with no option fits the library's default learner, and its file predicts exactly
     what that learner's model predicts (one fit: the learner the command built is recorded)."""
     from learning.episodes import read_episodes
     from learning.ppr_learn import PPRLearner
 
-    fitted = []
-    real_fit = PPRLearner.fit
-
-    def recording_fit(self, data, progress=None):
-        fitted.append(self)
-        return real_fit(self, data, progress)
-
-    monkeypatch.setattr(PPRLearner, "fit", recording_fit)
-    out = tmp_path / "model.json"
-    assert run(capsys, "learn", episodes_file, "--out", out)[0] == 0
-    (learner,) = fitted
+    episodes_file, out, _, learner = default_learn
     default = PPRLearner()
     assert vars(learner).keys() >= vars(default).keys()
     assert {k: getattr(learner, k) for k in vars(default)} == vars(default)  # the constructor's defaults

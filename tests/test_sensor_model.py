@@ -97,8 +97,11 @@ def test_realistic_calibration(room, realistic):
         assert 0.8 < realistic.agreement(room, m) < 1.0  # noisy, but mostly right
     pe = realistic.meta["pose_errors"]
     assert 0 < pe["sd"]["along"] < 0.03 and pe["max"]["yaw"] < math.radians(2)
-    again = calibrate(room.map, "realistic", samples=24, seed=3, pose_primitives=40)
-    assert all((again.counts[m] != realistic.counts[m]).nnz == 0 for m in OBSERVATION_MODELS)
+    # one seed, one calibration; another seed, other readings (small runs: the fixture's took 3 s)
+    small = [calibrate(room.map, "realistic", samples=4, seed=s, pose_primitives=10) for s in (3, 3, 4)]
+    assert all((small[1].counts[m] != small[0].counts[m]).nnz == 0 for m in OBSERVATION_MODELS)
+    assert any((small[2].counts[m] != small[0].counts[m]).nnz > 0 for m in OBSERVATION_MODELS)
+    assert small[1].meta["pose_errors"] == small[0].meta["pose_errors"] != small[2].meta["pose_errors"]
 
 
 def test_file_round_trip_and_errors(room, realistic, tmp_path):
