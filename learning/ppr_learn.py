@@ -412,7 +412,7 @@ class PPRLearner:
             # replace): where the fifth is not sure, five folds judge it against the best machine,
             # since the PPR's rank was chosen on that same fifth (docs/ppr.md)
             alpha_merge = machine_over_ppr(data, depth, split, best_scores, merged, tests, self.max_history,
-                                           self.refit_iterations, self.refine_iterations, refine_on, self.max_test)
+                                           self.refit_iterations, self.refine_iterations, refine_on)
         self.merge_alpha_ = alpha_merge
         if lp is not None:
             self.context_score_ = float((split[1].count * lp).sum())

@@ -377,22 +377,19 @@ def machine_of(key, fit: EpisodeSet, tree: PrefixTree) -> StateMachine:
 @dataclass
 class MergeCandidates:
     """Per machine candidate scored (a level of the merge test, or a :class:`ModesMachine`): the
-    held-out score, the scores per node, the machine's number of states and the length of its
-    PPR's longest core test."""
+    held-out score, the scores per node and the machine's number of states."""
 
     scores: dict = field(default_factory=dict)
     node_scores: dict = field(default_factory=dict)
     sizes: dict = field(default_factory=dict)
-    longest_tests: dict = field(default_factory=dict)  # its PPR's longest core test
 
     def add(self, key, machine: StateMachine, val_tree: PrefixTree) -> None:
         """Score ``machine`` on the fifth ``val_tree`` under ``key``."""
-        tests, initial, m_oa, m_oaq = machine_to_ppr(machine)
+        _, initial, m_oa, m_oaq = machine_to_ppr(machine)
         lp = held_out_scores(val_tree, initial, m_oa, m_oaq)
         self.scores[key] = float((val_tree.count * lp).sum())
         self.node_scores[key] = lp
         self.sizes[key] = machine.n_states
-        self.longest_tests[key] = max(map(len, tests))
 
 
 def merge_candidates(split: tuple[PrefixTree, PrefixTree], max_core_tests: int) -> MergeCandidates:
@@ -914,15 +911,14 @@ def beats_machine_over_folds(data: EpisodeSet, depth, alpha: float, first: tuple
 
 def machine_over_ppr(data: EpisodeSet, depth, split: tuple[PrefixTree, PrefixTree], ppr_scores: np.ndarray,
                      merged: MergeCandidates, tests, max_history, refit_iterations: int, refine_iterations: int,
-                     refine_on: bool, max_test: int | None = None) -> float | None:
+                     refine_on: bool) -> float | None:
     """The merge level whose machine replaces the refined PPR of ``tests`` that the fifth chose
     over it (:func:`choose`), or None to keep the PPR. Asked of the machine the fifth scores best:
     where the PPR's gain over it on the fifth is within ``ONE_TEST_MARGIN`` standard errors, the
     two are compared over five folds (each learned on its fold's four fifths, the PPR refined as
     the rank selection refines it) and :func:`choose`'s rule is applied to the five folds' sums:
     the simpler (the machine, of fewer free parameters) where it is within one standard error of
-    the PPR or above it. A machine whose PPR needs a core test longer than ``max_test`` is not
-    asked (the learner's bound on the length of core tests).
+    the PPR or above it.
 
     Why: the PPR's score on the fifth is the best of the numbers of core tests scored there,
     which biases that fifth toward it. On two-back at 30,000 steps the fifth preferred the PPR of
@@ -936,8 +932,6 @@ def machine_over_ppr(data: EpisodeSet, depth, split: tuple[PrefixTree, PrefixTre
     first = _gain(split[1].count, ppr_scores, machine)
     if first[0] > ONE_TEST_MARGIN * float(np.sqrt(first[1])):
         return None  # the fifth is sure
-    if max_test is not None and merged.longest_tests[alpha] > max_test:
-        return None
     folds = OtherFolds(data, depth, lambda fit, fold: machine_scores(fit, fold, alpha))
     total, var = folds.gain(first, lambda fit, fold: tests_scores(fold, tests, max_history, refit_iterations,
                                                                    refine_iterations, refine_on))

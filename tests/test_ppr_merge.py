@@ -255,7 +255,6 @@ def test_the_machine_is_judged_over_folds_only_where_the_fifth_is_not_sure(faked
     n = len(split[1].count)
     merged = sel.MergeCandidates()
     merged.scores, merged.node_scores, merged.sizes = {0.01: -1.0}, {0.01: np.zeros(n)}, {0.01: 2}
-    merged.longest_tests = {0.01: 1}
     tests = [((0, 0),), ((1, 0),)]
     asked = faked_folds.asked
     faked_folds.verdict = (100.0, 1.0)  # the five folds' sum of the PPR's gain over the machine, its variance
