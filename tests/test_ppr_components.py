@@ -58,7 +58,10 @@ def test_an_observation_no_group_shows_reads_the_largest_groups_block():
     data, n_first = _union(600, 5)
     vocab = EpisodeSet(data.observations + ["never"], data.actions, data.episodes)
     sets = [subset(vocab, g) for g in observation_groups(vocab)]
-    models = [PPRLearner().fit(d).model_ for d in sets]
+    # the blocks' rule does not depend on the learner: the counting one (a model of 2 core tests
+    # and one of 1 here) in a third of the default's time
+    models = [PPRLearner(merge=False, context=False, em=False).fit(d).model_ for d in sets]
+    assert sorted(m.n_core_tests for m in models) == [1, 2]
     big = int(np.argmax([d.n_steps for d in sets]))
     combined = block_diagonal(models, sets)
     np.testing.assert_allclose(combined.predict(6), models[big].predict(6), atol=1e-12)

@@ -11,6 +11,7 @@ import pytest
 from learning.counting import PrefixTree
 from learning.episodes import EpisodeSet
 from learning.ppr_learn import PPRLearner
+from learning.ppr_select import em_controller
 from learning.tree_filter import filter_states
 
 METHODS = ["gauss-jordan", "svd"]
@@ -335,20 +336,25 @@ def test_learned_model_survives_unseen_pairs_and_long_runs(method):
     episodes = [e[(e[:, 0] != 1) | (e[:, 1] != 2)] for e in data.episodes]
     episodes += [np.array([[0, 1]]), np.array([[1, 0]])]
     data = EpisodeSet(["open", "wall", "never"], data.actions, episodes)
-    model = PPRLearner(method=method).fit(data).model_
-    assert model.n_core_tests >= 2  # a state to carry over the long run
-    rng = np.random.default_rng(0)
-    model.reset()
-    steps = rng.integers(3, size=(10_000, 2))  # any action, possible or not
-    probs, states = np.empty((len(steps), 3)), np.empty((len(steps), model.n_core_tests))
-    for t, (o, a) in enumerate(steps.tolist()):  # no reset; checked at every step, below
-        probs[t] = model.predict(o)
-        model.update(o, a)
-        states[t] = model.state
-    assert all(_valid(p, 3) for p in probs)
-    assert np.all(np.isfinite(states)) and np.all(states[:, 0] == 1.0)
-    model.reset()
-    np.testing.assert_allclose(model.predict(2), np.full(3, 1 / 3))
+    # The default keeps the mode controller here, after a scan of its numbers of modes and five
+    # folds (4 to 7 s); its model is em_controller's of 2 modes, and without EM the default keeps
+    # a merged machine: both forms, in a sixth of the time
+    learner = PPRLearner(method=method, em=False).fit(data)
+    assert learner.kept_ == "machine"
+    for model in (learner.model_, em_controller(data, 2)[0]):
+        assert model.n_core_tests >= 2  # a state to carry over the long run
+        rng = np.random.default_rng(0)
+        model.reset()
+        steps = rng.integers(3, size=(10_000, 2))  # any action, possible or not
+        probs, states = np.empty((len(steps), 3)), np.empty((len(steps), model.n_core_tests))
+        for t, (o, a) in enumerate(steps.tolist()):  # no reset; checked at every step, below
+            probs[t] = model.predict(o)
+            model.update(o, a)
+            states[t] = model.state
+        assert all(_valid(p, 3) for p in probs)
+        assert np.all(np.isfinite(states)) and np.all(states[:, 0] == 1.0)
+        model.reset()
+        np.testing.assert_allclose(model.predict(2), np.full(3, 1 / 3))
 
 
 @pytest.mark.parametrize("method", METHODS)

@@ -1,6 +1,7 @@
 """The programs of scripts/ run one way, `python scripts/NAME.py`, from any folder: each at least
 parses its arguments (a broken import or a stale module path fails here, not in a user's hands)."""
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -14,12 +15,43 @@ def test_there_are_scripts():
     assert SCRIPTS
 
 
-@pytest.mark.parametrize("script", SCRIPTS, ids=lambda p: p.name)
-def test_script_runs_by_path(script, tmp_path):
-    result = subprocess.run([sys.executable, str(script), "--help"], cwd=tmp_path, capture_output=True,
-                            text=True, timeout=120)
+#: Runs each script given as ``python PATH --help`` would, one after the other in this one process
+#: (a process per script was half a second each, most of it starting Python and numpy): the
+#: script's folder first on sys.path, its path as argv[0], its output and exit status kept.
+HELP_DRIVER = """
+import contextlib, io, json, runpy, sys, traceback
+out = {}
+for path in sys.argv[1:]:
+    sys.argv, sys.path[0] = [path, "--help"], path.rsplit("/", 1)[0]
+    stdout, stderr, code = io.StringIO(), io.StringIO(), 0
+    with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+        try:
+            runpy.run_path(path, run_name="__main__")
+        except SystemExit as stop:
+            code = stop.code if isinstance(stop.code, int) else int(stop.code is not None)
+        except BaseException:
+            traceback.print_exc()
+            code = 1
+    out[path] = [code, stdout.getvalue(), stderr.getvalue()]
+print(json.dumps(out))
+"""
+
+
+@pytest.fixture(scope="module")
+def helps(tmp_path_factory):
+    """Every script's ``--help`` (exit status, stdout, stderr by path), from another folder."""
+    result = subprocess.run([sys.executable, "-c", HELP_DRIVER, *map(str, SCRIPTS)],
+                            cwd=tmp_path_factory.mktemp("scripts"), capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
-    assert result.stdout.startswith("usage:")
+    return json.loads(result.stdout)
+
+
+@pytest.mark.xdist_group("scripts_help")
+@pytest.mark.parametrize("script", SCRIPTS, ids=lambda p: p.name)
+def test_script_runs_by_path(script, helps):
+    code, stdout, stderr = helps[str(script)]
+    assert code == 0, stderr
+    assert stdout.startswith("usage:")
 
 
 @pytest.mark.parametrize("value, says", [("0.05", "P:L pairs"), ("1.5:8", "P must be in [0, 1]"),
