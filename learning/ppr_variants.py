@@ -84,7 +84,7 @@ def _project_out(R: np.ndarray, e: np.ndarray, size: np.ndarray, block: int = 25
     of states)."""
     for i in range(0, len(R), block):
         part = R[i:i + block]
-        part -= np.outer(np.einsum("cd,d->c", part, e), e)
+        part -= np.outer(part @ e, e)
         size[i:i + block] = _max_abs(part)
 
 
@@ -127,8 +127,12 @@ def linear_to_ppr(lin: LinearPolicy, tol: float = TOLERANCE, max_core_tests: int
                         new_full.append(lin.apply_t(o, a, full[q]))
                         new_tests.append(((o, a),) + tests[q])
             V_new = lin.restrict(np.stack(new_full, axis=1)).T
-            for _ in range(2):  # classical Gram-Schmidt twice (Kahan: twice is enough)
-                V_new = V_new - np.einsum("ck,kd->cd", np.einsum("cd,kd->ck", V_new, E), E)
+            # classical Gram-Schmidt twice (Kahan: twice is enough). Matrix products, not einsum:
+            # BLAS's were 3 to 6 times faster on these thousands of states, a third of a whole
+            # route's fit; its bits then depend on the BLAS and its threads, as other parts of a
+            # fit already did (scripts/model_digests.py; the command line runs one BLAS thread)
+            for _ in range(2):
+                V_new = V_new - (V_new @ E.T) @ E
             new_size = _max_abs(V_new)
             live = np.flatnonzero(new_size > dead)
             if rows + len(live) > len(buffer):
@@ -150,7 +154,7 @@ def linear_to_ppr(lin: LinearPolicy, tol: float = TOLERANCE, max_core_tests: int
             break
         r = R[best]
         for _ in range(2):  # re-orthogonalise
-            r = r - np.einsum("k,kd->d", np.einsum("kd,d->k", E, r), E)
+            r = r - (E @ r) @ E
         e = r / np.linalg.norm(r)
         E = np.concatenate([E, e[None, :]])
         tests.append(cand_tests[owner[best]])
@@ -174,7 +178,7 @@ def linear_to_ppr(lin: LinearPolicy, tol: float = TOLERANCE, max_core_tests: int
     for o in range(n_obs):
         for a in range(n_act):
             T = lin.restrict(np.stack([cand_full[index[((o, a),) + t]] for t in tests], axis=1))
-            m_oaq[o, a] = np.einsum("nd,dj->jn", W, T)
+            m_oaq[o, a] = (W @ T).T
     m_oa = m_oaq[:, :, 0].copy()
     initial = np.clip(initial, 0.0, 1.0)
     initial[0] = 1.0
