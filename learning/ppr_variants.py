@@ -128,9 +128,9 @@ def linear_to_ppr(lin: LinearPolicy, tol: float = TOLERANCE, max_core_tests: int
                         new_tests.append(((o, a),) + tests[q])
             V_new = lin.restrict(np.stack(new_full, axis=1)).T
             # classical Gram-Schmidt twice (Kahan: twice is enough). Matrix products, not einsum:
-            # BLAS's were 3 to 6 times faster on these thousands of states, a third of a whole
-            # route's fit; its bits then depend on the BLAS and its threads, as other parts of a
-            # fit already did (scripts/model_digests.py; the command line runs one BLAS thread)
+            # in einsum these products were a third of a whole route's fit, and BLAS's are 3 to 6
+            # times faster on thousands of states; the bits then depend on the BLAS and its
+            # threads, as other parts of a fit already did (the command line runs one BLAS thread)
             for _ in range(2):
                 V_new = V_new - (V_new @ E.T) @ E
             new_size = _max_abs(V_new)

@@ -16,13 +16,13 @@ def test_there_are_scripts():
 
 
 #: Runs each script given as ``python PATH --help`` would, one after the other in this one process
-#: (a process per script was half a second each, most of it starting Python and numpy): the
+#: (a process per script was half a second each, most of it a new Python process's start): the
 #: script's folder first on sys.path, its path as argv[0], its output and exit status kept.
 HELP_DRIVER = """
-import contextlib, io, json, runpy, sys, traceback
+import contextlib, io, json, os, runpy, sys, traceback
 out = {}
 for path in sys.argv[1:]:
-    sys.argv, sys.path[0] = [path, "--help"], path.rsplit("/", 1)[0]
+    sys.argv, sys.path[0] = [path, "--help"], os.path.dirname(path)
     stdout, stderr, code = io.StringIO(), io.StringIO(), 0
     with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
         try:
