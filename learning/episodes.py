@@ -73,7 +73,8 @@ class EpisodeSet:
         return used, mapping, np.split(steps, ends) if len(self.episodes) else []
 
     def subset(self, indices) -> EpisodeSet:
-        """The episodes at ``indices``, in that order, with this set's names (no meta). They
+        """The episodes at ``indices``, in that order, with this set's names (no ``meta``: its
+        per-episode lists, such as pathfinding's ``segments``, would no longer line up). They
         are not checked again: they were when this set was made, and a check of a 10^6-step
         stream of 3-step episodes is a loop over 333,000 arrays (0.26 s; the learner's folds
         make a dozen subsets)."""

@@ -55,12 +55,6 @@ def observation_groups(data: EpisodeSet) -> list[list[int]]:
     return out
 
 
-def subset(data: EpisodeSet, episodes: list[int]) -> EpisodeSet:
-    """The episodes of one group, over the whole vocabulary (no ``meta``: its per-episode lists,
-    such as pathfinding's ``segments``, would no longer line up)."""
-    return data.subset(episodes)
-
-
 def block_diagonal(models: list[PPRModel], groups: list[EpisodeSet]) -> PPRModel:
     """One PPR of the groups' PPRs (``models[k]`` learned on ``groups[k]``, all over one
     vocabulary): core tests ``[[]]`` then each model's others, block by block."""

@@ -35,7 +35,7 @@ from learning.counting import PrefixTree
 from learning.episodes import EpisodeSet
 from learning.errors import UserInputError
 from learning.ppr import PPRModel
-from learning.ppr_components import block_diagonal, observation_groups, subset
+from learning.ppr_components import block_diagonal, observation_groups
 from learning.ppr_discovery import discover
 from learning.ppr_merge import machine_to_ppr
 from learning.ppr_parameters import counting_parameters
@@ -222,7 +222,7 @@ class PPRLearner:
                     progress: Callable[[str], None]) -> PPRLearner:
         """One learner per group of episodes whose observations never meet
         (:mod:`learning.ppr_components`), their models written as one block-diagonal PPR."""
-        sets = [subset(data, g) for g in groups]
+        sets = [data.subset(g) for g in groups]
         names = [k for k in inspect.signature(PPRLearner.__init__).parameters if k != "self"]
         params = {k: getattr(self, k) for k in names} | {"groups": False}
         # one context budget for the whole model, shared by the groups as their steps are; the

@@ -36,11 +36,11 @@ class GroupControllers:
     its first observation belongs to: a policy model for ``learning.metrics.evaluate``."""
 
     def __init__(self, data) -> None:
-        from learning.ppr_components import observation_groups, subset
+        from learning.ppr_components import observation_groups
         from learning.ppr_variants import ContextPPRLearner
 
         self.n_actions = data.n_actions
-        self.groups = [ContextPPRLearner().fit_controller(subset(data, g)) for g in observation_groups(data)]
+        self.groups = [ContextPPRLearner().fit_controller(data.subset(g)) for g in observation_groups(data)]
         self.seen = [set(g.used_.tolist()) for g in self.groups]  # the observations each group shows
 
     def predict_episodes(self, episodes) -> list[np.ndarray]:

@@ -85,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
     from learning.counting import PrefixTree
     from learning.metrics import evaluate
     from learning.ppr import PPRModel
-    from learning.ppr_components import observation_groups, subset
+    from learning.ppr_components import observation_groups
     from learning.ppr_refine import refine
     from learning.ppr_variants import ContextPPRLearner
     from sim.floor import route_floor, segment_models
@@ -106,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
         test = pathfinding_protocol(args.tests, seed + 1000, world, route)
         tests = [segment_test(test, n) for n in names]
         floor = [evaluate(whole, *t)["rmsd"] for t in tests]
-        group = max((subset(train.data, g) for g in observation_groups(train.data)), key=lambda d: d.n_steps)
+        group = max((train.data.subset(g) for g in observation_groups(train.data)), key=lambda d: d.n_steps)
         learner = ContextPPRLearner().fit_controller(group)
         cut = cut_ppr(learner, group, args.core_tests)
         models = [("controller", ControllerPolicy(learner, group.n_actions),

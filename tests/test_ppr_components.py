@@ -8,7 +8,7 @@ import pytest
 
 from learning.episodes import EpisodeSet
 from learning.ppr import PPRModel
-from learning.ppr_components import block_diagonal, observation_groups, subset
+from learning.ppr_components import block_diagonal, observation_groups
 from learning.ppr_learn import PPRLearner
 from sim.memory_teachers import FAMILY, sample
 
@@ -39,7 +39,7 @@ def test_block_diagonal_ppr_runs_each_groups_model_exactly(tmp_path):
     assert groups == [list(range(n_first)), list(range(n_first, len(data.episodes)))]
     learner = PPRLearner().fit(data)
     alone = learner.groups_  # each learned on its group alone (the learner is deterministic)
-    assert learner.kept_ == "groups" and [a.n_steps_ for a in alone] == [subset(data, g).n_steps for g in groups]
+    assert learner.kept_ == "groups" and [a.n_steps_ for a in alone] == [data.subset(g).n_steps for g in groups]
     assert max(a.rank_ for a in alone) > 1 and learner.rank_ == 1 + sum(a.rank_ - 1 for a in alone)
     test, _ = _union(300, 99)
     for k, part in enumerate(observation_groups(test)):
@@ -57,7 +57,7 @@ def test_block_diagonal_ppr_runs_each_groups_model_exactly(tmp_path):
 def test_an_observation_no_group_shows_reads_the_largest_groups_block():
     data, n_first = _union(600, 5)
     vocab = EpisodeSet(data.observations + ["never"], data.actions, data.episodes)
-    sets = [subset(vocab, g) for g in observation_groups(vocab)]
+    sets = [vocab.subset(g) for g in observation_groups(vocab)]
     # the blocks' rule does not depend on the learner: the counting one (a model of 2 core tests
     # and one of 1 here) in a third of the default's time
     models = [PPRLearner(merge=False, context=False, em=False).fit(d).model_ for d in sets]
@@ -92,7 +92,7 @@ def test_the_groups_share_one_context_budget_by_their_steps():
     # on three traversals the cut controller's score on the fifth is not monotone in its core
     # tests (kept cut at 16 and 24, not at 17 or 19): a budget where it is kept, so the cut is seen
     learner = PPRLearner(max_context_parameters=17_000).fit(data)
-    parts = [subset(data, g) for g in observation_groups(data)]
+    parts = [data.subset(g) for g in observation_groups(data)]
     shares = [g.max_context_parameters for g in learner.groups_]
     used = [min(b, context_parameters(d, g.rank_)) for b, d, g in zip(shares, parts, learner.groups_)]
     assert len(parts) == 2
