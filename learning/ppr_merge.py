@@ -33,6 +33,10 @@ from learning.ppr_variants import LinearPolicy, linear_to_ppr
 #: Floor of a probability in the log-likelihood that compares a machine's transitions
 #: (:func:`refine_transitions`: an action a state gives probability 0 costs -log of it, not -inf).
 LOG_FLOOR = 1e-6
+#: Random splits of each state tried when a machine grows by one state, and the number of
+#: machines of each size kept to grow from (:func:`grown_machines`).
+SPLITS_PER_STATE = 20
+GROWN_WIDTH = 3
 
 
 @dataclass
@@ -210,11 +214,28 @@ def _machine_pi(counts: np.ndarray, pooled: np.ndarray) -> np.ndarray:
 
 
 def _levels(tree: PrefixTree) -> tuple[np.ndarray, list[np.ndarray]]:
-    """The tree's nodes but the root, and the same by increasing depth."""
-    order = np.argsort(tree.depth, kind="stable")
-    nodes = order[order != 0]
-    cuts = np.flatnonzero(np.diff(tree.depth[nodes])) + 1
-    return nodes, np.split(nodes, cuts)
+    """The tree's nodes but the root, and the same by increasing depth (kept with the tree)."""
+    def build(t: PrefixTree):
+        order = np.argsort(t.depth, kind="stable")
+        nodes = order[order != 0]
+        cuts = np.flatnonzero(np.diff(t.depth[nodes])) + 1
+        return nodes, np.split(nodes, cuts)
+
+    return tree.derived("machine levels", build)
+
+
+def _parents(tree: PrefixTree, levels: list[np.ndarray]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per level, its nodes' distinct parents and each node's place among them (kept with the
+    tree): a level's rows summed into their parents by ``np.bincount``, in row order; (the
+    parents, None) where each node has a parent of its own."""
+    def build(t: PrefixTree):
+        out = []
+        for lv in levels:
+            parents, place = np.unique(t.parent[lv], return_inverse=True)
+            out.append((t.parent[lv], None) if len(parents) == len(lv) else (parents, place.ravel()))
+        return out
+
+    return tree.derived("machine parents", build)
 
 
 def _node_states(tree: PrefixTree, levels: list[np.ndarray], delta: np.ndarray) -> np.ndarray:
@@ -226,11 +247,12 @@ def _node_states(tree: PrefixTree, levels: list[np.ndarray], delta: np.ndarray) 
 
 
 def _state_counts(tree: PrefixTree, nodes: np.ndarray, state: np.ndarray, n_states: int) -> np.ndarray:
-    """counts[s, o, a]: the steps (o, a) taken in state s."""
-    counts = np.zeros((n_states, tree.n_observations, tree.n_actions))
-    np.add.at(counts, (state[tree.parent[nodes]], tree.obs[nodes], tree.act[nodes]),
-              tree.count[nodes].astype(np.float64))
-    return counts
+    """counts[s, o, a]: the steps (o, a) taken in state s (summed in node order from zero, as
+    ``np.add.at`` would, by ``np.bincount``)."""
+    n_obs, n_act = tree.n_observations, tree.n_actions
+    cell = (state[tree.parent[nodes]] * n_obs + tree.obs[nodes]) * n_act + tree.act[nodes]
+    counts = np.bincount(cell, weights=tree.count[nodes].astype(np.float64), minlength=n_states * n_obs * n_act)
+    return counts.reshape(n_states, n_obs, n_act)
 
 
 def _counted_log_likelihood(counts: np.ndarray, pooled: np.ndarray) -> tuple[float, np.ndarray]:
@@ -260,66 +282,209 @@ def refine_transitions(tree: PrefixTree, machine: StateMachine, max_rounds: int 
     maximises the sum of L[c, s'] over the nodes c it leads to; the counts are redone and the
     round is kept only if the training log-likelihood rises (else the single best change is
     tried). States no node reaches are dropped. Unseen transitions keep their target.
+    ``machine.pi`` is not read: the actions are counted from the moves.
     """
-    K, n_obs, n_act = machine.pi.shape
-    if K == 1 or tree.n_nodes <= 1:
+    if machine.n_states == 1 or tree.n_nodes <= 1:
         return machine
+    return refine_many(tree, machine.delta[None], max_rounds)[0]
+
+
+def refine_many(tree: PrefixTree, deltas: np.ndarray, max_rounds: int = 50) -> list[StateMachine]:
+    """:func:`refine_transitions` from each of the moves ``deltas`` (R, K, |O|, |A|), the starts
+    side by side: each round's passes over the tree's levels run once for all the starts still
+    moving, and each start follows the path it would alone, bit for bit (a start leaves when its
+    round gains nothing).
+
+    Why together: a pass is a few array operations per level of the tree, whose fixed cost is
+    most of a start's time on the short episodes of the memory teachers; the splits that grow a
+    machine (:func:`split_state`) try tens of starts on one tree."""
+    R, K, n_obs, n_act = deltas.shape
     pooled = np.asarray(tree.pooled, dtype=np.float64)
     nodes, levels = _levels(tree)
+    into = _parents(tree, levels)
     parent, obs, act = tree.parent, tree.obs, tree.act
     w = tree.count.astype(np.float64)
-
-    def assign(delta):
-        return _node_states(tree, levels, delta)
-
-    def counted(state):
-        return _state_counts(tree, nodes, state, K)
-
-    def log_likelihood(counts):
-        return _counted_log_likelihood(counts, pooled)
-
-    delta = machine.delta.copy()
-    state = assign(delta)
-    ll, pi = log_likelihood(counted(state))
+    weights = w[nodes]
     states = np.arange(K)
+    in_order = np.array_equal(nodes, np.arange(1, tree.n_nodes))
+
+    def assign(delta):  # (r, K, O, A) -> (r, n_nodes)
+        state = np.zeros((len(delta), tree.n_nodes), dtype=np.int64)
+        runs = np.arange(len(delta))[:, None]
+        for lv in levels:
+            state[:, lv] = delta[runs, state[:, parent[lv]], obs[lv], act[lv]]
+        return state
+
+    def counted(state):  # (r, n_nodes) -> (r, K, O, A), each run's cells summed in node order
+        r = len(state)
+        cell = ((np.arange(r)[:, None] * K + state[:, parent[nodes]]) * n_obs + obs[nodes]) * n_act + act[nodes]
+        flat = np.bincount(cell.ravel(), weights=np.broadcast_to(weights, cell.shape).ravel(),
+                           minlength=r * K * n_obs * n_act)
+        return flat.reshape(r, K, n_obs, n_act)
+
+    def log_likelihoods(counts):  # each run's as _counted_log_likelihood gives it alone
+        got = [_counted_log_likelihood(c, pooled) for c in counts]
+        return np.array([g[0] for g in got]), np.stack([g[1] for g in got])
+
+    delta = deltas.copy()
+    # a start whose moves equal an earlier one's follows its path: it is dropped and copied at the end
+    same_as = np.arange(R)
+    active = _first_of_each(delta, np.arange(R), same_as)
+    state = np.zeros((R, tree.n_nodes), dtype=np.int64)
+    ll, pi = np.zeros(R), np.zeros((R, K, n_obs, n_act))
+    state[active] = assign(delta[active])
+    ll[active], pi[active] = log_likelihoods(counted(state[active]))
     for _ in range(max_rounds):
-        log_pi = np.log(np.maximum(pi, LOG_FLOOR))
-        below = np.zeros((tree.n_nodes, K))
-        for lv in reversed(levels):
-            o, a = obs[lv], act[lv]
-            step = w[lv, None] * log_pi[:, o, a].T + below[lv[:, None], delta[states[None, :], o[:, None], a[:, None]]]
-            np.add.at(below, parent[lv], step)
-        gain = np.zeros((K, n_obs, n_act, K))
-        np.add.at(gain, (state[parent[nodes]], obs[nodes], act[nodes]), below[nodes])
-        current = np.take_along_axis(gain, delta[..., None], axis=3)[..., 0]
-        best = gain.argmax(axis=3)
-        top = gain.max(axis=3)
-        better = top > current + 1e-9
-        if not better.any():
+        if not len(active):
             break
-        trial = np.where(better, best, delta)
+        d, st = delta[active], state[active]
+        r = len(active)
+        runs = np.arange(r)[:, None]
+        # L[c, s] of each run as (s, run, node), so that each state's table is contiguous
+        log_pi = np.log(np.maximum(pi[active], LOG_FLOOR)).transpose(1, 0, 2, 3)  # (K, r, O, A)
+        moves = d.transpose(1, 0, 2, 3)
+        below = np.zeros((K, r, tree.n_nodes))
+        for lv, (parents, place) in zip(reversed(levels), reversed(into)):
+            o, a = obs[lv], act[lv]
+            step = w[lv] * log_pi[:, :, o, a] + np.take_along_axis(below[:, :, lv], moves[:, :, o, a], axis=0)
+            # the parents' entries are still zero: summed from zero in row order, as np.add.at would
+            if place is None:  # a parent per node
+                below[:, :, parents] = step
+            else:
+                cell = (np.arange(K * r)[:, None] * len(parents) + place).ravel()
+                below[:, :, parents] = np.bincount(cell, weights=step.ravel(),
+                                                   minlength=K * r * len(parents)).reshape(K, r, len(parents))
+        # gain[run, s, o, a, s']: L[c, s'] summed over the nodes c that (s, o, a) leads to, in node order
+        n_cells = r * K * n_obs * n_act
+        cell = ((runs * K + st[:, parent[nodes]]) * n_obs + obs[nodes]) * n_act + act[nodes]  # (r, n)
+        if in_order:  # the nodes are 1 .. n - 1: the root's row goes to a cell past the end
+            cell = np.concatenate([np.full((r, 1), n_cells), cell], axis=1).ravel()
+            rows = [below[k].ravel() for k in states]
+        else:
+            cell = cell.ravel()
+            rows = [below[k][:, nodes].ravel() for k in states]
+        gain = np.stack([np.bincount(cell, weights=row, minlength=n_cells + 1)[:n_cells] for row in rows], axis=1)
+        gain = gain.reshape(r, K, n_obs, n_act, K)
+        current = np.take_along_axis(gain, d[..., None], axis=4)[..., 0]
+        best = gain.argmax(axis=4)
+        top = gain.max(axis=4)
+        better = top > current + 1e-9
+        moving = better.reshape(r, -1).any(axis=1)
+        trial = np.where(better, best, d)
         trial_state = assign(trial)
-        new_ll, new_pi = log_likelihood(counted(trial_state))
-        if new_ll <= ll + 1e-9:  # the changes interact: the single best one alone
-            s, o, a = np.unravel_index(np.argmax(np.where(better, top - current, -np.inf)), better.shape)
-            trial = delta.copy()
-            trial[s, o, a] = best[s, o, a]
-            trial_state = assign(trial)
-            new_ll, new_pi = log_likelihood(counted(trial_state))
-            if new_ll <= ll + 1e-9:
-                break
-        delta, state, ll, pi = trial, trial_state, new_ll, new_pi
+        new_ll, new_pi = log_likelihoods(counted(trial_state))
+        worse = moving & (new_ll <= ll[active] + 1e-9)  # the changes interact: the single best one alone
+        for i in np.flatnonzero(worse):
+            cell_i = np.unravel_index(np.argmax(np.where(better[i], top[i] - current[i], -np.inf)), better[i].shape)
+            trial[i] = d[i]
+            trial[i][cell_i] = best[i][cell_i]
+        if worse.any():
+            again = np.flatnonzero(worse)
+            trial_state[again] = assign(trial[again])
+            new_ll[again], new_pi[again] = log_likelihoods(counted(trial_state[again]))
+        gained = moving & (new_ll > ll[active] + 1e-9)
+        keep = active[gained]
+        delta[keep], state[keep], ll[keep], pi[keep] = trial[gained], trial_state[gained], new_ll[gained], new_pi[gained]
+        active = _first_of_each(delta, keep, same_as)
+    out = []
+    for i in range(R):
+        out.append(out[same_as[i]] if same_as[i] < i else _drop_unreached(tree, nodes, delta[i], state[i], pi[i], pooled))
+    return out
+
+
+def _first_of_each(delta: np.ndarray, runs: np.ndarray, same_as: np.ndarray) -> np.ndarray:
+    """Of ``runs`` (ascending), those whose moves no earlier one of them has; each other run is
+    marked in ``same_as`` as following the first with its moves (an earlier index)."""
+    if len(runs) < 2:
+        return runs
+    _, first, which = np.unique(delta[runs].reshape(len(runs), -1), axis=0, return_index=True, return_inverse=True)
+    same_as[runs] = runs[first[which.ravel()]]
+    return runs[np.sort(first)]
+
+
+def _drop_unreached(tree: PrefixTree, nodes: np.ndarray, delta: np.ndarray, state: np.ndarray,
+                    pi: np.ndarray, pooled: np.ndarray) -> StateMachine:
+    """The machine of moves ``delta`` (its states at the nodes ``state``, its actions ``pi``)
+    without the states no node reaches: moves into one stay where they are."""
+    K = len(delta)
     used = np.unique(np.concatenate([[0], state]))
-    if len(used) < K:  # states no node reaches any more
-        index = np.full(K, -1)
-        index[used] = np.arange(len(used))
-        delta = delta[used]
-        stranded = index[delta] < 0
-        delta = np.where(stranded, np.arange(len(used))[:, None, None], index[delta])
-        state = index[state]
-        K = len(used)
-        pi = _machine_pi(counted(state), pooled)
-    return StateMachine(pi, delta)
+    if len(used) == K:
+        return StateMachine(pi, delta)
+    index = np.full(K, -1)
+    index[used] = np.arange(len(used))
+    delta = delta[used]
+    stranded = index[delta] < 0
+    delta = np.where(stranded, np.arange(len(used))[:, None, None], index[delta])
+    state = index[state]
+    return StateMachine(_machine_pi(_state_counts(tree, nodes, state, len(used)), pooled), delta)
+
+
+def _canonical(delta: np.ndarray) -> np.ndarray:
+    """The moves with the states renumbered in the order a breadth-first walk from state 0 first
+    reaches them, the moves of each state taken in (o, a) order: one form for the machines that
+    differ only in their states' names (every state is reached)."""
+    K = len(delta)
+    order, seen = [0], {0}
+    for s in order:
+        for t in delta[s].ravel().tolist():
+            if t not in seen:
+                seen.add(t)
+                order.append(t)
+    new = np.empty(K, dtype=np.int64)
+    new[order] = np.arange(K)
+    return new[delta[order]]
+
+
+def grow(tree: PrefixTree, machines: list[StateMachine], n_splits: int, width: int,
+         rng: np.random.Generator) -> list[StateMachine]:
+    """The ``width`` most likely machines of one state more than ``machines`` (all of one size)
+    found by splitting one of their states: for each state s of each machine, ``n_splits`` times,
+    a copy of s takes its moves, each move into s is sent to the copy with probability one half,
+    and the transitions are refined (:func:`refine_many`). Splits that lose a state are left
+    out, and the same machine found twice (up to its states' names) counts once; the most likely
+    first, on ``tree``'s episodes."""
+    deltas = []
+    for machine in machines:
+        K = machine.n_states
+        for s in range(K):
+            for _ in range(n_splits):
+                delta = np.concatenate([machine.delta, machine.delta[s:s + 1]])
+                delta[(delta == s) & (rng.random(delta.shape) < 0.5)] = K
+                deltas.append(delta)
+    if not deltas:
+        return []
+    size = machines[0].n_states + 1
+    found = {}
+    for grown in refine_many(tree, np.stack(deltas)):
+        if grown.n_states == size:
+            found.setdefault(_canonical(grown.delta).tobytes(), grown)
+    ranked = sorted(found.values(), key=lambda m: -machine_log_likelihood(tree, m))
+    return ranked[:width]
+
+
+def grown_machines(tree: PrefixTree, n_states: int, n_splits: int = SPLITS_PER_STATE,
+                   width: int = GROWN_WIDTH, seed: int = 0) -> list[StateMachine]:
+    """Machines of ``n_states`` states grown from one state on ``tree``'s episodes, a state at a
+    time: at each size the ``width`` most likely (most likely first) of ``n_splits`` random splits
+    of each state of the machines kept one state smaller (:func:`grow`, each size its own seed; a
+    beam search). Empty where no split keeps every state. Kept with the tree, so the sizes share
+    their smaller machines.
+
+    Why: the transitions of a machine are a discrete search, and hard EM
+    (:func:`refine_transitions`) from random starts, or from EM's mode controller made
+    deterministic, stops in local optima. On second-right-flip at 3000 steps a hundred random
+    starts never reached the likelihood of the teacher's own machine (refined), nor the best of
+    sixty runs of EM; a split keeps what the smaller machine found (docs/ppr.md, "Machines grown
+    by splitting states")."""
+    if n_states == 1:
+        n_obs, n_act = tree.n_observations, tree.n_actions
+        return [StateMachine(np.zeros((1, n_obs, n_act)), np.zeros((1, n_obs, n_act), dtype=np.int64))]
+
+    def build(t: PrefixTree):
+        smaller = grown_machines(t, n_states - 1, n_splits, width, seed)
+        return grow(t, smaller, n_splits, width, np.random.default_rng([seed, n_states])) if smaller else []
+
+    return tree.derived(f"grown_machines {n_states} {n_splits} {width} {seed}", build)
 
 
 def machine_of_modes(tree: PrefixTree, b0: np.ndarray, T: np.ndarray) -> StateMachine:

@@ -30,6 +30,7 @@ from learning.policy_matrix import columns_for
 from learning.ppr import PPRModel
 from learning.ppr_merge import (
     StateMachine,
+    grown_machines,
     machine_log_likelihood,
     machine_of_modes,
     machine_to_ppr,
@@ -363,7 +364,8 @@ class ModesMachine:
 
     def learn(self, fit: EpisodeSet, tree: PrefixTree) -> StateMachine:
         """The machine learned on the episodes ``fit`` (EM) and their prefix tree ``tree`` (its
-        transitions refined, its actions counted; the most likely of EM's runs)."""
+        transitions refined, its actions counted; the most likely of EM's runs and the machine
+        grown by splitting states, :func:`_machine_of_runs`)."""
         learner, used = _mode_fit(fit, self.n_modes)
         return _machine_of_runs(learner, used, tree)
 
@@ -641,15 +643,21 @@ def _controller_ppr(fit: EpisodeSet, learner: ModesFromMachine, seen: np.ndarray
 def _machine_of_runs(learner: ModesFromMachine, used: np.ndarray, tree: PrefixTree) -> StateMachine:
     """Of the machines made from each EM run of ``learner`` (fitted over the ids ``used``;
     :func:`learning.ppr_merge.machine_of_modes` on ``tree``, a mode staying where an
-    observation is never seen), the one most likely on ``tree``'s episodes. By the machine's own
-    likelihood, not the mode controller's: the run EM prefers can move at random where another
-    run's moves are the teacher's."""
+    observation is never seen) and the machine of as many states grown by splitting states
+    (:func:`learning.ppr_merge.grown_machines`), the one most likely on ``tree``'s episodes. By
+    the machine's own likelihood, not the mode controller's: the run EM prefers can move at
+    random where another run's moves are the teacher's. Why the grown one too: EM's runs stop in
+    local optima that splitting states gets past (random-3-2 at 3000 steps: 2.40 -> 1.00 times
+    the oracle; docs/ppr.md, "Machines grown by splitting states")."""
     k = learner.n_modes
     best, best_ll = None, -np.inf
+    machines = []
     for b0, _, T_seen in learner.runs_:
         T = np.broadcast_to(np.eye(k)[:, None, None, :], (k, tree.n_observations, tree.n_actions, k)).copy()
         T[:, used] = T_seen
-        machine = machine_of_modes(tree, b0, T)
+        machines.append(machine_of_modes(tree, b0, T))
+    machines += grown_machines(tree, k)[:1]
+    for machine in machines:
         ll = machine_log_likelihood(tree, machine)
         if ll > best_ll:
             best, best_ll = machine, ll

@@ -120,10 +120,12 @@ def test_a_memory_that_counts_is_within_the_data_but_not_found_by_the_default():
     the mode and a count of right turns, 4 states, and the two states of a mode act alike until
     the next right turn. At 3000 steps (the bench's first two sets) the teacher's own form started
     at the truth is the oracle (its moves are a function of the history), so the data allow the
-    oracle's RMSD; but the default's search for the structure does not find the 4 states:
-    discovery proposes at most 2 core tests (the truth's PPR has 4), merging the histories gives
-    fewer than 4 states at every level, and the default stays above twice the oracle (2.96 over
-    six sets, scripts/bench_memory_teachers.py; docs/ppr.md, "A memory that counts")."""
+    oracle's RMSD; but the default does not keep the 4 states: discovery proposes at most 2 core
+    tests (the truth's PPR has 4), merging the histories gives fewer than 4 states at every level,
+    and the machine grown by splitting states, which reaches the teacher's likelihood
+    (tests/test_ppr_merge.py), is not preferred on the fifth of 600 steps, so the default stays
+    above twice the oracle (2.28 over six sets, 2.96 before the grown machines;
+    scripts/bench_memory_teachers.py; docs/ppr.md, "A memory that counts")."""
     from learning.counting import PrefixTree
     from learning.ppr_learn import PPRLearner
     from learning.ppr_merge import merge_states

@@ -364,3 +364,72 @@ def test_the_machine_made_from_a_mode_controller_is_its_likeliest_moves_from_its
     other = machine_of_modes(tree, np.array([0.1, 0.1, 0.8]), T)
     np.testing.assert_array_equal(other.delta, truth)  # state 0 its first mode, the others in order
     assert machine_log_likelihood(tree, other) == pytest.approx(machine_log_likelihood(tree, machine))
+
+
+def test_refined_together_each_start_follows_its_own_path():
+    """``refine_many`` runs the starts side by side, drops a start whose moves equal an earlier
+    one's and copies its result: each start's machine is the one ``refine_transitions`` gives it
+    alone, bit for bit, including starts that lose a state and repeated starts."""
+    from learning.ppr_merge import refine_many
+
+    rng = np.random.default_rng(5)
+    truth = _random_machine(rng, 3, 2, 3)
+    episodes = _machine_episodes(truth, rng, 300, 8)
+    tree = PrefixTree.from_episodes(EpisodeSet(["o0", "o1"], ["a0", "a1", "a2"], episodes))
+    starts = rng.integers(4, size=(24, 4, 2, 3))
+    starts[5] = starts[2]  # the same start twice
+    starts[9] = starts[2]
+    together = refine_many(tree, starts)
+    alone = [refine_transitions(tree, StateMachine(np.zeros((4, 2, 3)), d)) for d in starts]
+    assert len(together) == len(starts)
+    assert {m.n_states for m in alone} >= {3, 4}  # some starts lose a state
+    for a, b in zip(alone, together):
+        np.testing.assert_array_equal(a.delta, b.delta)
+        np.testing.assert_array_equal(a.pi, b.pi)
+
+
+def test_machines_renamed_have_one_canonical_form():
+    """Two machines that differ only in their states' names have the same canonical moves, and
+    a machine with other moves has other ones."""
+    from learning.ppr_merge import _canonical
+
+    rng = np.random.default_rng(6)
+    delta = rng.integers(4, size=(4, 3, 3))
+    delta[0, 0, :] = [1, 2, 3]  # every state reached from state 0
+    perm = np.array([0, 3, 1, 2])  # state 0 stays the first
+    renamed = np.empty_like(delta)
+    renamed[perm] = perm[delta]
+    assert not np.array_equal(renamed, delta)
+    np.testing.assert_array_equal(_canonical(renamed), _canonical(delta))
+    other = delta.copy()
+    other[2, 1, 1] = (other[2, 1, 1] + 1) % 4
+    assert not np.array_equal(_canonical(other), _canonical(delta))
+
+
+def test_a_grown_machine_reaches_the_likelihood_hard_em_from_random_starts_does_not():
+    """second-right-flip at 3000 steps, the memory bench's first two sets: the teacher's machine of
+    4 states (its transitions refined on the episodes) is more likely than what a hundred random
+    starts of hard EM, or EM's mode controller of 4 modes made deterministic, reach; the machine
+    grown a state at a time by splitting states reaches its likelihood (docs/ppr.md, "Machines
+    grown by splitting states")."""
+    from learning.ppr_merge import (
+        grown_machines,
+        machine_log_likelihood,
+        machine_of_modes,
+        refine_many,
+    )
+    from learning.ppr_select import ModesFromMachine
+    from sim.memory_teachers import bench_sets
+
+    for teacher, _, _, train, _ in bench_sets("second-right-flip", [3000], 2):
+        tree = PrefixTree.from_episodes(train.data)
+        K, n_obs, n_act = teacher.pi.shape
+        target = machine_log_likelihood(tree, refine_transitions(tree, StateMachine(teacher.pi, teacher.T.argmax(axis=3))))
+        rng = np.random.default_rng(0)
+        random_best = max(machine_log_likelihood(tree, m) for m in refine_many(tree, rng.integers(K, size=(100, K, n_obs, n_act))))
+        em = ModesFromMachine(K).fit(train.data)
+        em_best = max(machine_log_likelihood(tree, machine_of_modes(tree, b0, T)) for b0, _, T in em.runs_)
+        grown = grown_machines(tree, K)[0]
+        assert grown.n_states == K
+        assert random_best < target - 1.0 and em_best < target - 1.0
+        assert machine_log_likelihood(tree, grown) >= target - 1e-6
