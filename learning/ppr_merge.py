@@ -18,6 +18,11 @@ corresponding descendants does not reject equality at level ``alpha``. The machi
 then written as a linear PPR, exactly: its core tests are found by Algorithm 1 run on the
 machine's exact policy matrix (one row per state, the conversion the context variant uses),
 and eq. 4 and 5 of that PPR reproduce the machine's predictions (:func:`machine_to_ppr`).
+
+A machine's moves can also be searched by likelihood with its number of states fixed: hard EM
+over the moves (:func:`refine_transitions`, many starts side by side in :func:`refine_many`),
+from a merged machine, from a mode controller made deterministic (:func:`machine_of_modes`), or
+from splits of a smaller machine (:func:`grown_machines`).
 """
 
 from __future__ import annotations
@@ -37,6 +42,9 @@ LOG_FLOOR = 1e-6
 #: machines of each size kept to grow from (:func:`grown_machines`).
 SPLITS_PER_STATE = 20
 GROWN_WIDTH = 3
+#: :func:`refine_many` runs its starts side by side this many entries of their tables at a time
+#: (starts x states x tree nodes; 8 bytes each, so about 32 MB a table).
+REFINE_ELEMENTS = 4_000_000
 
 
 @dataclass
@@ -297,7 +305,12 @@ def refine_many(tree: PrefixTree, deltas: np.ndarray, max_rounds: int = 50) -> l
 
     Why together: a pass is a few array operations per level of the tree, whose fixed cost is
     most of a start's time on the short episodes of the memory teachers; the splits that grow a
-    machine (:func:`split_state`) try tens of starts on one tree."""
+    machine (:func:`grow`) try tens of starts on one tree. Starts are taken ``REFINE_ELEMENTS``
+    tables' entries at a time (their states times the tree's nodes), which bounds the memory."""
+    R, K = deltas.shape[:2]
+    chunk = max(1, REFINE_ELEMENTS // (K * max(tree.n_nodes, 1)))
+    if R > chunk:
+        return [m for r0 in range(0, R, chunk) for m in refine_many(tree, deltas[r0:r0 + chunk], max_rounds)]
     R, K, n_obs, n_act = deltas.shape
     pooled = np.asarray(tree.pooled, dtype=np.float64)
     nodes, levels = _levels(tree)
@@ -422,7 +435,7 @@ def _drop_unreached(tree: PrefixTree, nodes: np.ndarray, delta: np.ndarray, stat
 def _canonical(delta: np.ndarray) -> np.ndarray:
     """The moves with the states renumbered in the order a breadth-first walk from state 0 first
     reaches them, the moves of each state taken in (o, a) order: one form for the machines that
-    differ only in their states' names (every state is reached)."""
+    differ only in their states' names (states the walk does not reach follow, in their order)."""
     K = len(delta)
     order, seen = [0], {0}
     for s in order:
@@ -430,6 +443,7 @@ def _canonical(delta: np.ndarray) -> np.ndarray:
             if t not in seen:
                 seen.add(t)
                 order.append(t)
+    order += [s for s in range(K) if s not in seen]
     new = np.empty(K, dtype=np.int64)
     new[order] = np.arange(K)
     return new[delta[order]]

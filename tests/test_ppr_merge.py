@@ -366,10 +366,12 @@ def test_the_machine_made_from_a_mode_controller_is_its_likeliest_moves_from_its
     assert machine_log_likelihood(tree, other) == pytest.approx(machine_log_likelihood(tree, machine))
 
 
-def test_refined_together_each_start_follows_its_own_path():
+def test_refined_together_each_start_follows_its_own_path(monkeypatch):
     """``refine_many`` runs the starts side by side, drops a start whose moves equal an earlier
     one's and copies its result: each start's machine is the one ``refine_transitions`` gives it
-    alone, bit for bit, including starts that lose a state and repeated starts."""
+    alone, bit for bit, including starts that lose a state and repeated starts, and the same
+    where the starts are taken a few at a time (``REFINE_ELEMENTS``)."""
+    import learning.ppr_merge as ppr_merge
     from learning.ppr_merge import refine_many
 
     rng = np.random.default_rng(5)
@@ -383,9 +385,13 @@ def test_refined_together_each_start_follows_its_own_path():
     alone = [refine_transitions(tree, StateMachine(np.zeros((4, 2, 3)), d)) for d in starts]
     assert len(together) == len(starts)
     assert {m.n_states for m in alone} >= {3, 4}  # some starts lose a state
-    for a, b in zip(alone, together):
+    monkeypatch.setattr(ppr_merge, "REFINE_ELEMENTS", 5 * 4 * tree.n_nodes)  # five starts at a time
+    in_chunks = refine_many(tree, starts)
+    for a, b, c in zip(alone, together, in_chunks):
         np.testing.assert_array_equal(a.delta, b.delta)
         np.testing.assert_array_equal(a.pi, b.pi)
+        np.testing.assert_array_equal(a.delta, c.delta)
+        np.testing.assert_array_equal(a.pi, c.pi)
 
 
 def test_machines_renamed_have_one_canonical_form():
