@@ -232,13 +232,13 @@ def _levels(tree: PrefixTree) -> tuple[np.ndarray, list[np.ndarray]]:
     return tree.derived("machine levels", build)
 
 
-def _parents(tree: PrefixTree, levels: list[np.ndarray]) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Per level, its nodes' distinct parents and each node's place among them (kept with the
-    tree): a level's rows summed into their parents by ``np.bincount``, in row order; (the
-    parents, None) where each node has a parent of its own."""
+def _parents(tree: PrefixTree) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per level of :func:`_levels`, its nodes' distinct parents and each node's place among them
+    (kept with the tree): a level's rows summed into their parents by ``np.bincount``, in row
+    order; (the parents, None) where each node has a parent of its own."""
     def build(t: PrefixTree):
         out = []
-        for lv in levels:
+        for lv in _levels(t)[1]:
             parents, place = np.unique(t.parent[lv], return_inverse=True)
             out.append((t.parent[lv], None) if len(parents) == len(lv) else (parents, place.ravel()))
         return out
@@ -246,21 +246,27 @@ def _parents(tree: PrefixTree, levels: list[np.ndarray]) -> list[tuple[np.ndarra
     return tree.derived("machine parents", build)
 
 
-def _node_states(tree: PrefixTree, levels: list[np.ndarray], delta: np.ndarray) -> np.ndarray:
-    """The machine's state at each node of the tree (the root in state 0)."""
-    state = np.zeros(tree.n_nodes, dtype=np.int64)
+def _node_states(tree: PrefixTree, levels: list[np.ndarray], deltas: np.ndarray) -> np.ndarray:
+    """(R, nodes): each machine's state at each node of the tree (the root in state 0), for the
+    moves ``deltas`` (R, K, |O|, |A|) of R machines."""
+    state = np.zeros((len(deltas), tree.n_nodes), dtype=np.int64)
+    runs = np.arange(len(deltas))[:, None]
     for lv in levels:
-        state[lv] = delta[state[tree.parent[lv]], tree.obs[lv], tree.act[lv]]
+        state[:, lv] = deltas[runs, state[:, tree.parent[lv]], tree.obs[lv], tree.act[lv]]
     return state
 
 
-def _state_counts(tree: PrefixTree, nodes: np.ndarray, state: np.ndarray, n_states: int) -> np.ndarray:
-    """counts[s, o, a]: the steps (o, a) taken in state s (summed in node order from zero, as
-    ``np.add.at`` would, by ``np.bincount``)."""
+def _state_counts(tree: PrefixTree, nodes: np.ndarray, states: np.ndarray, n_states: int) -> np.ndarray:
+    """(R, K, |O|, |A|): each machine's steps (o, a) taken in state s, its states at the nodes
+    ``states`` (R, nodes); each machine's cells summed in node order from zero, as ``np.add.at``
+    would, by ``np.bincount``."""
     n_obs, n_act = tree.n_observations, tree.n_actions
-    cell = (state[tree.parent[nodes]] * n_obs + tree.obs[nodes]) * n_act + tree.act[nodes]
-    counts = np.bincount(cell, weights=tree.count[nodes].astype(np.float64), minlength=n_states * n_obs * n_act)
-    return counts.reshape(n_states, n_obs, n_act)
+    r = len(states)
+    cell = ((np.arange(r)[:, None] * n_states + states[:, tree.parent[nodes]]) * n_obs + tree.obs[nodes]) * n_act
+    cell = cell + tree.act[nodes]
+    weights = np.broadcast_to(tree.count[nodes].astype(np.float64), cell.shape)
+    counts = np.bincount(cell.ravel(), weights=weights.ravel(), minlength=r * n_states * n_obs * n_act)
+    return counts.reshape(r, n_states, n_obs, n_act)
 
 
 def _counted_log_likelihood(counts: np.ndarray, pooled: np.ndarray) -> tuple[float, np.ndarray]:
@@ -274,7 +280,7 @@ def machine_log_likelihood(tree: PrefixTree, machine: StateMachine) -> float:
     """The log-likelihood of ``tree``'s episodes under ``machine``'s moves with its actions
     counted on them (the quantity :func:`refine_transitions` raises)."""
     nodes, levels = _levels(tree)
-    counts = _state_counts(tree, nodes, _node_states(tree, levels, machine.delta), machine.n_states)
+    counts = _state_counts(tree, nodes, _node_states(tree, levels, machine.delta[None]), machine.n_states)[0]
     return _counted_log_likelihood(counts, np.asarray(tree.pooled, dtype=np.float64))[0]
 
 
@@ -314,26 +320,17 @@ def refine_many(tree: PrefixTree, deltas: np.ndarray, max_rounds: int = 50) -> l
     R, K, n_obs, n_act = deltas.shape
     pooled = np.asarray(tree.pooled, dtype=np.float64)
     nodes, levels = _levels(tree)
-    into = _parents(tree, levels)
+    into = _parents(tree)
     parent, obs, act = tree.parent, tree.obs, tree.act
     w = tree.count.astype(np.float64)
-    weights = w[nodes]
     states = np.arange(K)
     in_order = np.array_equal(nodes, np.arange(1, tree.n_nodes))
 
     def assign(delta):  # (r, K, O, A) -> (r, n_nodes)
-        state = np.zeros((len(delta), tree.n_nodes), dtype=np.int64)
-        runs = np.arange(len(delta))[:, None]
-        for lv in levels:
-            state[:, lv] = delta[runs, state[:, parent[lv]], obs[lv], act[lv]]
-        return state
+        return _node_states(tree, levels, delta)
 
-    def counted(state):  # (r, n_nodes) -> (r, K, O, A), each run's cells summed in node order
-        r = len(state)
-        cell = ((np.arange(r)[:, None] * K + state[:, parent[nodes]]) * n_obs + obs[nodes]) * n_act + act[nodes]
-        flat = np.bincount(cell.ravel(), weights=np.broadcast_to(weights, cell.shape).ravel(),
-                           minlength=r * K * n_obs * n_act)
-        return flat.reshape(r, K, n_obs, n_act)
+    def counted(state):  # (r, n_nodes) -> (r, K, O, A)
+        return _state_counts(tree, nodes, state, K)
 
     def log_likelihoods(counts):  # each run's as _counted_log_likelihood gives it alone
         got = [_counted_log_likelihood(c, pooled) for c in counts]
@@ -429,7 +426,7 @@ def _drop_unreached(tree: PrefixTree, nodes: np.ndarray, delta: np.ndarray, stat
     stranded = index[delta] < 0
     delta = np.where(stranded, np.arange(len(used))[:, None, None], index[delta])
     state = index[state]
-    return StateMachine(_machine_pi(_state_counts(tree, nodes, state, len(used)), pooled), delta)
+    return StateMachine(_machine_pi(_state_counts(tree, nodes, state[None], len(used))[0], pooled), delta)
 
 
 def _canonical(delta: np.ndarray) -> np.ndarray:
