@@ -37,28 +37,6 @@ DEFAULT_TEACHERS = ("second-right-flip,random-4-0,random-4-1,random-4-3,random-4
                     "three-mode,four-mode")
 
 
-def training_sets(name: str, steps: int, trials: int):
-    """(teacher, training sample) of the memory bench (a family or variant name) or of
-    scripts/random_teachers.py (``random-K-SEED``), ``trials`` of them."""
-    from learning.errors import UserInputError
-    from sim.memory_teachers import TEACHERS, bench_sets, random_teacher, sample
-
-    if name.startswith("random-"):
-        parts = name.split("-")
-        if len(parts) != 3 or not (parts[1].isdigit() and parts[2].isdigit()) or int(parts[1]) < 1:
-            raise UserInputError(f"--teachers: {name!r} is not random-K-SEED (K modes, K at least 1)")
-        teacher = random_teacher(int(parts[2]), int(parts[1]))
-        world = teacher.world()
-        for trial in range(trials):
-            yield teacher, sample(teacher, steps, seed=1000 * trial + steps, world=world)
-        return
-    if name not in TEACHERS:
-        raise UserInputError(f"--teachers: unknown teacher {name!r}; known: {', '.join(TEACHERS)} "
-                             "and random-K-SEED")
-    for teacher, _, _, train, _ in bench_sets(name, [steps], trials):
-        yield teacher, train
-
-
 def searches_of(texts: list[str]) -> list[tuple[int, int]]:
     """``S/W`` pairs: splits per state and machines kept per size, both at least 1."""
     from learning.errors import UserInputError
@@ -84,38 +62,37 @@ def measure(teachers: list[str], sizes: list[int], trials: int, random_starts: i
         refine_transitions,
     )
     from learning.ppr_select import ModesFromMachine
+    from sim.memory_teachers import bench_sets
 
     names = [f"random {random_starts}", "EM"] + [f"grown {s}/{w}" for s, w in searches]
     totals = {n: [0, 0, 0.0] for n in names}  # reached, sets, seconds
     print(f"{'teacher':<18} {'steps':>6} {'set':>3} " + " ".join(f"{n:>12}" for n in names))
     for name in teachers:
-        for steps in sizes:
-            for trial, (teacher, train) in enumerate(training_sets(name, steps, trials)):
-                tree = PrefixTree.from_episodes(train.data)
-                K, n_obs, n_act = teacher.pi.shape
-                target = machine_log_likelihood(
-                    tree, refine_transitions(tree, StateMachine(teacher.pi, teacher.T.argmax(axis=3))))
-                got = {}
+        for teacher, steps, trial, train, _ in bench_sets(name, sizes, trials):
+            tree = PrefixTree.from_episodes(train.data)
+            K, n_obs, n_act = teacher.pi.shape
+            target = machine_log_likelihood(
+                tree, refine_transitions(tree, StateMachine(teacher.pi, teacher.T.argmax(axis=3))))
+            got = {}
+            t0 = time.perf_counter()
+            starts = np.random.default_rng(0).integers(K, size=(random_starts, K, n_obs, n_act))
+            best = max(machine_log_likelihood(tree, m) for m in refine_many(tree, starts))
+            got[names[0]] = (best, time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            em = ModesFromMachine(K).fit(train.data)
+            best = max(machine_log_likelihood(tree, machine_of_modes(tree, b0, T)) for b0, _, T in em.runs_)
+            got[names[1]] = (best, time.perf_counter() - t0)
+            for (s, w), n in zip(searches, names[2:]):
                 t0 = time.perf_counter()
-                rng = np.random.default_rng(0)
-                got[names[0]] = max(machine_log_likelihood(tree, m)
-                                    for m in refine_many(tree, rng.integers(K, size=(random_starts, K, n_obs, n_act))))
-                got[names[0]] = (got[names[0]], time.perf_counter() - t0)
-                t0 = time.perf_counter()
-                em = ModesFromMachine(K).fit(train.data)
-                best = max(machine_log_likelihood(tree, machine_of_modes(tree, b0, T)) for b0, _, T in em.runs_)
-                got[names[1]] = (best, time.perf_counter() - t0)
-                for (s, w), n in zip(searches, names[2:]):
-                    t0 = time.perf_counter()
-                    found = grown_machines(tree, K, n_splits=s, width=w)
-                    ll = machine_log_likelihood(tree, found[0]) if found else -np.inf
-                    got[n] = (ll, time.perf_counter() - t0)
-                for n, (ll, t) in got.items():
-                    totals[n][0] += bool(ll >= target - 1e-6)
-                    totals[n][1] += 1
-                    totals[n][2] += t
-                print(f"{name:<18} {steps:>6} {trial:>3} " + " ".join(f"{got[n][0] - target:>+12.1f}" for n in names),
-                      flush=True)
+                found = grown_machines(tree, K, n_splits=s, width=w)
+                ll = machine_log_likelihood(tree, found[0]) if found else -np.inf
+                got[n] = (ll, time.perf_counter() - t0)
+            for n, (ll, t) in got.items():
+                totals[n][0] += bool(ll >= target - 1e-6)
+                totals[n][1] += 1
+                totals[n][2] += t
+            print(f"{name:<18} {steps:>6} {trial:>3} " + " ".join(f"{got[n][0] - target:>+12.1f}" for n in names),
+                  flush=True)
     for n, (reached, sets, seconds) in totals.items():
         print(f"{n:<14} reached the teacher's refined machine on {reached} of {sets} sets, {seconds:.1f} s in all")
     return totals
@@ -123,7 +100,7 @@ def measure(teachers: list[str], sizes: list[int], trials: int, random_starts: i
 
 def main(argv: list[str] | None = None) -> int:
     from learning.errors import UserInputError
-    from sim.memory_teachers import step_counts
+    from sim.memory_teachers import step_counts, teacher_named
 
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--teachers", default=DEFAULT_TEACHERS, help="comma-separated names (family, variants, random-K-SEED)")
@@ -140,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
         searches = searches_of(a.searches)
         teachers = [t.strip() for t in a.teachers.split(",") if t.strip()]
         for t in teachers:  # every name checked before the first fit
-            next(iter(training_sets(t, 10, 1)))
+            teacher_named(t)
     except UserInputError as e:
         p.error(str(e))
     measure(teachers, sizes, a.trials, a.random_starts, searches)

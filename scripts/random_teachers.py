@@ -45,26 +45,24 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--count and --trials must be at least 1")
     from learning.metrics import evaluate
     from learning.ppr_learn import PPRLearner
-    from sim.memory_teachers import oracle, random_teacher, sample
+    from sim.memory_teachers import bench_sets, oracle
+
+    def score(model, test):
+        return evaluate(model, test.data.episodes, test.distributions)["rmsd"]
 
     print(f"{'teacher':<14} {'steps':>6} {'default':>8} {'oracle':>8} {'counts':>8} {'ratio':>6}  kept")
     rows = []
     for k in modes:
         for i in range(args.count):
-            teacher = random_teacher(args.first_seed + i, k)
-            world = teacher.world()
-            test = sample(teacher, 3000, seed=999, world=world)
-
-            def score(model, test=test):
-                return evaluate(model, test.data.episodes, test.distributions)["rmsd"]
-
+            # the memory bench's sets of the teacher random_teacher names so: per size, the trials
+            sets = bench_sets(f"random-{k}-{args.first_seed + i}", sizes, args.trials)
             for steps in sizes:
                 got, kept = [], []
-                for trial in range(args.trials):
-                    train = sample(teacher, steps, seed=1000 * trial + steps, world=world)
+                for teacher, _, _, train, test in (next(sets) for _ in range(args.trials)):
                     learner = PPRLearner().fit(train.data)
                     counts = PPRLearner(refine=False, merge=False, context=False).fit(train.data)
-                    got.append([score(learner.model_), score(oracle(teacher, train)), score(counts.model_)])
+                    got.append([score(learner.model_, test), score(oracle(teacher, train), test),
+                                score(counts.model_, test)])
                     kept.append(f"{learner.kept_} {learner.rank_}")
                 default, best, plain = np.mean(got, axis=0)
                 rows.append((steps, default / best, best))

@@ -358,11 +358,24 @@ def random_teacher(seed: int, n_modes: int, move: float = 0.3, episode_length: i
     return MemoryTeacher(f"random-{n_modes}-{seed}", pi, T, np.eye(n_modes)[0], synthetic_world, episode_length)
 
 
+def teacher_named(name: str) -> MemoryTeacher:
+    """The teacher of :data:`TEACHERS` called ``name``, or the one :func:`random_teacher` names
+    ``random-K-SEED`` (K modes, its seed); a :class:`UserInputError` says which names there are."""
+    if name in TEACHERS:
+        return TEACHERS[name]()
+    parts = name.split("-")
+    if len(parts) == 3 and parts[0] == "random" and parts[1].isdigit() and parts[2].isdigit() and int(parts[1]) >= 1:
+        return random_teacher(int(parts[2]), int(parts[1]))
+    raise UserInputError(f"unknown teacher {name!r}; the family: {', '.join(FAMILY)}; its variants: "
+                         f"{', '.join(VARIANTS)}; or random-K-SEED (K modes, at least 1)")
+
+
 def bench_sets(name: str, sizes, trials: int):
     """The memory benchmark's sets (scripts/bench_memory_teachers.py, and the scripts that measure
     on the same ones): per size and trial, ``(teacher, steps, trial, train, test)``, the training
-    sample seeded by ``1000 * trial + steps`` and one test stream of 3000 steps (seed 999)."""
-    teacher = TEACHERS[name]()
+    sample seeded by ``1000 * trial + steps`` and one test stream of 3000 steps (seed 999), for
+    the teacher :func:`teacher_named` gives (so scripts/random_teachers.py's too)."""
+    teacher = teacher_named(name)
     world = teacher.world()
     test = sample(teacher, 3000, seed=999, world=world)
     for steps in sizes:
