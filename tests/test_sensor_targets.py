@@ -68,13 +68,17 @@ def test_the_gap_at_3000_steps_is_the_counts_sampling_error():
     reactive table, sqrt(sum_o (1 - sum_a Psi[o, a]^2) / (3 n)) = 0.0126 at 3000; on realistic
     noise PPR does exactly as well as the counting oracle that knows the teacher is reactive, the
     best reactive predictor of the noisy reading is within 0.001 of the floor (the history is worth
-    next to nothing: the rank PPR needs does not grow), and the gap shrinks as 1/sqrt(n)."""
+    next to nothing: the rank PPR needs does not grow), and the gap shrinks as 1/sqrt(n).
+
+    Trials: 30 per size. The last check has 2.5 standard errors of room with 30 (four times the
+    data at 0.0022 +- 0.0007 against 0.7 times 0.0060 +- 0.0007) as with 60 (0.0018 +- 0.0005
+    against 0.7 times 0.0049 +- 0.0006), at half the suite's longest test."""
     n = 3000
     bound = np.sqrt((1 - (OBSTACLE_NORMAL ** 2).sum(axis=1)).sum() / (3 * n))
     ideal = _gaps(default_sensor("ideal"), n, 30, 7)
     assert np.allclose(ideal["floor"], 0.0, atol=1e-9)
     assert 0.85 * bound < ideal["ppr"].mean() < 1.1 * bound
-    noisy = _gaps(default_sensor("realistic"), n, 60, 8)
+    noisy = _gaps(default_sensor("realistic"), n, 30, 8)
     assert abs(noisy["ppr"].mean() - noisy["oracle"].mean()) < 0.001
     # the counts' error is there under noise too (the gap is below it: RMSDs do not add)
     assert 0.3 * bound < noisy["oracle"].mean() < bound
@@ -86,7 +90,7 @@ def test_the_gap_at_3000_steps_is_the_counts_sampling_error():
         worth.append(evaluate(limit, test.data.episodes, test.distributions)["rmsd"]
                      - floor.evaluate(test.data.episodes, test.distributions)["rmsd"])
     assert abs(np.mean(worth)) < 0.001
-    four = _gaps(default_sensor("realistic"), 4 * n, 60, 8)
+    four = _gaps(default_sensor("realistic"), 4 * n, 30, 8)
     assert four["ppr"].mean() < 0.7 * noisy["ppr"].mean()
 
 
