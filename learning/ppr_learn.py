@@ -369,9 +369,9 @@ class PPRLearner:
             if merge_on:
                 if merged is None:
                     merged = merge_candidates(split, self.max_core_tests)
-                    if em is not None:
-                        em.add_machine(merged, self.max_core_tests)
                     self.merge_scores_ = merged.scores
+                if em is not None:  # every size: the folds against the counts choose among them
+                    em.add_every_machine(merged, self.max_core_tests)
                 alpha_merge, machine_gain = machine_over_counts(split[1], best_scores, merged, folds)
             if em is not None and one_test:  # not where the counts were kept over more tests
                 em_gain = em_over_counts(em, best_scores, folds)

@@ -774,6 +774,7 @@ class EMCandidate:
         self.scores = controllers.get(self.n_modes)
         self.machine_modes = self._fewest({k: lp for k, (_, lp) in machines.items()})
         self.machine, self.machine_scores = machines.get(self.machine_modes, (None, None))
+        self.machines = machines  # per number of modes learned: (its machine, held-out scores per node)
 
     def _fewest(self, node_scores: dict[int, np.ndarray]) -> int | None:
         if not node_scores:
@@ -792,10 +793,33 @@ class EMCandidate:
     def add_machine(self, merged: MergeCandidates, max_core_tests: int) -> None:
         """The machine made from the mode controller, as a candidate beside the merged ones (key
         :class:`ModesMachine`), within the bounds :func:`merge_candidates` applies."""
-        m = self.machine
-        if m is None or m.n_states == 1 or m.n_states > max_core_tests:
+        if self.machine_modes is not None:
+            self._add(merged, self.machine_modes, max_core_tests)
+
+    def add_every_machine(self, merged: MergeCandidates, max_core_tests: int) -> None:
+        """Where the counts are the model to beat: the machine of every number of modes learned,
+        each a candidate of its own (:meth:`add_machine`'s bounds), and not only the fewest
+        within one standard error on the fifth. There each must beat the counts by
+        ``ONE_TEST_MARGIN`` standard errors over five folds (:func:`machine_over_counts`), and
+        the largest such gain chooses among them.
+
+        Why: the fifth's rule picks among machines it cannot tell apart on a fifth of the
+        steps, and the fewest it picks may not beat the counts where a larger one does. On
+        second-right-flip at 3000 steps (the bench's second set) the fifth scored 2, 3 and 4
+        modes' machines at -365.0, -362.6 and -364.1 and kept 2, which five folds put 1.1
+        standard errors above the counts; 3's machine is 4.6 above them, and the default went
+        from the counts (0.080 RMSD; the oracle 0.026) to it (0.045). Three candidates instead
+        of one raise the chance that one passes the margin by luck: on the family's reactive
+        null (72 sets of 300 to 6000 steps) none does (docs/ppr.md, "Every machine size against
+        the counts")."""
+        for k in self.machines:
+            self._add(merged, k, max_core_tests)
+
+    def _add(self, merged: MergeCandidates, n_modes: int, max_core_tests: int) -> None:
+        m, scores = self.machines[n_modes]
+        if m.n_states == 1 or m.n_states > max_core_tests:
             return
-        if any(_same_scores(lp, self.machine_scores) for lp in merged.node_scores.values()):
+        if any(_same_scores(lp, scores) for lp in merged.node_scores.values()):
             # the same machine merged: one candidate, the merged one, whose folds merge as the
             # fifth's four fifths were (on two-back at 30,000 steps, second set, the machine
             # made from the mode controller of 5 modes, learned on the folds, lost five folds to
@@ -803,7 +827,7 @@ class EMCandidate:
             # oracle's 0.0063); where no level splits all the episodes into as many states, its
             # fit on them is this one's (final_machine)
             return
-        merged.add(ModesMachine(self.machine_modes), m, self.val_tree)
+        merged.add(ModesMachine(n_modes), m, self.val_tree)
 
 
 def em_over_counts(em: EMCandidate, counts_scores: np.ndarray, folds: OtherFolds) -> float:

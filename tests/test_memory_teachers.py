@@ -114,26 +114,29 @@ def test_random_switch_is_over_twice_the_oracle_even_in_the_true_class_from_the_
     assert bound == pytest.approx(oracle_rmsd, rel=1e-6)
 
 
-@pytest.mark.slow  # two default fits of 3000 steps and their merges, about 10 s
-def test_a_memory_that_counts_is_within_the_data_but_not_found_by_the_default():
+@pytest.mark.slow  # three default fits of 3000 steps and their merges, about 15 s alone
+def test_a_memory_that_counts_is_found_by_the_machines_not_by_discovery_or_merging(monkeypatch):
     """second-right-flip (a variant): the mode flips on every second right turn, so the memory is
     the mode and a count of right turns, 4 states, and the two states of a mode act alike until
     the next right turn. At 3000 steps (the bench's first two sets) the teacher's own form started
     at the truth is the oracle (its moves are a function of the history), so the data allow the
-    oracle's RMSD; but the default does not keep the 4 states: discovery proposes at most 2 core
-    tests (the truth's PPR has 4), merging the histories gives fewer than 4 states at every level,
-    and the machine grown by splitting states, which reaches the teacher's likelihood
-    (tests/test_ppr_merge.py), is not preferred on the fifth of 600 steps, so the default stays
-    above twice the oracle (2.28 over six sets, 2.96 before the grown machines;
-    scripts/bench_memory_teachers.py; docs/ppr.md, "A memory that counts")."""
+    oracle's RMSD. Discovery proposes at most 2 core tests (the truth's PPR has 4) and merging
+    the histories gives fewer than 4 states at every level; the machines grown by splitting
+    states (tests/test_ppr_merge.py) are what the default keeps, within twice the oracle. On the
+    second set that takes every machine size as a candidate against the counts
+    (``EMCandidate.add_every_machine``): the fifth's own choice among them, the fewest within one
+    standard error, is 2 states, which does not beat the counts over five folds, and with it
+    alone the default keeps the counts at three times the oracle (docs/ppr.md, "Every machine
+    size against the counts"; 2.28 times the oracle over the bench's six sets before, 1.89
+    after)."""
+    import learning.ppr_select as ps
     from learning.counting import PrefixTree
     from learning.ppr_learn import PPRLearner
     from learning.ppr_merge import merge_states
-    from learning.ppr_select import MERGE_ALPHAS
     from sim.memory_teachers import bench_sets
 
     best, bound, default = [], [], []
-    for teacher, _, _, train, test in bench_sets("second-right-flip", [3000], 2):
+    for teacher, _, trial, train, test in bench_sets("second-right-flip", [3000], 2):
         def score(model, test=test):
             return evaluate(model, test.data.episodes, test.distributions)["rmsd"]
 
@@ -142,10 +145,17 @@ def test_a_memory_that_counts_is_within_the_data_but_not_found_by_the_default():
         learner = PPRLearner().fit(train.data)
         default.append(score(learner.model_))
         assert len(learner.discovered_tests_) <= 2
+        assert learner.kept_ == "machine" and learner.n_states_ == 3
         tree = PrefixTree.from_episodes(train.data)
-        assert max(merge_states(tree, a).n_states for a in MERGE_ALPHAS) < teacher.n_states == 4
+        assert max(merge_states(tree, a).n_states for a in ps.MERGE_ALPHAS) < teacher.n_states == 4
+        if trial == 1:
+            monkeypatch.setattr(ps.EMCandidate, "add_every_machine", ps.EMCandidate.add_machine)
+            fifths_choice = PPRLearner().fit(train.data)
+            monkeypatch.undo()
+            assert fifths_choice.kept_ == "ppr" and fifths_choice.rank_ == 1
+            assert score(fifths_choice.model_) > 2.5 * best[-1] and default[-1] < 2.0 * best[-1]
     assert np.mean(bound) == pytest.approx(np.mean(best), rel=1e-3)
-    assert np.mean(best) < 0.03 and np.mean(default) > 2.0 * np.mean(best)
+    assert np.mean(best) < 0.03 and np.mean(default) < 2.0 * np.mean(best)
 
 
 # -- the default learner on the family (docs/ppr.md, scripts/bench_memory_teachers.py) ---------
