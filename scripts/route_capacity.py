@@ -141,4 +141,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    from wheelchair_ppr.parallel import one_blas_thread
+
+    with one_blas_thread():  # as the command line runs: the same models on any machine
+        raise SystemExit(main())

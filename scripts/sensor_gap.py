@@ -134,4 +134,7 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    from wheelchair_ppr.parallel import one_blas_thread
+
+    with one_blas_thread():  # as the command line runs: the same models on any machine
+        main()

@@ -70,3 +70,14 @@ def test_random_teachers_says_which_switch_is_wrong(args, says, tmp_path):
     result = subprocess.run([sys.executable, str(script), *args], cwd=tmp_path, capture_output=True,
                             text=True, timeout=120)
     assert result.returncode == 2 and says in result.stderr and "Traceback" not in result.stderr
+
+
+def test_scripts_that_fit_learners_run_one_blas_thread():
+    """A script that fits a learner runs it on one BLAS thread, as the command line does: with
+    OpenBLAS's own threads the learners' choices can follow other last bits (another model than
+    the command line's), and beside another process on a 2-core machine one default fit of
+    two-back at 10,000 steps took three times as long (docs/ppr.md, "Speed")."""
+    fitting = [s for s in SCRIPTS if any(word in s.read_text() for word in ("Learner", ".fit("))]
+    assert len(fitting) >= 10
+    unpinned = [s.name for s in fitting if "with one_blas_thread()" not in s.read_text()]
+    assert not unpinned, unpinned
