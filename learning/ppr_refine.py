@@ -72,7 +72,7 @@ class TreeLikelihood:
         # per level, how its rows add into their parents, in row order (as np.add.at and the
         # sparse product before it did), so the gradient is the same bit for bit: where each row
         # has a parent of its own, (the parents, None), as a slice where they are one run of nodes;
-        # else (the parents, each row's place among them) for np.add.at
+        # else (the parents, each row's place among them) for a bincount in row order
         self.scatter = []
         for _idx, parent, _key in levels:
             parents, place = np.unique(parent, return_inverse=True)
@@ -150,9 +150,10 @@ class TreeLikelihood:
             if place is None:
                 dP[parents] += back
             else:
-                into = np.zeros((len(parents), k))
-                np.add.at(into, place, back)
-                dP[parents] += into
+                # each parent's cell summed from zero in row order, as np.add.at would, at a
+                # fraction of its cost: a row's k entries go to cells place * k + 0 .. k - 1
+                cells = (place[:, None] * k + np.arange(k)).ravel()
+                dP[parents] += np.bincount(cells, weights=back.ravel(), minlength=len(parents) * k).reshape(-1, k)
         # d M for every node at once: sum over the nodes of each (o, a) of outer(a, p(parent))
         a_all = np.concatenate(grads[::-1])
         outer = (a_all[:, :, None] * P.take(self.all_parent, axis=0)[:, None, :]).reshape(len(a_all), -1)
