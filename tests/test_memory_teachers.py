@@ -208,6 +208,7 @@ def _scores(name: str, steps: int, baum_welch: bool = True) -> dict:
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("memory_scores")  # one worker: the fits of _scores shared
 @pytest.mark.parametrize("name", sorted(FAMILY))
 def test_default_beats_baum_welch_and_counting(name):
     """At 6000 steps the default is better than Baum-Welch with the teacher's states and far
@@ -223,6 +224,7 @@ DETERMINISTIC = ["flip", "two-back", "three-mode", "grid-flip"]
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("memory_scores")  # one worker: the fits of _scores shared
 @pytest.mark.parametrize("name, steps", [(n, 3000) for n in DETERMINISTIC]
                          + [("flip", 30_000), ("grid-flip", 30_000), ("grid-flip", 1000)])
 def test_deterministic_mode_teachers_within_twice_the_oracle(name, steps):
@@ -264,6 +266,7 @@ def test_a_variant_at_1000_steps_is_within_twice_the_oracle_over_twenty_training
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("memory_scores")  # one worker: the fits of _scores shared
 @pytest.mark.parametrize("name", ["flip", "three-mode", "grid-flip"])
 def test_ratio_to_the_oracle_does_not_grow_with_data(name):
     """flip: 1.37 at 6000 steps, 1.43 at 30000; three-mode and grid-flip 1.00 and 1.00 (means of
