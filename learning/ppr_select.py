@@ -739,7 +739,9 @@ class EMCandidate:
     ``machine_scores`` of the machine made from it (:func:`learning.ppr_merge.machine_of_modes`;
     None where no number is tried), each the fewest modes within one standard error of its best
     (:func:`within_one_se`, the rule the number of core tests is chosen by). ``fifth_scores``
-    holds the totals, by number of modes: (controller, machine). Chosen once and shared by every
+    holds the totals, by number of modes: (controller, machine), and ``machines`` each number's
+    machine with its scores per node (:meth:`add_every_machine` offers them all where the counts
+    are the model to beat). Chosen once and shared by every
     comparison the candidates enter; the folds learn them with those numbers of modes.
     ``mode_counts`` are the numbers of modes to try (None: :func:`em_mode_counts` of ``data``).
 
