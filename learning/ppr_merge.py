@@ -313,11 +313,10 @@ def refine_many(tree: PrefixTree, deltas: np.ndarray, max_rounds: int = 50) -> l
     most of a start's time on the short episodes of the memory teachers; the splits that grow a
     machine (:func:`grow`) try tens of starts on one tree. Starts are taken ``REFINE_ELEMENTS``
     tables' entries at a time (their states times the tree's nodes), which bounds the memory."""
-    R, K = deltas.shape[:2]
+    R, K, n_obs, n_act = deltas.shape
     chunk = max(1, REFINE_ELEMENTS // (K * max(tree.n_nodes, 1)))
     if R > chunk:
         return [m for r0 in range(0, R, chunk) for m in refine_many(tree, deltas[r0:r0 + chunk], max_rounds)]
-    R, K, n_obs, n_act = deltas.shape
     pooled = np.asarray(tree.pooled, dtype=np.float64)
     nodes, levels = _levels(tree)
     into = _parents(tree)
@@ -325,12 +324,6 @@ def refine_many(tree: PrefixTree, deltas: np.ndarray, max_rounds: int = 50) -> l
     w = tree.count.astype(np.float64)
     states = np.arange(K)
     in_order = np.array_equal(nodes, np.arange(1, tree.n_nodes))
-
-    def assign(delta):  # (r, K, O, A) -> (r, n_nodes)
-        return _node_states(tree, levels, delta)
-
-    def counted(state):  # (r, n_nodes) -> (r, K, O, A)
-        return _state_counts(tree, nodes, state, K)
 
     def log_likelihoods(counts):  # each run's as _counted_log_likelihood gives it alone
         got = [_counted_log_likelihood(c, pooled) for c in counts]
@@ -342,8 +335,8 @@ def refine_many(tree: PrefixTree, deltas: np.ndarray, max_rounds: int = 50) -> l
     active = _first_of_each(delta, np.arange(R), same_as)
     state = np.zeros((R, tree.n_nodes), dtype=np.int64)
     ll, pi = np.zeros(R), np.zeros((R, K, n_obs, n_act))
-    state[active] = assign(delta[active])
-    ll[active], pi[active] = log_likelihoods(counted(state[active]))
+    state[active] = _node_states(tree, levels, delta[active])
+    ll[active], pi[active] = log_likelihoods(_state_counts(tree, nodes, state[active], K))
     for _ in range(max_rounds):
         if not len(active):
             break
@@ -381,8 +374,8 @@ def refine_many(tree: PrefixTree, deltas: np.ndarray, max_rounds: int = 50) -> l
         better = top > current + 1e-9
         moving = better.reshape(r, -1).any(axis=1)
         trial = np.where(better, best, d)
-        trial_state = assign(trial)
-        new_ll, new_pi = log_likelihoods(counted(trial_state))
+        trial_state = _node_states(tree, levels, trial)
+        new_ll, new_pi = log_likelihoods(_state_counts(tree, nodes, trial_state, K))
         worse = moving & (new_ll <= ll[active] + 1e-9)  # the changes interact: the single best one alone
         for i in np.flatnonzero(worse):
             cell_i = np.unravel_index(np.argmax(np.where(better[i], top[i] - current[i], -np.inf)), better[i].shape)
@@ -390,8 +383,8 @@ def refine_many(tree: PrefixTree, deltas: np.ndarray, max_rounds: int = 50) -> l
             trial[i][cell_i] = best[i][cell_i]
         if worse.any():
             again = np.flatnonzero(worse)
-            trial_state[again] = assign(trial[again])
-            new_ll[again], new_pi[again] = log_likelihoods(counted(trial_state[again]))
+            trial_state[again] = _node_states(tree, levels, trial[again])
+            new_ll[again], new_pi[again] = log_likelihoods(_state_counts(tree, nodes, trial_state[again], K))
         gained = moving & (new_ll > ll[active] + 1e-9)
         keep = active[gained]
         delta[keep], state[keep], ll[keep], pi[keep] = trial[gained], trial_state[gained], new_ll[gained], new_pi[gained]
