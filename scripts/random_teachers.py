@@ -5,8 +5,10 @@ The family and its variants were written by hand, so a learner could fit their k
 the next one (second-right-flip did; docs/ppr.md, "A memory that counts"). Here each teacher has
 ``--modes`` modes, Pr(a | s, o) from a flat Dirichlet and deterministic moves drawn at random
 (its memory is a function of the history, so the oracle is what the data allow a learner told
-the modes), in the synthetic world of 3 observations, 8-step episodes; teacher k of a number of
-modes is drawn with seed ``--first-seed + k``. Per teacher and size: the default's RMSD on 3000
+the modes), by default in the synthetic world of 3 observations, 8-step episodes, 30% of the
+(mode, observation, action) moving the mode (``--world``, ``--length``, ``--move`` change them:
+other kinds of teacher than the learner was built on); teacher k of a number of modes is drawn
+with seed ``--first-seed + k``. Per teacher and size: the default's RMSD on 3000
 fresh steps, the oracle's and the per-observation counts' (``refine=False, merge=False,
 context=False``: the learner without memory), means over ``--trials`` training sets (seeds
 1000 trial + steps), the ratio default / oracle and what the default kept. Then, per size, how
@@ -14,6 +16,7 @@ many teachers meet issue 11's 2x where their oracle is below 0.03, and the worst
 
     .venv/bin/python scripts/random_teachers.py                            # 2..4 modes, 3000 steps
     .venv/bin/python scripts/random_teachers.py --modes 4 --count 10 --sizes 3000,10000
+    .venv/bin/python scripts/random_teachers.py --modes 2,3 --count 2 --first-seed 10000 --world ring2
 """
 
 from __future__ import annotations
@@ -33,6 +36,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--first-seed", type=int, default=0, help="seed of each number's first teacher")
     parser.add_argument("--sizes", default="3000", help="comma-separated training steps (default 3000)")
     parser.add_argument("--trials", type=int, default=2, help="training sets per teacher and size (default 2)")
+    parser.add_argument("--world", default="ring3", choices=["ring3", "ring2", "grid"],
+                        help="the world the teachers act in: the synthetic ring of 3 or 2 observations, or the "
+                             "grid seen through obstacle (default ring3)")
+    parser.add_argument("--length", type=int, default=8, help="steps per episode (default 8)")
+    parser.add_argument("--move", type=float, default=0.3,
+                        help="share of (mode, observation, action) that move the mode (default 0.3)")
     args = parser.parse_args(argv)
     parsed = []
     for flag, text in (("--modes", args.modes), ("--sizes", args.sizes)):
@@ -41,21 +50,24 @@ def main(argv: list[str] | None = None) -> int:
         except UserInputError as e:  # step_counts speaks of sizes; say which switch is wrong
             parser.error(f"{flag}: {e}")
     modes, sizes = parsed
-    if args.count < 1 or args.trials < 1:
-        parser.error("--count and --trials must be at least 1")
+    if args.count < 1 or args.trials < 1 or args.length < 1:
+        parser.error("--count, --trials and --length must be at least 1")
+    if not 0.0 <= args.move <= 1.0:
+        parser.error(f"--move must be in [0, 1], got {args.move}")
     from learning.metrics import evaluate
     from learning.ppr_learn import PPRLearner
-    from sim.memory_teachers import bench_sets, oracle
+    from sim.memory_teachers import bench_sets, oracle, random_teacher
 
     def score(model, test):
         return evaluate(model, test.data.episodes, test.distributions)["rmsd"]
 
-    print(f"{'teacher':<14} {'steps':>6} {'default':>8} {'oracle':>8} {'counts':>8} {'ratio':>6}  kept")
+    print(f"{'teacher':<24} {'steps':>6} {'default':>8} {'oracle':>8} {'counts':>8} {'ratio':>6}  kept")
     rows = []
     for k in modes:
         for i in range(args.count):
             # the memory bench's sets of the teacher random_teacher names so: per size, the trials
-            sets = bench_sets(f"random-{k}-{args.first_seed + i}", sizes, args.trials)
+            name = random_teacher(args.first_seed + i, k, args.move, args.length, args.world).name
+            sets = bench_sets(name, sizes, args.trials)
             for steps in sizes:
                 got, kept = [], []
                 for teacher, _, _, train, test in (next(sets) for _ in range(args.trials)):
@@ -66,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
                     kept.append(f"{learner.kept_} {learner.rank_}")
                 default, best, plain = np.mean(got, axis=0)
                 rows.append((steps, default / best, best))
-                print(f"{teacher.name:<14} {steps:>6} {default:>8.4f} {best:>8.4f} {plain:>8.4f} "
+                print(f"{teacher.name:<24} {steps:>6} {default:>8.4f} {best:>8.4f} {plain:>8.4f} "
                       f"{default / best:>6.2f}  {', '.join(kept)}", flush=True)
     for steps in sizes:
         ratios = [(r, b) for s, r, b in rows if s == steps]

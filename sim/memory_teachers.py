@@ -339,35 +339,78 @@ VARIANTS: dict[str, Callable[[], MemoryTeacher]] = {
 TEACHERS = FAMILY | VARIANTS
 
 
-def random_teacher(seed: int, n_modes: int, move: float = 0.3, episode_length: int = 8) -> MemoryTeacher:
-    """A teacher drawn at random, in the synthetic world of 3 observations: ``n_modes`` modes,
+#: The worlds a teacher drawn at random may act in (:func:`random_teacher`), by the name its
+#: own name ends with (none: ``ring3``).
+RANDOM_WORLDS: dict[str, Callable[[], object]] = {
+    "ring3": lambda: synthetic_world(3),
+    "ring2": lambda: synthetic_world(2),
+    "grid": GridHiddenWorld,
+}
+
+
+def random_teacher(seed: int, n_modes: int, move: float = 0.3, episode_length: int = 8,
+                   world: str = "ring3") -> MemoryTeacher:
+    """A teacher drawn at random, in the world ``world`` of :data:`RANDOM_WORLDS` (the synthetic
+    ring of 3 or 2 observations, or the grid seen through ``obstacle``): ``n_modes`` modes,
     Pr(a | s, o) from a flat Dirichlet, and deterministic moves (its memory is a function of the
     history): after each (s, o, a) it moves, with probability ``move`` when drawn, to another mode
-    drawn uniformly, else stays. Starts in mode 0. The same ``seed`` gives the same teacher."""
+    drawn uniformly, else stays. Starts in mode 0. The same arguments give the same teacher, named
+    as :func:`teacher_named` reads it back."""
     if n_modes < 1:
         raise UserInputError(f"n_modes must be at least 1, got {n_modes}")
     if not 0.0 <= move <= 1.0:
         raise UserInputError(f"move must be in [0, 1], got {move}")
+    if episode_length < 1:
+        raise UserInputError(f"episode_length must be at least 1, got {episode_length}")
+    if world not in RANDOM_WORLDS:
+        raise UserInputError(f"unknown world {world!r}; the worlds: {', '.join(RANDOM_WORLDS)}")
     rng = np.random.default_rng(seed)
-    n_obs, n_act = 3, len(ACTIONS)
+    n_obs, n_act = (2 if world == "ring2" else 3), len(ACTIONS)
     pi = rng.dirichlet(np.ones(n_act), size=(n_modes, n_obs))
     moves = rng.random((n_modes, n_obs, n_act)) < move
     other = (np.arange(n_modes)[:, None, None] + rng.integers(1, max(n_modes, 2), size=moves.shape)) % n_modes
     target = np.where(moves & (n_modes > 1), other, np.arange(n_modes)[:, None, None])
     T = np.eye(n_modes)[target]
-    return MemoryTeacher(f"random-{n_modes}-{seed}", pi, T, np.eye(n_modes)[0], synthetic_world, episode_length)
+    name = f"random-{n_modes}-{seed}" + "".join(
+        part for part, default in ((f"-{world}", "-ring3"), (f"-len{episode_length}", "-len8"), (f"-move{move:g}", "-move0.3"))
+        if part != default)
+    return MemoryTeacher(name, pi, T, np.eye(n_modes)[0], RANDOM_WORLDS[world], episode_length)
+
+
+def _random_teacher_named(name: str) -> MemoryTeacher | None:
+    """:func:`random_teacher` of a name ``random-K-SEED[-WORLD][-lenN][-moveP]``, or None."""
+    parts = name.split("-")
+    if len(parts) < 3 or parts[0] != "random" or not (parts[1].isdigit() and parts[2].isdigit()) or int(parts[1]) < 1:
+        return None
+    options: dict = {}
+    for part in parts[3:]:
+        try:
+            if part in RANDOM_WORLDS and "world" not in options:
+                options["world"] = part
+            elif part.startswith("len") and "episode_length" not in options:
+                options["episode_length"] = int(part[3:])
+            elif part.startswith("move") and "move" not in options:
+                options["move"] = float(part[4:])
+            else:
+                return None
+        except ValueError:
+            return None
+    return random_teacher(int(parts[2]), int(parts[1]), **options)
 
 
 def teacher_named(name: str) -> MemoryTeacher:
     """The teacher of :data:`TEACHERS` called ``name``, or the one :func:`random_teacher` names
-    ``random-K-SEED`` (K modes, its seed); a :class:`UserInputError` says which names there are."""
+    ``random-K-SEED`` (K modes, its seed), with ``-ring2`` or ``-grid`` after it for another world,
+    ``-lenN`` for episodes of N steps and ``-moveP`` for the share of moves P; a
+    :class:`UserInputError` says which names there are."""
     if name in TEACHERS:
         return TEACHERS[name]()
-    parts = name.split("-")
-    if len(parts) == 3 and parts[0] == "random" and parts[1].isdigit() and parts[2].isdigit() and int(parts[1]) >= 1:
-        return random_teacher(int(parts[2]), int(parts[1]))
+    teacher = _random_teacher_named(name)
+    if teacher is not None:
+        return teacher
     raise UserInputError(f"unknown teacher {name!r}; the family: {', '.join(FAMILY)}; its variants: "
-                         f"{', '.join(VARIANTS)}; or random-K-SEED (K modes, at least 1)")
+                         f"{', '.join(VARIANTS)}; or random-K-SEED[-WORLD][-lenN][-moveP] (K modes, at "
+                         f"least 1; WORLD one of {', '.join(RANDOM_WORLDS)})")
 
 
 def bench_sets(name: str, sizes, trials: int):

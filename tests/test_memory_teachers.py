@@ -68,6 +68,30 @@ def test_random_teachers_are_seeded_and_their_memory_is_a_function_of_the_histor
         random_teacher(0, 2, move=1.5)
 
 
+@pytest.mark.parametrize("world, n_obs", [("ring3", 3), ("ring2", 2), ("grid", 3)])
+def test_a_random_teachers_name_gives_it_back_in_every_world(world, n_obs):
+    """random_teacher in each world of RANDOM_WORLDS, with its episode length and share of moves:
+    the name it is given is read back by teacher_named as the same teacher (the scripts' and the
+    bench's sets are named so), its observations are the world's, and a name with a part no
+    teacher has is refused with the names there are."""
+    from learning.errors import UserInputError
+    from sim.memory_teachers import random_teacher, teacher_named
+
+    for length, move in ((8, 0.3), (16, 0.6)):
+        a = random_teacher(10001, 3, move, length, world)
+        b = teacher_named(a.name)
+        assert b.name == a.name and b.episode_length == length == a.episode_length
+        assert np.array_equal(a.pi, b.pi) and np.array_equal(a.T, b.T) and a.pi.shape == (3, n_obs, 3)
+        data = sample(b, 160, seed=0).data
+        assert data.n_observations == n_obs and {len(e) for e in data.episodes} == {length}
+    assert teacher_named("random-3-4").name == "random-3-4"  # the ring of 3, 8 steps, 0.3: no suffix
+    for bad in ("random-2-1-moon", "random-2-1-ring2-ring2", "random-2-1-lenx"):
+        with pytest.raises(UserInputError, match="random-K-SEED"):
+            teacher_named(bad)
+    with pytest.raises(UserInputError, match="world"):
+        random_teacher(0, 2, world="moon")
+
+
 def test_sampling_is_reproducible():
     a, b = (sample(FAMILY["random-switch"](), 1200, seed=7) for _ in range(2))
     assert all(np.array_equal(x, y) for x, y in zip(a.data.episodes, b.data.episodes))
@@ -156,6 +180,7 @@ def test_a_memory_that_counts_is_found_by_the_machines_not_by_discovery_or_mergi
             assert score(fifths_choice.model_) > 2.5 * best[-1] and default[-1] < 2.0 * best[-1]
     assert np.mean(bound) == pytest.approx(np.mean(best), rel=1e-3)
     assert np.mean(best) < 0.03 and np.mean(default) < 2.0 * np.mean(best)
+
 
 
 # -- the default learner on the family (docs/ppr.md, scripts/bench_memory_teachers.py) ---------

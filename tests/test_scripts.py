@@ -64,7 +64,8 @@ def test_em_work_cap_says_what_is_wrong_with_its_switches(value, says, tmp_path)
 
 
 @pytest.mark.parametrize("args, says", [(["--modes", "0"], "--modes"), (["--sizes", "a"], "--sizes"),
-                                        (["--count", "0"], "--count")])
+                                        (["--count", "0"], "--count"), (["--world", "moon"], "--world"),
+                                        (["--length", "0"], "--length"), (["--move", "2"], "--move")])
 def test_random_teachers_says_which_switch_is_wrong(args, says, tmp_path):
     script = SCRIPTS[0].parent / "random_teachers.py"
     result = subprocess.run([sys.executable, str(script), *args], cwd=tmp_path, capture_output=True,
