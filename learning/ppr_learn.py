@@ -294,7 +294,7 @@ class PPRLearner:
         merged = None
         # the mode controller by EM, and its machine, on the fifth (each number of modes learned once)
         mode_counts = em_mode_counts(data) if em_on and split is not None and (merge_on or context_on) else []
-        em = EMCandidate(data, split, mode_counts) if mode_counts else None
+        em = EMCandidate(data, split, mode_counts, depth) if mode_counts else None
         if held_out and split is not None and merge_on:
             # merged histories against the refined PPR, on the same held-out fifth
             progress("merging histories")

@@ -513,7 +513,8 @@ def controller_fold_scores(fit: EpisodeSet, split: tuple[PrefixTree, PrefixTree]
 
 
 def _confirmed(gain: tuple[float, float]) -> bool:
-    """Whether a gain over the counts summed over five folds is beyond ``ONE_TEST_MARGIN``
+    """Whether a held-out gain (over the counts summed over five folds, or of one machine over
+    another on the fifth, :meth:`EMCandidate.modes_over_folds`) is beyond ``ONE_TEST_MARGIN``
     standard errors."""
     total, var = gain
     return bool(total > ONE_TEST_MARGIN * np.sqrt(var))
@@ -743,7 +744,8 @@ class EMCandidate:
     machine with its scores per node (:meth:`add_every_machine` offers them all where the counts
     are the model to beat). Chosen once and shared by every
     comparison the candidates enter; the folds learn them with those numbers of modes.
-    ``mode_counts`` are the numbers of modes to try (None: :func:`em_mode_counts` of ``data``).
+    ``mode_counts`` are the numbers of modes to try (None: :func:`em_mode_counts` of ``data``),
+    ``depth`` the depth of the folds' prefix trees (the learner's; None: every step).
 
     Why chosen and not fixed: a teacher of three or four modes is predicted by the mode controller
     of two at three to five times the oracle's RMSD, and the fifth picks the teacher's number on
@@ -753,8 +755,9 @@ class EMCandidate:
     (three-mode at 1000 steps, second set: four modes scored best and predict at 0.104, where
     the oracle is at 0.036)."""
 
-    def __init__(self, data: EpisodeSet, split: tuple[PrefixTree, PrefixTree], mode_counts=None) -> None:
-        self.data, (fit_tree, self.val_tree) = data, split
+    def __init__(self, data: EpisodeSet, split: tuple[PrefixTree, PrefixTree], mode_counts=None,
+                 depth=None) -> None:
+        self.data, (fit_tree, self.val_tree), self.depth = data, split, depth
         val_tree = self.val_tree
         fit = four_fifths(data)
         seen = _Seen.of(fit)
@@ -794,9 +797,41 @@ class EMCandidate:
 
     def add_machine(self, merged: MergeCandidates, max_core_tests: int) -> None:
         """The machine made from the mode controller, as a candidate beside the merged ones (key
-        :class:`ModesMachine`), within the bounds :func:`merge_candidates` applies."""
-        if self.machine_modes is not None:
-            self._add(merged, self.machine_modes, max_core_tests)
+        :class:`ModesMachine`), within the bounds :func:`merge_candidates` applies: of the
+        number of modes :meth:`modes_over_folds` chooses."""
+        modes = self.modes_over_folds()
+        if modes is not None:
+            self._add(merged, modes, max_core_tests)
+
+    def modes_over_folds(self) -> int | None:
+        """The number of modes of the machine candidate: the fifth's (``machine_modes``) unless
+        a machine of fewer modes is within ``ONE_TEST_MARGIN`` standard errors of its machine on
+        the fifth; then, of those numbers and the fifth's, the fewest whose machine is within one
+        standard error of the best's over five folds (:func:`fewest_within_one_se`, each number's
+        machine learned on a fold's four fifths as on the fifth's).
+
+        Why: the fifth tells machines of close sizes apart by a few steps, and more modes than
+        the teacher's fit its noise. On a 2-mode teacher of the ring world with 2 observations at
+        3000 steps (drawn at random, not one the learner was built on; docs/ppr.md, "The
+        machine's number of modes over five folds") it put the machine of 3 modes 1.4 above that
+        of 2 on both training sets, beyond one standard error, and the default kept it at 2.6 and
+        2.1 times the oracle's RMSD; five folds put the machine of 2 modes, the oracle's equal on
+        fresh steps, ahead. Why only towards fewer modes: the folds cost a fit of each machine on
+        four more folds, and they are asked only where the fifth's case for more modes is weak."""
+        chosen = self.machine_modes
+        if chosen is None:
+            return None
+        count, scores = self.val_tree.count, self.machines[chosen][1]
+        close = [k for k in sorted(self.machines) if k < chosen
+                 and not _confirmed(_gain(count, scores, self.machines[k][1]))]
+        if not close:
+            return chosen
+        close.append(chosen)
+        folds = [(count, [self.machines[k][1] for k in close])]
+        for fit, held in other_fold_sets(self.data):
+            split = PrefixTree.from_episodes(fit, self.depth), PrefixTree.from_episodes(held, self.depth)
+            folds.append((split[1].count, [machine_scores(fit, split, ModesMachine(k)) for k in close]))
+        return close[fewest_within_one_se(folds) - 1]
 
     def add_every_machine(self, merged: MergeCandidates, max_core_tests: int) -> None:
         """Where the counts are the model to beat: the machine of every number of modes learned,

@@ -173,7 +173,8 @@ def test_a_memory_that_counts_is_found_by_the_machines_not_by_discovery_or_mergi
         tree = PrefixTree.from_episodes(train.data)
         assert max(merge_states(tree, a).n_states for a in ps.MERGE_ALPHAS) < teacher.n_states == 4
         if trial == 1:
-            monkeypatch.setattr(ps.EMCandidate, "add_every_machine", ps.EMCandidate.add_machine)
+            monkeypatch.setattr(ps.EMCandidate, "add_every_machine",  # the fifth's one machine size
+                                lambda em, merged, most: em._add(merged, em.machine_modes, most))
             fifths_choice = PPRLearner().fit(train.data)
             monkeypatch.undo()
             assert fifths_choice.kept_ == "ppr" and fifths_choice.rank_ == 1
@@ -181,6 +182,40 @@ def test_a_memory_that_counts_is_found_by_the_machines_not_by_discovery_or_mergi
     assert np.mean(bound) == pytest.approx(np.mean(best), rel=1e-3)
     assert np.mean(best) < 0.03 and np.mean(default) < 2.0 * np.mean(best)
 
+
+@pytest.mark.slow  # four default fits of 3000 steps, about 25 s alone
+def test_the_machines_number_of_modes_is_chosen_over_five_folds_where_the_fifth_is_not_sure(monkeypatch):
+    """A teacher of 2 modes drawn at random in the ring of 2 observations (``random-2-10001-ring2``,
+    a kind the learner was not built on), at 3000 steps, the bench's two sets: discovery proposes 2
+    core tests, and on both sets the fifth scores the EM candidate's machine of 3 modes above
+    that of 2 by more than one standard error. Its choice kept 3 states, at 2.6 and 2.1 times the
+    oracle's RMSD; the machine of 2 modes learned on all the episodes is the oracle's equal. Five
+    folds over the numbers the fifth is not sure of (``EMCandidate.modes_over_folds``) choose 2:
+    the default is within twice the oracle as a mean over the two sets (docs/ppr.md, "The
+    machine's number of modes over five folds")."""
+    import learning.ppr_select as ps
+    from learning.ppr_learn import PPRLearner
+    from sim.memory_teachers import bench_sets
+
+    best, default, fifths = [], [], []
+    for teacher, _, _, train, test in bench_sets("random-2-10001-ring2", [3000], 2):
+        def score(model, test=test):
+            return evaluate(model, test.data.episodes, test.distributions)["rmsd"]
+
+        data = train.data
+        em = ps.EMCandidate(data, ps.held_out_split(data, None))
+        assert em.machine_modes == 3 and em.modes_over_folds() == 2
+        best.append(score(oracle(teacher, train)))
+        learner = PPRLearner().fit(data)
+        assert len(learner.discovered_tests_) == 2 and (learner.kept_ != "machine" or learner.n_states_ == 2)
+        default.append(score(learner.model_))
+        monkeypatch.setattr(ps.EMCandidate, "modes_over_folds", lambda em: em.machine_modes)
+        fifth = PPRLearner().fit(data)
+        monkeypatch.undo()
+        assert fifth.kept_ == "machine" and fifth.n_states_ == 3
+        fifths.append(score(fifth.model_))
+    assert np.mean(best) < 0.03
+    assert np.mean(default) < 2.0 * np.mean(best) < np.mean(fifths)
 
 
 # -- the default learner on the family (docs/ppr.md, scripts/bench_memory_teachers.py) ---------
