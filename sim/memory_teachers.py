@@ -372,7 +372,7 @@ def random_teacher(seed: int, n_modes: int, move: float = 0.3, episode_length: i
     target = np.where(moves & (n_modes > 1), other, np.arange(n_modes)[:, None, None])
     T = np.eye(n_modes)[target]
     name = f"random-{n_modes}-{seed}" + "".join(
-        part for part, default in ((f"-{world}", "-ring3"), (f"-len{episode_length}", "-len8"), (f"-move{move:g}", "-move0.3"))
+        part for part, default in ((f"-{world}", "-ring3"), (f"-len{episode_length}", "-len8"), (f"-move{float(move)!r}", "-move0.3"))
         if part != default)
     return MemoryTeacher(name, pi, T, np.eye(n_modes)[0], RANDOM_WORLDS[world], episode_length)
 

@@ -77,7 +77,7 @@ def test_a_random_teachers_name_gives_it_back_in_every_world(world, n_obs):
     from learning.errors import UserInputError
     from sim.memory_teachers import random_teacher, teacher_named
 
-    for length, move in ((8, 0.3), (16, 0.6)):
+    for length, move in ((8, 0.3), (16, 0.6), (5, 0.123456789)):  # every digit of the share in the name
         a = random_teacher(10001, 3, move, length, world)
         b = teacher_named(a.name)
         assert b.name == a.name and b.episode_length == length == a.episode_length
