@@ -413,6 +413,15 @@ class PPRLearner:
             # since the PPR's rank was chosen on that same fifth (docs/ppr.md)
             alpha_merge = machine_over_ppr(data, depth, split, best_scores, merged, tests, self.max_history,
                                            self.refit_iterations, self.refine_iterations, refine_on)
+        if (em is not None and not (one_test or counts_kept) and isinstance(alpha_merge, ModesMachine)
+                and alpha_merge.n_modes == em.machine_modes):
+            # the machine of the mode controller kept against the refined PPR: its number of modes
+            # by five folds where the fifth is not sure of it against fewer (docs/ppr.md, "The
+            # machine's number of modes over five folds")
+            modes = em.modes_over_folds()
+            if modes != alpha_merge.n_modes:
+                alpha_merge = ModesMachine(modes)
+                merged.add(alpha_merge, em.machines[modes][0], split[1])  # scored on the fifth too (merge_scores_)
         self.merge_alpha_ = alpha_merge
         if lp is not None:
             self.context_score_ = float((split[1].count * lp).sum())

@@ -797,18 +797,19 @@ class EMCandidate:
 
     def add_machine(self, merged: MergeCandidates, max_core_tests: int) -> None:
         """The machine made from the mode controller, as a candidate beside the merged ones (key
-        :class:`ModesMachine`), within the bounds :func:`merge_candidates` applies: of the
-        number of modes :meth:`modes_over_folds` chooses."""
-        modes = self.modes_over_folds()
-        if modes is not None:
-            self._add(merged, modes, max_core_tests)
+        :class:`ModesMachine`), within the bounds :func:`merge_candidates` applies (where it is
+        kept, the learner relearns it with :meth:`modes_over_folds`' number of modes)."""
+        if self.machine_modes is not None:
+            self._add(merged, self.machine_modes, max_core_tests)
 
     def modes_over_folds(self) -> int | None:
-        """The number of modes of the machine candidate: the fifth's (``machine_modes``) unless
-        a machine of fewer modes is within ``ONE_TEST_MARGIN`` standard errors of its machine on
-        the fifth; then, of those numbers and the fifth's, the fewest whose machine is within one
-        standard error of the best's over five folds (:func:`fewest_within_one_se`, each number's
-        machine learned on a fold's four fifths as on the fifth's).
+        """The number of modes of the machine made from the mode controller, where that machine
+        (of the fifth's number, :meth:`add_machine`) is kept against the refined PPR of two or
+        more core tests: the fifth's (``machine_modes``) unless a machine of fewer modes is
+        within ``ONE_TEST_MARGIN`` standard errors of its machine on the fifth; then, of those
+        numbers and the fifth's, the fewest whose machine is within one standard error of the
+        best's over five folds (:func:`fewest_within_one_se`, each number's machine learned on a
+        fold's four fifths as on the fifth's).
 
         Why: the fifth tells machines of close sizes apart by a few steps, and more modes than
         the teacher's fit its noise. On a 2-mode teacher of the ring world with 2 observations at
@@ -816,8 +817,9 @@ class EMCandidate:
         machine's number of modes over five folds") it put the machine of 3 modes 1.4 above that
         of 2 on both training sets, beyond one standard error, and the default kept it at 2.6 and
         2.1 times the oracle's RMSD; five folds put the machine of 2 modes, the oracle's equal on
-        fresh steps, ahead. Why only towards fewer modes: the folds cost a fit of each machine on
-        four more folds, and they are asked only where the fifth's case for more modes is weak."""
+        fresh steps, ahead. Why only towards fewer modes, and only for the machine kept: the folds
+        cost an EM fit of each number on four more folds (asked of every machine candidate, they
+        took 45 of 179 s in three tests of the suite whose models they did not change)."""
         chosen = self.machine_modes
         if chosen is None:
             return None

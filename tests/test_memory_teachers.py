@@ -189,10 +189,11 @@ def test_the_machines_number_of_modes_is_chosen_over_five_folds_where_the_fifth_
     a kind the learner was not built on), at 3000 steps, the bench's two sets: discovery proposes 2
     core tests, and on both sets the fifth scores the EM candidate's machine of 3 modes above
     that of 2 by more than one standard error. Its choice kept 3 states, at 2.6 and 2.1 times the
-    oracle's RMSD; the machine of 2 modes learned on all the episodes is the oracle's equal. Five
-    folds over the numbers the fifth is not sure of (``EMCandidate.modes_over_folds``) choose 2:
-    the default is within twice the oracle as a mean over the two sets (docs/ppr.md, "The
-    machine's number of modes over five folds")."""
+    oracle's RMSD; the machine of 2 modes learned on all the episodes is the oracle's equal. Where
+    the machine is kept, five folds over the numbers the fifth is not sure of
+    (``EMCandidate.modes_over_folds``) choose 2: the default keeps 2 states on both sets, within
+    twice the oracle as a mean over the two (docs/ppr.md, "The machine's number of modes over
+    five folds")."""
     import learning.ppr_select as ps
     from learning.ppr_learn import PPRLearner
     from sim.memory_teachers import bench_sets
@@ -207,7 +208,7 @@ def test_the_machines_number_of_modes_is_chosen_over_five_folds_where_the_fifth_
         assert em.machine_modes == 3 and em.modes_over_folds() == 2
         best.append(score(oracle(teacher, train)))
         learner = PPRLearner().fit(data)
-        assert len(learner.discovered_tests_) == 2 and (learner.kept_ != "machine" or learner.n_states_ == 2)
+        assert len(learner.discovered_tests_) == 2 and learner.kept_ == "machine" and learner.n_states_ == 2
         default.append(score(learner.model_))
         monkeypatch.setattr(ps.EMCandidate, "modes_over_folds", lambda em: em.machine_modes)
         fifth = PPRLearner().fit(data)
