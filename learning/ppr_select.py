@@ -819,7 +819,7 @@ class EMCandidate:
         2.1 times the oracle's RMSD; five folds put the machine of 2 modes, the oracle's equal on
         fresh steps, ahead. Why only towards fewer modes, and only for the machine kept: the folds
         cost an EM fit of each number on four more folds (asked of every machine candidate, they
-        took 45 of 179 s in three tests of the suite whose models they did not change)."""
+        took 45 of 179 s in four tests of the suite whose models they did not change)."""
         chosen = self.machine_modes
         if chosen is None:
             return None
