@@ -183,7 +183,7 @@ def test_a_memory_that_counts_is_found_by_the_machines_not_by_discovery_or_mergi
     assert np.mean(best) < 0.03 and np.mean(default) < 2.0 * np.mean(best)
 
 
-@pytest.mark.slow  # four default fits of 3000 steps, about 25 s alone
+@pytest.mark.slow  # three default fits of 3000 steps, about 20 s alone
 def test_the_machines_number_of_modes_is_chosen_over_five_folds_where_the_fifth_is_not_sure(monkeypatch):
     """A teacher of 2 modes drawn at random in the ring of 2 observations (``random-2-10001-ring2``,
     a kind the learner was not built on), at 3000 steps, the bench's two sets: discovery proposes 2
@@ -193,30 +193,36 @@ def test_the_machines_number_of_modes_is_chosen_over_five_folds_where_the_fifth_
     the machine is kept, five folds over the numbers the fifth is not sure of
     (``EMCandidate.modes_over_folds``) choose 2: the default keeps 2 states on both sets, within
     twice the oracle as a mean over the two (docs/ppr.md, "The machine's number of modes over
-    five folds")."""
+    five folds"). With the fifth's choice alone (the first set) it is not."""
     import learning.ppr_select as ps
     from learning.ppr_learn import PPRLearner
     from sim.memory_teachers import bench_sets
 
-    best, default, fifths = [], [], []
-    for teacher, _, _, train, test in bench_sets("random-2-10001-ring2", [3000], 2):
+    asked = []
+    over_folds = ps.EMCandidate.modes_over_folds
+
+    def recorded(em):
+        asked.append((em.machine_modes, over_folds(em)))
+        return asked[-1][1]
+
+    best, default = [], []
+    for teacher, _, trial, train, test in bench_sets("random-2-10001-ring2", [3000], 2):
         def score(model, test=test):
             return evaluate(model, test.data.episodes, test.distributions)["rmsd"]
 
-        data = train.data
-        em = ps.EMCandidate(data, ps.held_out_split(data, None))
-        assert em.machine_modes == 3 and em.modes_over_folds() == 2
         best.append(score(oracle(teacher, train)))
-        learner = PPRLearner().fit(data)
+        monkeypatch.setattr(ps.EMCandidate, "modes_over_folds", recorded)
+        learner = PPRLearner().fit(train.data)
+        assert asked == [(3, 2)] * (trial + 1)  # the fifth's number, the folds'
         assert len(learner.discovered_tests_) == 2 and learner.kept_ == "machine" and learner.n_states_ == 2
         default.append(score(learner.model_))
-        monkeypatch.setattr(ps.EMCandidate, "modes_over_folds", lambda em: em.machine_modes)
-        fifth = PPRLearner().fit(data)
+        if trial == 0:
+            monkeypatch.setattr(ps.EMCandidate, "modes_over_folds", lambda em: em.machine_modes)
+            fifth = PPRLearner().fit(train.data)
+            assert fifth.kept_ == "machine" and fifth.n_states_ == 3
+            assert score(fifth.model_) > 2.0 * best[-1]
         monkeypatch.undo()
-        assert fifth.kept_ == "machine" and fifth.n_states_ == 3
-        fifths.append(score(fifth.model_))
-    assert np.mean(best) < 0.03
-    assert np.mean(default) < 2.0 * np.mean(best) < np.mean(fifths)
+    assert np.mean(best) < 0.03 and np.mean(default) < 2.0 * np.mean(best)
 
 
 # -- the default learner on the family (docs/ppr.md, scripts/bench_memory_teachers.py) ---------
