@@ -172,11 +172,18 @@ def other_fold_sets(data: EpisodeSet):
             yield sets
 
 
+def fold_splits(data: EpisodeSet, depth):
+    """Per fold 1 to 4, empty ones skipped: the episodes learned on and the (learned on, held
+    out) prefix trees of depth ``depth``."""
+    for fit, held in other_fold_sets(data):
+        yield fit, (PrefixTree.from_episodes(fit, depth), PrefixTree.from_episodes(held, depth))
+
+
 def other_folds(data: EpisodeSet, depth):
     """The (learned on, held out) trees of folds 1 to 4, empty ones skipped: with the fixed
     fifth, five-fold cross-validation."""
-    for fit, held in other_fold_sets(data):
-        yield PrefixTree.from_episodes(fit, depth), PrefixTree.from_episodes(held, depth)
+    for _fit, split in fold_splits(data, depth):
+        yield split
 
 
 def held_out_scores(val_tree: PrefixTree, initial, m_oa, m_oaq) -> np.ndarray:
@@ -484,10 +491,7 @@ class OtherFolds:
     def splits(self) -> list:
         """Per fold 1 to 4: (episodes learned on, (learned on, held out) trees, baseline's scores per node)."""
         if self._splits is None:
-            self._splits = []
-            for fit, held in other_fold_sets(self.data):
-                split = PrefixTree.from_episodes(fit, self.depth), PrefixTree.from_episodes(held, self.depth)
-                self._splits.append((fit, split, self.base(fit, split)))
+            self._splits = [(fit, split, self.base(fit, split)) for fit, split in fold_splits(self.data, self.depth)]
         return self._splits
 
     def gain(self, first: tuple[float, float], node_scores_of) -> tuple[float, float]:
@@ -830,8 +834,7 @@ class EMCandidate:
             return chosen
         close.append(chosen)
         folds = [(count, [self.machines[k][1] for k in close])]
-        for fit, held in other_fold_sets(self.data):
-            split = PrefixTree.from_episodes(fit, self.depth), PrefixTree.from_episodes(held, self.depth)
+        for fit, split in fold_splits(self.data, self.depth):
             folds.append((split[1].count, [machine_scores(fit, split, ModesMachine(k)) for k in close]))
         return close[fewest_within_one_se(folds) - 1]
 

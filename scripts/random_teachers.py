@@ -28,7 +28,7 @@ import numpy as np
 
 def main(argv: list[str] | None = None) -> int:
     from learning.errors import UserInputError
-    from sim.memory_teachers import step_counts
+    from sim.memory_teachers import RANDOM_WORLDS, step_counts
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--modes", default="2,3,4", help="comma-separated numbers of modes (default 2,3,4)")
@@ -36,7 +36,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--first-seed", type=int, default=0, help="seed of each number's first teacher")
     parser.add_argument("--sizes", default="3000", help="comma-separated training steps (default 3000)")
     parser.add_argument("--trials", type=int, default=2, help="training sets per teacher and size (default 2)")
-    parser.add_argument("--world", default="ring3", choices=["ring3", "ring2", "grid"],
+    parser.add_argument("--world", default="ring3", choices=list(RANDOM_WORLDS),
                         help="the world the teachers act in: the synthetic ring of 3 or 2 observations, or the "
                              "grid seen through obstacle (default ring3)")
     parser.add_argument("--length", type=int, default=8, help="steps per episode (default 8)")

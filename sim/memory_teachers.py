@@ -365,7 +365,7 @@ def random_teacher(seed: int, n_modes: int, move: float = 0.3, episode_length: i
     if world not in RANDOM_WORLDS:
         raise UserInputError(f"unknown world {world!r}; the worlds: {', '.join(RANDOM_WORLDS)}")
     rng = np.random.default_rng(seed)
-    n_obs, n_act = (2 if world == "ring2" else 3), len(ACTIONS)
+    n_obs, n_act = len(RANDOM_WORLDS[world]().observations), len(ACTIONS)
     pi = rng.dirichlet(np.ones(n_act), size=(n_modes, n_obs))
     moves = rng.random((n_modes, n_obs, n_act)) < move
     other = (np.arange(n_modes)[:, None, None] + rng.integers(1, max(n_modes, 2), size=moves.shape)) % n_modes
