@@ -65,6 +65,7 @@ from learning.ppr_select import (
     one_test_folds,
     one_test_scores,
     ranks_over_folds,
+    same_size_over_folds,
     select_rank,
     silent,
     tests_scores,
@@ -422,6 +423,12 @@ class PPRLearner:
             if modes != alpha_merge.n_modes:
                 alpha_merge = ModesMachine(modes)
                 merged.add(alpha_merge, em.machines[modes][0], split[1])  # scored on the fifth too (merge_scores_)
+        if (alpha_merge is not None and data is not None and not (one_test or counts_kept)
+                and alpha_merge in merged.sizes):
+            # a machine kept: of those of its size the fifth cannot tell from it, the best over
+            # five folds (docs/ppr.md, "Machines of one size over five folds"); where the counts
+            # are the model to beat, five folds judged every machine already
+            alpha_merge = same_size_over_folds(data, depth, split, merged, alpha_merge)
         self.merge_alpha_ = alpha_merge
         if lp is not None:
             self.context_score_ = float((split[1].count * lp).sum())

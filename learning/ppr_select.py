@@ -810,33 +810,38 @@ class EMCandidate:
         """The number of modes of the machine made from the mode controller, where that machine
         (of the fifth's number, :meth:`add_machine`) is kept against the refined PPR of two or
         more core tests: the fifth's (``machine_modes``) unless a machine of fewer modes is
-        within ``ONE_TEST_MARGIN`` standard errors of its machine on the fifth; then, of those
-        numbers and the fifth's, the fewest whose machine is within one standard error of the
-        best's over five folds (:func:`fewest_within_one_se`, each number's machine learned on a
-        fold's four fifths as on the fifth's).
+        within ``ONE_TEST_MARGIN`` standard errors of its machine on the fifth, or one of more
+        modes scored above it there; then, of those numbers and the fifth's, the fewest whose
+        machine is within one standard error of the best's over five folds
+        (:func:`fewest_within_one_se`, each number's machine learned on a fold's four fifths as
+        on the fifth's).
 
-        Why: the fifth tells machines of close sizes apart by a few steps, and more modes than
-        the teacher's fit its noise. On a 2-mode teacher of the ring world with 2 observations at
+        Why: the fifth tells machines of close sizes apart by a few steps. More modes than the
+        teacher's fit its noise: on a 2-mode teacher of the ring world with 2 observations at
         3000 steps (drawn at random, not one the learner was built on; docs/ppr.md, "The
         machine's number of modes over five folds") it put the machine of 3 modes 1.4 above that
         of 2 on both training sets, beyond one standard error, and the default kept it at 2.6 and
         2.1 times the oracle's RMSD; five folds put the machine of 2 modes, the oracle's equal on
-        fresh steps, ahead. Why only towards fewer modes, and only for the machine kept: the folds
-        cost an EM fit of each number on four more folds (asked of every machine candidate, they
-        took 45 of 179 s in four tests of the suite whose models they did not change)."""
+        fresh steps, ahead. And fewer than the teacher's miss its memory: on a 3-mode teacher of
+        the grid world at 10,000 steps the fifth's rule kept 2 modes, 0.5 below 3's on the
+        fifth, at 1.8 times the oracle; five folds put 3 ahead by 22.9 +- 5.7 (1.2 times). Why
+        only for the machine kept: the folds cost an EM fit of each number on four more folds
+        (asked of every machine candidate, they took 45 of 179 s in four tests of the suite
+        whose models they did not change)."""
         chosen = self.machine_modes
         if chosen is None:
             return None
         count, scores = self.val_tree.count, self.machines[chosen][1]
-        close = [k for k in sorted(self.machines) if k < chosen
+        fewer = [k for k in sorted(self.machines) if k < chosen
                  and not _confirmed(_gain(count, scores, self.machines[k][1]))]
-        if not close:
+        more = [k for k in sorted(self.machines) if k > chosen and _gain(count, self.machines[k][1], scores)[0] > 0]
+        numbers = fewer + [chosen] + more
+        if numbers == [chosen]:
             return chosen
-        close.append(chosen)
-        folds = [(count, [self.machines[k][1] for k in close])]
+        folds = [(count, [self.machines[k][1] for k in numbers])]
         for fit, split in fold_splits(self.data, self.depth):
-            folds.append((split[1].count, [machine_scores(fit, split, ModesMachine(k)) for k in close]))
-        return close[fewest_within_one_se(folds) - 1]
+            folds.append((split[1].count, [machine_scores(fit, split, ModesMachine(k)) for k in numbers]))
+        return numbers[fewest_within_one_se(folds) - 1]
 
     def add_every_machine(self, merged: MergeCandidates, max_core_tests: int) -> None:
         """Where the counts are the model to beat: the machine of every number of modes learned,
@@ -1152,6 +1157,34 @@ class ContextCandidate:
         if by_folds:
             return lp, not _beats(val_tree.count, best_scores, lp)
         return lp, fifth(val_tree.count, lp, best_scores)
+
+
+def same_size_over_folds(data: EpisodeSet, depth, split: tuple[PrefixTree, PrefixTree],
+                         merged: MergeCandidates, key):
+    """Of the machine candidate ``key`` and those of ``merged`` with as many states that the
+    fifth cannot tell from it (none beyond one standard error below, :func:`within_one_se`),
+    the one with the highest held-out score summed over five folds (each learned on a fold's
+    four fifths as on the fifth's, :func:`machine_scores`); ``key`` where it has no such rival.
+
+    Why: machines of one size have as many free parameters, so :func:`choose` keeps the higher
+    on the fifth, by however little. On a 3-mode teacher of the grid world at 10,000 steps
+    (drawn at random, docs/ppr.md, "Machines of one size over five folds") the fifth put the
+    merged machine of 3 states 0.4 above the machine of the mode controller of 3 modes; five
+    folds put the latter ahead by 8.0 +- 4.5, and learned on all the episodes it predicts at
+    0.0131 against the merged one's 0.0264 (the oracle 0.0102). Not the likelier of the two on
+    all the episodes: that picks the other way where five folds and fresh steps agree with the
+    fifth (a 4-mode teacher at 3000 steps: 0.2 nats likelier, 0.0355 against 0.0306)."""
+    count, K = split[1].count, merged.sizes[key]
+    rivals = [k for k in merged.sizes if k != key and merged.sizes[k] == K
+              and within_one_se(count, merged.node_scores[key], merged.node_scores[k])]
+    if not rivals:
+        return key
+    keys = [key] + rivals
+    folds = [(count, [merged.node_scores[k] for k in keys])]
+    for fit, fold in fold_splits(data, depth):
+        folds.append((fold[1].count, [machine_scores(fit, fold, k) for k in keys]))
+    totals = fold_totals(folds)
+    return keys[int(np.argmax(totals))]
 
 
 def final_machine(tree: PrefixTree, alpha: float, n_states: int, data: EpisodeSet | None = None) -> StateMachine:
