@@ -419,7 +419,7 @@ class PPRLearner:
             # the machine of the mode controller kept against the refined PPR: its number of modes
             # by five folds where the fifth is not sure of it against fewer (docs/ppr.md, "The
             # machine's number of modes over five folds")
-            modes = em.modes_over_folds()
+            modes = em.modes_over_folds(self.max_core_tests)
             if modes != alpha_merge.n_modes:
                 alpha_merge = ModesMachine(modes)
                 merged.add(alpha_merge, em.machines[modes][0], split[1])  # scored on the fifth too (merge_scores_)

@@ -806,12 +806,13 @@ class EMCandidate:
         if self.machine_modes is not None:
             self._add(merged, self.machine_modes, max_core_tests)
 
-    def modes_over_folds(self) -> int | None:
+    def modes_over_folds(self, max_core_tests: int | None = None) -> int | None:
         """The number of modes of the machine made from the mode controller, where that machine
         (of the fifth's number, :meth:`add_machine`) is kept against the refined PPR of two or
         more core tests: the fifth's (``machine_modes``) unless a machine of fewer modes is
         within ``ONE_TEST_MARGIN`` standard errors of its machine on the fifth, or one of more
-        modes scored above it there; then, of those numbers and the fifth's, the fewest whose
+        modes (and at most ``max_core_tests`` states, :meth:`add_machine`'s bound) scored above
+        it there; then, of those numbers and the fifth's, the fewest whose
         machine is within one standard error of the best's over five folds
         (:func:`fewest_within_one_se`, each number's machine learned on a fold's four fifths as
         on the fifth's).
@@ -834,7 +835,8 @@ class EMCandidate:
         count, scores = self.val_tree.count, self.machines[chosen][1]
         fewer = [k for k in sorted(self.machines) if k < chosen
                  and not _confirmed(_gain(count, scores, self.machines[k][1]))]
-        more = [k for k in sorted(self.machines) if k > chosen and _gain(count, self.machines[k][1], scores)[0] > 0]
+        more = [k for k in sorted(self.machines) if k > chosen and _gain(count, self.machines[k][1], scores)[0] > 0
+                and (max_core_tests is None or self.machines[k][0].n_states <= max_core_tests)]
         numbers = fewer + [chosen] + more
         if numbers == [chosen]:
             return chosen

@@ -201,8 +201,8 @@ def test_the_machines_number_of_modes_is_chosen_over_five_folds_where_the_fifth_
     asked = []
     over_folds = ps.EMCandidate.modes_over_folds
 
-    def recorded(em):
-        asked.append((em.machine_modes, over_folds(em)))
+    def recorded(em, *bound):
+        asked.append((em.machine_modes, over_folds(em, *bound)))
         return asked[-1][1]
 
     best, default = [], []
@@ -217,7 +217,7 @@ def test_the_machines_number_of_modes_is_chosen_over_five_folds_where_the_fifth_
         assert len(learner.discovered_tests_) == 2 and learner.kept_ == "machine" and learner.n_states_ == 2
         default.append(score(learner.model_))
         if trial == 0:
-            monkeypatch.setattr(ps.EMCandidate, "modes_over_folds", lambda em: em.machine_modes)
+            monkeypatch.setattr(ps.EMCandidate, "modes_over_folds", lambda em, *bound: em.machine_modes)
             fifth = PPRLearner().fit(train.data)
             assert fifth.kept_ == "machine" and fifth.n_states_ == 3
             assert score(fifth.model_) > 2.0 * best[-1]
@@ -250,8 +250,8 @@ def test_on_the_grid_five_folds_choose_among_the_machines_the_fifth_cannot_tell_
     same_size, modes = [], []
     over_folds, of_one_size = ps.EMCandidate.modes_over_folds, pl.same_size_over_folds
 
-    def recorded_modes(em):
-        modes.append((em.machine_modes, over_folds(em)))
+    def recorded_modes(em, *bound):
+        modes.append((em.machine_modes, over_folds(em, *bound)))
         return modes[-1][1]
 
     def recorded_size(data, depth, split, merged, key):

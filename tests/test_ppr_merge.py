@@ -269,6 +269,68 @@ def test_the_machine_is_judged_over_folds_only_where_the_fifth_is_not_sure(faked
     assert sel.machine_over_ppr(data, None, split, ppr, merged, tests, None, 20, 300, True) == 0.01
 
 
+def _fold_scores_by_key(monkeypatch, sel, per_key):
+    """``machine_scores`` replaced: each candidate key's held-out scores on a fold are its entry of
+    ``per_key`` (a constant per node); the keys asked are returned in a list."""
+    asked = []
+
+    def scores(fit, split, key):
+        asked.append(key)
+        return np.full(len(split[1].count), per_key[key])
+
+    monkeypatch.setattr(sel, "machine_scores", scores)
+    return asked
+
+
+def _machine(n_states: int) -> StateMachine:
+    return StateMachine(np.full((n_states, 1, 1), 1.0), np.zeros((n_states, 1, 1), dtype=int))
+
+
+def test_the_folds_choose_the_number_of_modes_towards_more_where_the_fifth_scores_more_above(monkeypatch):
+    """:meth:`EMCandidate.modes_over_folds`: a number of more modes joins the folds only where its
+    machine scored above the fifth's choice on the fifth (and fits ``max_core_tests``); the folds'
+    sums then pick the fewest within one standard error of the best."""
+    import learning.ppr_select as sel
+
+    data = sample(FAMILY["flip"](), 1000, seed=3).data
+    split = sel.held_out_split(data, None)
+    n = len(split[1].count)
+    noise = np.random.default_rng(4).normal(0.0, 0.01, n)
+    em = sel.EMCandidate.__new__(sel.EMCandidate)  # its machines' scores on the fifth, without EM
+    em.data, em.val_tree, em.depth, em.machine_modes = data, split[1], None, 2
+    em.machines = {2: (_machine(2), noise), 3: (_machine(3), noise + 0.001), 4: (_machine(4), noise - 0.05)}
+    asked = _fold_scores_by_key(monkeypatch, sel, {sel.ModesMachine(2): -0.5, sel.ModesMachine(3): 0.0})
+    assert em.modes_over_folds() == 3  # 3 a point per node ahead on four folds
+    assert set(asked) == {sel.ModesMachine(2), sel.ModesMachine(3)}  # 4, below on the fifth, not asked
+    asked.clear()
+    assert em.modes_over_folds(max_core_tests=2) == 2 and asked == []  # 3 states are too many
+    em.machines[3] = (_machine(3), noise - 0.001)  # below the choice on the fifth: no fold is run
+    assert em.modes_over_folds() == 2 and asked == []
+
+
+def test_machines_of_one_size_the_fifth_cannot_tell_apart_are_chosen_over_five_folds(monkeypatch):
+    """:func:`same_size_over_folds`: the kept machine's rivals are the candidates of as many states
+    not more than one standard error below it on the fifth; the highest five-fold sum is kept,
+    and with no rival no fold is run."""
+    import learning.ppr_select as sel
+
+    data = sample(FAMILY["flip"](), 1000, seed=3).data
+    split = sel.held_out_split(data, None)
+    n = len(split[1].count)
+    rng = np.random.default_rng(5)
+    merged = sel.MergeCandidates()
+    for key, states, offset in ((1e-6, 3, 0.0), (1e-2, 3, 0.0), (sel.ModesMachine(3), 3, -0.05),
+                                (1e-3, 4, 0.01)):  # as often ahead as behind, or a point behind
+        merged.node_scores[key], merged.sizes[key] = rng.normal(offset, 0.01, n), states
+    count, lp = split[1].count, merged.node_scores
+    assert sel.within_one_se(count, lp[1e-6], lp[1e-2]) and not sel.within_one_se(count, lp[1e-6], lp[sel.ModesMachine(3)])
+    asked = _fold_scores_by_key(monkeypatch, sel, {1e-6: -0.5, 1e-2: 0.0})
+    assert sel.same_size_over_folds(data, None, split, merged, 1e-6) == 1e-2
+    assert set(asked) == {1e-6, 1e-2}  # the 3-mode machine far below, the 4-state one another size
+    asked.clear()
+    assert sel.same_size_over_folds(data, None, split, merged, 1e-3) == 1e-3 and asked == []
+
+
 def test_the_mode_controller_is_kept_by_the_one_standard_error_rule_over_five_folds(faked_folds):
     """:func:`em_beats_choice`: where the fixed fifth finds the mode controller worse than the
     choice (the refined PPR or the context controller) by more than ONE_TEST_MARGIN standard
