@@ -225,23 +225,23 @@ def test_the_machines_number_of_modes_is_chosen_over_five_folds_where_the_fifth_
     assert np.mean(best) < 0.03 and np.mean(default) < 2.0 * np.mean(best)
 
 
-@pytest.mark.slow  # two default fits of 10,000 grid steps, about 40 s alone
+@pytest.mark.slow  # two default fits of grid steps (10,000 and 3000), about 50 s alone
 def test_on_the_grid_five_folds_choose_among_the_machines_the_fifth_cannot_tell_apart(monkeypatch):
-    """A teacher of 3 modes drawn at random in the grid world (``random-3-10001-grid``, a kind
-    the learner was not built on), at 10,000 steps, the bench's two sets; each missed twice the
-    oracle for a reason of its own (2.12 as a mean over the two).
+    """Teachers drawn at random in the grid world, a kind the learner was not built on; on each
+    set below the default was more than twice the oracle's RMSD (2.6 and 3.5 times) for a choice
+    the fifth made by a few steps.
 
-    - First set: the fifth put the merged machine of 3 states 0.4 above the machine of the mode
-      controller of 3 modes, and :func:`learning.ppr_select.choose` keeps the higher of machines
-      of one size (0.0264 learned on all the episodes, the oracle 0.0102). Five folds
-      (``same_size_over_folds``) choose the mode controller's (docs/ppr.md, "Machines of one
-      size over five folds").
-    - Second set: the fifth's one-standard-error rule keeps the machine of 2 modes, 0.5 below 3's
-      on the fifth; five folds asked towards more modes too (``EMCandidate.modes_over_folds``)
-      choose 3.
+    - ``random-3-10001-grid`` at 10,000 steps, first set: the fifth put the merged machine of 3
+      states 0.4 above the machine of the mode controller of 3 modes, and
+      :func:`learning.ppr_select.choose` keeps the higher of machines of one size (0.0264 learned
+      on all the episodes, the oracle 0.0102). Five folds (``same_size_over_folds``) choose the
+      mode controller's (docs/ppr.md, "Machines of one size over five folds").
+    - ``random-4-20001-grid`` at 3000 steps, second set: the fifth's one-standard-error rule kept
+      the machine of 3 modes where 4's scored above it; five folds asked towards more modes too
+      (``EMCandidate.modes_over_folds``) choose 4.
 
     Both answers are recorded from the learner's own calls; the default is then within twice
-    the oracle as a mean over the two sets."""
+    the oracle on each."""
     import learning.ppr_learn as pl
     import learning.ppr_select as ps
     from learning.ppr_learn import PPRLearner
@@ -260,19 +260,18 @@ def test_on_the_grid_five_folds_choose_among_the_machines_the_fifth_cannot_tell_
 
     monkeypatch.setattr(ps.EMCandidate, "modes_over_folds", recorded_modes)
     monkeypatch.setattr(pl, "same_size_over_folds", recorded_size)
-    best, default = [], []
-    for teacher, _, trial, train, test in bench_sets("random-3-10001-grid", [10000], 2):
+    for name, steps, trial, answers, states in (("random-3-10001-grid", 10000, 0, same_size,
+                                                 [(min(ps.MERGE_ALPHAS), ps.ModesMachine(3))]),
+                                                ("random-4-20001-grid", 3000, 1, modes, [(3, 4)])):
+        teacher, _, _, train, test = list(bench_sets(name, [steps], trial + 1))[trial]
         same_size.clear()
         modes.clear()
         learner = PPRLearner().fit(train.data)
-        assert learner.kept_ == "machine" and learner.n_states_ == 3
-        if trial == 0:
-            assert same_size == [(min(ps.MERGE_ALPHAS), ps.ModesMachine(3))]  # merged, then the folds'
-        else:
-            assert modes == [(2, 3)]  # the fifth's number, the folds'
-        best.append(evaluate(oracle(teacher, train), test.data.episodes, test.distributions)["rmsd"])
-        default.append(evaluate(learner.model_, test.data.episodes, test.distributions)["rmsd"])
-    assert np.mean(best) < 0.03 and np.mean(default) < 2.0 * np.mean(best)
+        assert answers == states  # the fifth's choice, the folds'
+        assert learner.kept_ == "machine" and learner.n_states_ == teacher.pi.shape[0]
+        best = evaluate(oracle(teacher, train), test.data.episodes, test.distributions)["rmsd"]
+        default = evaluate(learner.model_, test.data.episodes, test.distributions)["rmsd"]
+        assert best < 0.03 and default < 2.0 * best
 
 
 # -- the default learner on the family (docs/ppr.md, scripts/bench_memory_teachers.py) ---------
