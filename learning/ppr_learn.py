@@ -423,8 +423,7 @@ class PPRLearner:
             if modes != alpha_merge.n_modes:
                 alpha_merge = ModesMachine(modes)
                 merged.add(alpha_merge, em.machines[modes][0], split[1])  # scored on the fifth too (merge_scores_)
-        if (alpha_merge is not None and data is not None and not (one_test or counts_kept)
-                and alpha_merge in merged.sizes):
+        if alpha_merge is not None and not (one_test or counts_kept):
             # a machine kept: of those of its size the fifth cannot tell from it, the best over
             # five folds (docs/ppr.md, "Machines of one size over five folds"); where the counts
             # are the model to beat, five folds judged every machine already

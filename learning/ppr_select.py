@@ -473,6 +473,18 @@ def machine_scores(fit: EpisodeSet, split: tuple[PrefixTree, PrefixTree], key) -
     return held_out_scores(split[1], initial, m_oa, m_oaq)
 
 
+def machines_over_folds(data: EpisodeSet, depth, val_tree: PrefixTree, fifth_scores: list[np.ndarray],
+                        keys: list) -> list[tuple[np.ndarray, list[np.ndarray]]]:
+    """Five folds of the machine candidates ``keys``, as :func:`fewest_within_one_se` and
+    :func:`fold_totals` take them: the fixed fifth ``val_tree`` with the candidates' scores per
+    node there (``fifth_scores``), then folds 1 to 4, each candidate learned on a fold's four
+    fifths (:func:`machine_scores`)."""
+    folds = [(val_tree.count, list(fifth_scores))]
+    for fit, split in fold_splits(data, depth):
+        folds.append((split[1].count, [machine_scores(fit, split, k) for k in keys]))
+    return folds
+
+
 class OtherFolds:
     """Folds 1 to 4 beside the fixed fifth, for judging candidates against one baseline model
     over five folds: each fold's episodes learned on, its (learned on, held out) trees and the
@@ -840,9 +852,8 @@ class EMCandidate:
         numbers = fewer + [chosen] + more
         if numbers == [chosen]:
             return chosen
-        folds = [(count, [self.machines[k][1] for k in numbers])]
-        for fit, split in fold_splits(self.data, self.depth):
-            folds.append((split[1].count, [machine_scores(fit, split, ModesMachine(k)) for k in numbers]))
+        folds = machines_over_folds(self.data, self.depth, self.val_tree, [self.machines[k][1] for k in numbers],
+                                    [ModesMachine(k) for k in numbers])
         return numbers[fewest_within_one_se(folds) - 1]
 
     def add_every_machine(self, merged: MergeCandidates, max_core_tests: int) -> None:
@@ -1182,11 +1193,8 @@ def same_size_over_folds(data: EpisodeSet, depth, split: tuple[PrefixTree, Prefi
     if not rivals:
         return key
     keys = [key] + rivals
-    folds = [(count, [merged.node_scores[k] for k in keys])]
-    for fit, fold in fold_splits(data, depth):
-        folds.append((fold[1].count, [machine_scores(fit, fold, k) for k in keys]))
-    totals = fold_totals(folds)
-    return keys[int(np.argmax(totals))]
+    folds = machines_over_folds(data, depth, split[1], [merged.node_scores[k] for k in keys], keys)
+    return keys[int(np.argmax(fold_totals(folds)))]
 
 
 def final_machine(tree: PrefixTree, alpha: float, n_states: int, data: EpisodeSet | None = None) -> StateMachine:
