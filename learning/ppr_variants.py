@@ -14,7 +14,10 @@ through a model with few parameters instead, then writes that model *exactly* as
    context may instead remember the observations of its steps alone (the memory of a teacher
    whose state is what it perceived). These five choices come from K-fold cross-validation over
    episodes: the simplest model within ``margin`` nats of the best held-out log-likelihood.
-   Alternatively any :class:`~learning.fsc.FSCModel` (e.g. from Baum-Welch, :func:`fsc_to_ppr`).
+   Where the same folds prefer it, the episodes that begin with one step get a controller of
+   their own (:func:`first_step_machine`: the task a first action tells, remembered for the
+   whole episode). Alternatively any :class:`~learning.fsc.FSCModel` (e.g. from Baum-Welch,
+   :func:`fsc_to_ppr`).
 2. The controller is a linear model of the policy: a state vector x(h) (one-hot over contexts, or
    for an FSC a distribution over (controller state, last action) plus a start state) and
    operators A_oa with Pr(a | h, o) = 1' A_oa x(h) and x(h o a) = A_oa x(h) / Pr(a | h, o). Every
@@ -26,7 +29,8 @@ through a model with few parameters instead, then writes that model *exactly* as
    enters next (column pivoting), until no residual entry exceeds ``tol``. m_oa and m_oaq solve
    the exact linear systems. The PPR then predicts what the controller predicts, to rounding and
    ``tol`` (tests hold it to 1e-9; on pathfinding, where the smoothed contexts make the exact
-   matrix ill-conditioned, agreement is 1e-6 or better, docs/ppr-variants.md).
+   matrix ill-conditioned, agreement is 1e-6 or better, docs/ppr-variants.md). A conversion cut
+   at ``max_core_tests`` weighs each state by its training visits (:meth:`ContextPPRLearner.to_ppr`).
 
 Observations that the data never show share one "unseen" id while learning (the controller
 predicts the uniform distribution for them and forgets its context); their PPR rows are copies.
@@ -59,16 +63,25 @@ class LinearPolicy:
 
     ``apply_t(o, a, u)`` returns A_oa' u (the column of the test o a t from the column ``u`` of
     t); ``x0`` is the state at a reset point; ``basis`` (dim, r), orthonormal columns spanning
-    the reachable states, or None when every coordinate is reachable.
+    the reachable states, or None when every coordinate is reachable; ``scale`` (dim,), with no
+    ``basis``, the weight of each coordinate's entries in the conversion's pivot and least
+    squares (their square roots' scale; None: all alike), which matters only where the
+    conversion is cut (:func:`linear_to_ppr`'s ``max_core_tests``).
     """
 
-    def __init__(self, n_obs: int, n_act: int, x0: np.ndarray, apply_t, basis: np.ndarray | None = None):
+    def __init__(self, n_obs: int, n_act: int, x0: np.ndarray, apply_t, basis: np.ndarray | None = None,
+                 scale: np.ndarray | None = None):
+        if basis is not None and scale is not None:
+            raise ValueError("a basis or a scale, not both")
         self.n_obs, self.n_act = n_obs, n_act
         self.x0 = np.asarray(x0, dtype=np.float64)
         self.apply_t = apply_t
         self.basis = basis
+        self.scale = None if scale is None else np.asarray(scale, dtype=np.float64)
 
     def restrict(self, u: np.ndarray) -> np.ndarray:
+        if self.scale is not None:
+            return self.scale.reshape((-1,) + (1,) * (u.ndim - 1)) * u
         return u if self.basis is None else self.basis.T @ u
 
 
@@ -391,21 +404,23 @@ class ContextTable:
         return {self.keys[g]: counts[g] for g in np.flatnonzero(seen).tolist()}
 
     def held_out_log_likelihood(self, others: np.ndarray, held: list[int], weights: np.ndarray, orders,
-                                smoothings, min_counts, starts=(True, False), floor: float = 0.0) -> np.ndarray:
+                                smoothings, min_counts, starts=(True, False), floor: float = 0.0,
+                                per_step: bool = False) -> np.ndarray:
         """Log-likelihood of the distinct episodes ``held`` (each ``weights[episode]`` times)
         under the back-off predictor of every order, smoothing, minimum count and use of start
-        contexts, an array of that shape, from the counts ``others`` of other episodes.
+        contexts, an array of that shape, from the counts ``others`` of other episodes. With
+        ``per_step``, each step's own log-probability instead (unweighted), on one more last axis
+        over the steps of ``held`` in order (for a few choices: that axis is as long as them).
 
         Each held-out step's chain is its contexts that ``others`` saw (the empty one up, then
         the one reaching the reset point; counts only fall along it, so the known ones come
         first); the back-off along it is then done for all steps at once.
         """
         n_act, kmax = self.n_act, self.order
-        out = np.zeros((len(orders), len(smoothings), len(min_counts), len(starts)))
-        if not held:
-            return out
         held = np.asarray(held, dtype=np.int64)
-        steps = np.concatenate([np.arange(self.begin[u], self.begin[u + 1]) for u in held.tolist()])
+        steps = (np.concatenate([np.arange(self.begin[u], self.begin[u + 1]) for u in held.tolist()])
+                 if len(held) else np.zeros(0, dtype=np.int64))
+        out = np.zeros((len(orders), len(smoothings), len(min_counts), len(starts)) + ((len(steps),) if per_step else ()))
         if not len(steps):
             return out
         total = others.sum(axis=(1, 2))
@@ -451,6 +466,11 @@ class ContextTable:
                 p = np.where(inside_levels[lv], (N_levels[lv] + beta * p) / (N_sums[lv] + beta), p)
                 vals[:, lv] = (1.0 - floor) * p[idx, action] + floor / n_act
             logs = np.log(np.maximum(vals, 1e-12))
+            if per_step:
+                for mi, (chosen, use) in enumerate(backoff):
+                    out[:, si, mi, 1] = logs[idx, chosen]
+                    out[:, si, mi, 0] = np.where(use, logs[idx, length - 1], logs[idx, chosen])
+                continue
             weighted_deepest = weight * logs[idx, length - 1]
             for mi, (chosen, use) in enumerate(backoff):
                 # one row of steps per order, each summed alone (pairwise, as a 1-D sum is)
@@ -601,13 +621,87 @@ class ContextController:
             block = new
         rep = np.zeros(int(block.max()) + 1, dtype=np.int64)
         rep[block[::-1]] = np.arange(S)[::-1]  # the first member of each block
-        small = object.__new__(ContextController)
-        small.states = [self.states[r] for r in rep]
-        small.probs = self.probs[rep]
-        small.next = block[self.next[rep]]
-        small.n_obs, small.n_act, small.order = self.n_obs, self.n_act, self.order
-        small.start = int(block[self.start])
-        return small
+        return ContextController.of_arrays([self.states[r] for r in rep], self.probs[rep],
+                                           block[self.next[rep]], int(block[self.start]), self.order)
+
+    @classmethod
+    def of_arrays(cls, states: list, probs: np.ndarray, nxt: np.ndarray, start: int, order: int) -> ContextController:
+        """The controller of these parts (``probs`` (S, |O|, |A|), ``nxt`` (S, |O| |A|))."""
+        ctl = object.__new__(cls)
+        ctl.states, ctl.probs, ctl.next, ctl.start, ctl.order = states, probs, nxt, int(start), order
+        ctl.n_obs, ctl.n_act = probs.shape[1], probs.shape[2]
+        return ctl
+
+    def visits(self, episodes: list[np.ndarray]) -> np.ndarray:
+        """(S,): how many steps of ``episodes`` (over compact ids) are taken in each state, all
+        episodes advanced together one step at a time."""
+        episodes = [e for e in episodes if len(e)]
+        out = np.zeros(len(self.states))
+        if not episodes:
+            return out
+        lengths = np.array([len(e) for e in episodes])
+        steps = np.concatenate(episodes).astype(np.int64)
+        begin = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+        state = np.full(len(episodes), self.start, dtype=np.int64)
+        for t in range(int(lengths.max())):
+            alive = np.flatnonzero(lengths > t)
+            s, rows = state[alive], begin[alive] + t
+            np.add.at(out, s, 1.0)
+            state[alive] = self.next[s, steps[rows, 0] * self.n_act + steps[rows, 1]]
+        return out
+
+
+# --------------------------------------------------------- episodes told apart by their first step
+
+#: A first step (o, a) that at least this many episodes begin with may get a controller of its
+#: own: the fewest episodes the default learner's held-out candidates ask for.
+FIRST_STEP_MIN_EPISODES = 10
+
+
+def first_step_codes(episodes: list[np.ndarray], n_act: int) -> np.ndarray:
+    """Each episode's first step as o * |A| + a (full ids), -1 for an empty episode."""
+    return np.array([int(e[0, 0]) * n_act + int(e[0, 1]) if len(e) else -1 for e in episodes], dtype=np.int64)
+
+
+def first_step_machine(one: ContextController, used: np.ndarray, own: dict, rest: bool) -> ContextController:
+    """The first-step split as one controller over the compact ids of ``one`` (the controller of
+    all the episodes; ``used`` their full ids).
+
+    At the reset point it predicts as ``one`` does; the first step (o, a) then takes it into
+    the controller learned on the episodes that begin with that step (``own``: a fitted
+    :class:`ContextPPRLearner` per first step, by its full code o * |A| + a), in the state that
+    controller reaches with that step, and it stays there. A first step that begins too few
+    episodes goes into ``one`` itself where ``rest`` (some episodes begin so), or else into the
+    controller of the most training steps. Why: where the first step tells which task an
+    episode is (a route's segment, told by its first action), contexts of a few steps do not
+    remember it, and one controller mixes the tasks' policies wherever their recent steps look
+    alike (docs/ppr.md, "Episodes told apart by their first step"). It is a finite-state
+    controller like the others, so its PPR is exact or cut as theirs."""
+    n_obs, n_act = one.n_obs, one.n_act
+    full = np.append(used, -1)  # the full id of each compact id (the last: unseen)
+    blocks = []  # (first step, controller, its compact id of each of one's compact ids)
+    for code, learner in own.items():
+        ctl = learner.controller_
+        blocks.append((code, ctl, np.where(full >= 0, learner.mapping_[np.maximum(full, 0)], ctl.n_obs - 1)))
+    if rest:
+        blocks.append((None, one, np.arange(n_obs)))
+    sizes = [len(ctl.states) for _, ctl, _ in blocks]
+    offsets = np.concatenate([[1], 1 + np.cumsum(sizes)[:-1]]).astype(np.int64)
+    code_of = [(ids[:, None] * n_act + np.arange(n_act)).ravel() for _, _, ids in blocks]  # one's code -> block's
+    probs = np.concatenate([one.probs[[one.start]]] + [ctl.probs[:, ids] for _, ctl, ids in blocks])
+    nxt = np.concatenate([np.zeros((1, n_obs * n_act), dtype=np.int64)]
+                         + [off + ctl.next[:, codes] for off, (_, ctl, _), codes in zip(offsets, blocks, code_of)])
+    x = np.arange(n_obs * n_act)
+    full_code = np.where(full[x // n_act] >= 0, full[x // n_act] * n_act + x % n_act, -1)
+    index = {code: i for i, (code, _, _) in enumerate(blocks) if code is not None}
+    default = len(blocks) - 1 if rest else max(range(len(own)), key=lambda i: list(own.values())[i].n_steps_)
+    target = np.array([index.get(int(c), default) for c in full_code.tolist()])
+    for i, (_, ctl, _) in enumerate(blocks):
+        sel = target == i
+        nxt[0, sel] = offsets[i] + ctl.next[ctl.start, code_of[i][sel]]
+    states = [("reset point",)] + [(code, st) for code, ctl, _ in blocks for st in ctl.states]
+    order = max(ctl.order for _, ctl, _ in blocks)
+    return ContextController.of_arrays(states, probs, nxt, 0, order).minimised()
 
 
 class ContextPPRLearner:
@@ -622,7 +716,9 @@ class ContextPPRLearner:
     ``tol`` the relative residual below which a test column is dependent, ``max_core_tests`` a cap
     on the core tests (None: the exact rank, the PPR equals the controller), ``memories`` what a
     context may remember of each step (of :data:`MEMORIES`: the step (o, a), or its observation
-    alone), chosen by the same cross-validation.
+    alone), chosen by the same cross-validation, ``first_steps`` whether the episodes that begin
+    with one step may get a controller of their own (:func:`first_step_machine`, kept where the
+    same folds prefer it by more than one standard error).
 
     Learned attributes: ``model_`` (a :class:`~learning.ppr.PPRModel`), ``controller_`` (the
     :class:`ContextController`, compact observation ids), ``memory_`` (``"steps"`` or
@@ -630,14 +726,21 @@ class ContextPPRLearner:
     ``min_count_``, ``start_contexts_`` (whether the contexts that reach the reset point are kept
     apart), ``cv_scores_`` (held-out log-likelihood per memory (in the order of :data:`MEMORIES`,
     of those asked for), order, smoothing, minimum count and use of start contexts), ``core_tests_``, ``rank_``,
-    ``n_states_`` (controller states after minimisation), ``n_steps_``.
+    ``n_states_`` (controller states after minimisation), ``n_steps_``, ``first_step_gain_``
+    ((gain, variance) of the held-out log-likelihood of the first-step split over the one
+    controller, summed over the folds; None where no two first steps begin enough episodes),
+    ``first_step_classes_`` (the first steps, as full o * |A| + a, that got a controller of their
+    own; empty: one controller), ``visits_`` (training steps taken in each controller state: the
+    weights of a cut conversion, :meth:`to_ppr`). The choices above (order, smoothing, ...)
+    are those of the one controller of all the episodes.
     """
 
     def __init__(self, orders=(0, 1, 2, 3, 4, 6, 8), smoothings=(0.05, 0.2, 1.0, 5.0, 25.0, 100.0),
                  min_counts=(1, 2, 3), folds: int = 5, margin: float = 2.0, floor: float = 1e-3,
                  tol: float = TOLERANCE, max_core_tests: int | None = None,
-                 memories=MEMORIES) -> None:
+                 memories=MEMORIES, first_steps: bool = True) -> None:
         self.margin = margin
+        self.first_steps = first_steps
         self.memories = memories
         self.floor = floor
         self.orders = orders
@@ -670,9 +773,86 @@ class ContextPPRLearner:
 
     def to_ppr(self, observations, actions, max_core_tests: int | None = None) -> PPRModel:
         """The fitted controller written as a PPR over the data's vocabulary (``observations``,
-        ``actions``): exact, or cut at ``max_core_tests`` (:func:`linear_to_ppr`)."""
-        tests, initial, m_oa, m_oaq = linear_to_ppr(self.controller_.to_linear(), self.tol, max_core_tests)
+        ``actions``): exact, or cut at ``max_core_tests`` (:func:`linear_to_ppr`).
+
+        Where the cap can cut (the controller has more states than it), each state's entries
+        weigh in the conversion's pivot and least squares by its training visits plus one
+        (``visits_``), so that the tests left out are predicted best where the chair most often
+        is (docs/ppr.md, "The context budget"); scaled so that the least visited weighs 1, the
+        conversion never drops a direction the unweighted one keeps."""
+        lin = self.controller_.to_linear()
+        if max_core_tests is not None and len(self.controller_.states) > max_core_tests:
+            w = self.visits_ + 1.0
+            lin = LinearPolicy(lin.n_obs, lin.n_act, lin.x0, lin.apply_t, scale=np.sqrt(w / w.min()))
+        tests, initial, m_oa, m_oaq = linear_to_ppr(lin, self.tol, max_core_tests)
         return _expand(tests, initial, m_oa, m_oaq, self.used_, self.mapping_, observations, actions)
+
+    def _one_controller(self) -> ContextPPRLearner:
+        """A learner of these parameters that learns one controller of all its episodes."""
+        return ContextPPRLearner(self.orders, self.smoothings, self.min_counts, self.folds, self.margin,
+                                 self.floor, self.tol, self.max_core_tests, self.memories, first_steps=False)
+
+    def _split_by_first_step(self, data: EpisodeSet, table: ContextTable, total: np.ndarray, held: list[list[int]],
+                             copies: np.ndarray) -> None:
+        """Where two or more first steps each begin ``FIRST_STEP_MIN_EPISODES`` episodes, the
+        controller of the first-step split (:func:`first_step_machine`) replaces the one
+        controller if the folds of the cross-validation prefer it by more than one standard
+        error of the per-episode differences. ``table``, ``total``, ``held`` and ``copies`` are
+        the cross-validation's (its table of the chosen memory over the distinct episodes, their
+        counts, each fold's distinct episodes and their copies per fold).
+
+        Scored on the steps after the first (the split predicts the first as the one controller
+        does), every controller with the one controller's choices (order, smoothing, ...): the
+        split's own controllers then choose theirs by their own cross-validation, which can only
+        raise what they score, so the test is on the safe side; and it counts with the one
+        table, so it costs a few counts per fold where it refuses (the obstacle task's nine
+        first steps)."""
+        n_act = data.n_actions
+        first = table.begin[:-1]  # each distinct episode's first step (no episode is empty)
+        code = table.obs[first] * n_act + table.act[first]
+        per_code = np.bincount(code, weights=copies.sum(axis=1))
+        classes = np.flatnonzero(per_code >= FIRST_STEP_MIN_EPISODES)
+        if len(classes) < 2:
+            return
+        choice = dict(orders=[self.order_], smoothings=[self.smoothing_], min_counts=[self.min_count_],
+                      floor=self.floor, per_step=True)
+        flag = 0 if self.start_contexts_ else 1
+        lengths = np.diff(table.begin)
+
+        def after_first(counts: np.ndarray, units: list[int], weights: np.ndarray) -> np.ndarray:
+            logs = table.held_out_log_likelihood(counts, units, weights, **choice)[0, 0, 0, flag]
+            firsts = np.cumsum(lengths[units]) - lengths[units]
+            return np.add.reduceat(logs, firsts) - logs[firsts]
+
+        diffs, weights = [], []
+        for f in range(copies.shape[1]):
+            units = [u for u in held[f] if per_code[code[u]] >= FIRST_STEP_MIN_EPISODES]
+            if not units:
+                continue
+            others = copies.sum(axis=1) - copies[:, f]
+            one = after_first(total - table.counts(copies[:, f]), units, copies[:, f])
+            own = np.zeros(len(units))
+            for c in classes.tolist():
+                mine = [i for i, u in enumerate(units) if code[u] == c]
+                if mine:
+                    own[mine] = after_first(table.counts(np.where(code == c, others, 0.0)),
+                                            [units[i] for i in mine], copies[:, f])
+            diffs.append(own - one)
+            weights.append(copies[units, f])
+        diffs, weights = np.concatenate(diffs), np.concatenate(weights)
+        n = weights.sum()  # episodes of the classes; the others are the one controller's in both
+        gain = float(weights @ diffs)
+        var = float(n / (n - 1) * (weights @ (diffs - gain / n) ** 2)) if n > 1 else 0.0
+        self.first_step_gain_ = (gain, var)
+        if not gain > np.sqrt(var):
+            return
+        codes = first_step_codes(data.episodes, n_act)  # over full ids, as the subsets are cut
+        full_classes = [int(self.used_[c // n_act]) * n_act + c % n_act for c in classes.tolist()]
+        own = {c: self._one_controller().fit_controller(data.subset(np.flatnonzero(codes == c).tolist()))
+               for c in full_classes}
+        rest = bool(np.any((codes >= 0) & ~np.isin(codes, full_classes)))
+        self.controller_ = first_step_machine(self.controller_, self.used_, own, rest)
+        self.first_step_classes_ = sorted(own)
 
     def fit_controller(self, data: EpisodeSet) -> ContextPPRLearner:
         """Learn the controller only (every learned attribute but ``model_``, ``core_tests_`` and
@@ -730,7 +910,11 @@ class ContextPPRLearner:
         ctl = ContextController(counts, self.smoothing_, self.order_, n_obs, n_act, self.min_count_,
                                 self.start_contexts_, self.floor, self.memory_ == "observations").minimised()
         self.controller_ = ctl
-        self.n_states_ = len(ctl.states)
         self.used_, self.mapping_ = used, mapping
         self.n_steps_ = data.n_steps
+        self.first_step_gain_, self.first_step_classes_ = None, []
+        if self.first_steps and len(episodes) >= 2:
+            self._split_by_first_step(data, table, total, held, copies)
+        self.n_states_ = len(self.controller_.states)
+        self.visits_ = self.controller_.visits(episodes)
         return self

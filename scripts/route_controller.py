@@ -9,10 +9,15 @@ allows (80 to 86 at 20 repetitions). This script learns that controller on that 
 per segment A..E on fresh traversals, RMSD above the route floor (``sim.floor.route_floor``):
 
 - ``controller``: its own predictions (not a PPR: what any conversion could at best keep);
-- ``cut``: its PPR cut at ``--core-tests`` by the learner's conversion (``linear_to_ppr``);
-- with ``--weighted``, ``weighted cut``: the same conversion with the controller's contexts
-  weighted by how often the training episodes are in them (the core tests' pivot and the least
-  squares of the tests left out then favour the contexts where the chair is most often);
+- ``cut``: its PPR cut at ``--core-tests`` by the learner's conversion (``ContextPPRLearner.to_ppr``:
+  ``linear_to_ppr`` with the controller's states weighted by how often the training episodes
+  are in them, so that the core tests' pivot and the least squares of the tests left out
+  favour the states where the chair most often is);
+- with ``--unweighted``, ``unweighted cut``: the same conversion with every state alike (the
+  learner's before 2026-12-24);
+- with ``--one-controller``, ``one controller`` and ``one controller cut``: the controller of
+  all the episodes without the first-step split (``first_steps=False``, the learner's before
+  2026-12-24; docs/ppr.md, "Episodes told apart by their first step") and its cut;
 - with ``--orders K ...``, ``order K``: the controller with its memory fixed at K steps (its own
   cross-validation still chooses the rest);
 - with ``--refine R ...``, ``refined (ridge R)``: the cut PPR refined by maximum likelihood on the
@@ -23,8 +28,8 @@ Rows per training seed, then the means over seeds with their standard errors, an
 mean change against ``cut`` with its standard error (paired: the same training sets and test
 traversals).
 
-    .venv/bin/python scripts/route_controller.py --seeds 101 102 103 --weighted
-    .venv/bin/python scripts/route_controller.py --repetitions 20 --seeds $(seq 101 113) --weighted --orders 8 10
+    .venv/bin/python scripts/route_controller.py --seeds 101 102 103 --unweighted --one-controller
+    .venv/bin/python scripts/route_controller.py --repetitions 20 --seeds $(seq 101 120) --one-controller
     .venv/bin/python scripts/route_controller.py --seeds 101 --refine 30 300 3000
 """
 
@@ -46,27 +51,12 @@ class ControllerPolicy:
         return [ctl.predict_episode(np.column_stack([mapping[e[:, 0]], e[:, 1]])) for e in episodes]
 
 
-def occupancy(learner, data) -> np.ndarray:
-    """How many training steps the controller spends in each of its states."""
-    ctl, mapping = learner.controller_, learner.mapping_
-    visits = np.zeros(len(ctl.states))
-    for e in data.episodes:
-        s = ctl.start
-        for o, a in zip(mapping[e[:, 0]].tolist(), e[:, 1].tolist()):
-            visits[s] += 1
-            s = ctl.next[s, o * ctl.n_act + a]
-    return visits
+def unweighted_cut(learner, data, core_tests: int):
+    """The controller as a PPR of at most ``core_tests`` core tests, every state alike in the
+    conversion."""
+    from learning.ppr_variants import _expand, linear_to_ppr
 
-
-def cut_ppr(learner, data, core_tests: int, weights: np.ndarray | None = None):
-    """The controller as a PPR of at most ``core_tests`` core tests; with ``weights``, the
-    conversion in coordinates scaled by their square roots (a weighted pivot and least squares)."""
-    from learning.ppr_variants import LinearPolicy, _expand, linear_to_ppr
-
-    linear = learner.controller_.to_linear()
-    if weights is not None:
-        linear = LinearPolicy(linear.n_obs, linear.n_act, linear.x0, linear.apply_t, np.diag(np.sqrt(weights)))
-    tests, initial, m_oa, m_oaq = linear_to_ppr(linear, learner.tol, core_tests)
+    tests, initial, m_oa, m_oaq = linear_to_ppr(learner.controller_.to_linear(), learner.tol, core_tests)
     return _expand(tests, initial, m_oa, m_oaq, learner.used_, learner.mapping_, data.observations, data.actions)
 
 
@@ -76,7 +66,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", type=int, nargs="+", default=[101, 102, 103])
     parser.add_argument("--tests", type=int, default=20, help="test traversals per training seed")
     parser.add_argument("--core-tests", type=int, default=80, help="the cut (the default's A..E block: 80 to 86)")
-    parser.add_argument("--weighted", action="store_true", help="also the visit-weighted cut")
+    parser.add_argument("--unweighted", action="store_true", help="also the cut with every state alike")
+    parser.add_argument("--one-controller", action="store_true",
+                        help="also the controller without the first-step split, and its cut")
     parser.add_argument("--orders", type=int, nargs="*", default=[], help="also the controller of each fixed order")
     parser.add_argument("--refine", type=float, nargs="*", default=[], help="also the cut refined with each ridge")
     args = parser.parse_args(argv)
@@ -108,11 +100,17 @@ def main(argv: list[str] | None = None) -> int:
         floor = [evaluate(whole, *t)["rmsd"] for t in tests]
         group = max((train.data.subset(g) for g in observation_groups(train.data)), key=lambda d: d.n_steps)
         learner = ContextPPRLearner().fit_controller(group)
-        cut = cut_ppr(learner, group, args.core_tests)
+        cut = learner.to_ppr(group.observations, group.actions, args.core_tests)
+        split = f"split by {len(learner.first_step_classes_)} first steps, " if learner.first_step_classes_ else ""
         models = [("controller", ControllerPolicy(learner, group.n_actions),
-                   f"order {learner.order_}, {learner.n_states_} states"), ("cut", cut, f"{cut.n_core_tests} core tests")]
-        if args.weighted:
-            models.append(("weighted cut", cut_ppr(learner, group, args.core_tests, occupancy(learner, group) + 1.0), ""))
+                   f"{split}order {learner.order_}, {learner.n_states_} states"),
+                  ("cut", cut, f"{cut.n_core_tests} core tests")]
+        if args.unweighted:
+            models.append(("unweighted cut", unweighted_cut(learner, group, args.core_tests), ""))
+        if args.one_controller:
+            one = ContextPPRLearner(first_steps=False).fit_controller(group)
+            models += [("one controller", ControllerPolicy(one, group.n_actions), f"{one.n_states_} states"),
+                       ("one controller cut", one.to_ppr(group.observations, group.actions, args.core_tests), "")]
         for k in args.orders:
             fixed = ContextPPRLearner(orders=(k,)).fit_controller(group)
             models.append((f"order {k}", ControllerPolicy(fixed, group.n_actions), f"{fixed.n_states_} states"))

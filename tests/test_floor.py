@@ -85,6 +85,29 @@ def test_mixture_refuses_mismatched_inputs(floor_setup):
         mixture_filter([m.filter for m in models[:2]], [1.5, -0.5])
 
 
+def test_the_route_floor_is_the_segment_floor_after_the_first_step(floor_setup):
+    """Where the whole route's floor loses to a segment's own: at the first step alone. B, C
+    and D start with one observation, and the teacher's first action there differs from
+    segment to segment and is certain, so once it is taken the route floor's posterior is on
+    the segment (docs/ppr.md, "Episodes told apart by their first step")."""
+    from sim.floor import route_floor
+
+    route, models, test = floor_setup
+    whole = route_floor(models)
+    names = test.data.meta["segments"]
+    firsts = {}
+    for m in models:
+        eps = [e for e, n in zip(test.data.episodes, names) if n == m.name]
+        firsts[m.name] = {(int(e[0, 0]), int(e[0, 1])) for e in eps}
+        for e in eps:
+            gap = np.abs(whole.predict_episode(e) - m.filter.predict_episode(e))
+            assert gap[1:].max(initial=0.0) < 1e-9, m.name
+            assert (gap[0].max() > 0.5) == (m.name in ("B-C", "C-D", "D-E")), m.name
+    starts = [firsts[n] for n in ("B-C", "C-D", "D-E")]
+    assert len({o for s in starts for o, _ in s}) == 1  # one first observation
+    assert all(len(s) == 1 for s in starts) and len({a for s in starts for _, a in s}) == 3  # three first actions
+
+
 @pytest.mark.slow  # 200 traversals through two filters: the statistical pin of a target's bound
 def test_one_model_of_the_whole_route_cannot_reach_the_segment_floor(world):
     """Why issue 11's whole-route target (within 0.02 of the floor on A..E, in one model without

@@ -255,3 +255,116 @@ def test_unseen_observations_predict_uniform_and_parameters_are_stored():
         ContextPPRLearner(memories=("actions",)).fit(data)
     with pytest.raises(ValueError):
         ContextPPRLearner().fit(EpisodeSet(["a"], ["x"], []))
+
+
+def task_teacher_data(seed: int, n_episodes: int = 80, length: int = 30, told: bool = True):
+    """Episodes of a teacher that draws a task (0 or 1) at each reset and shows it by its first
+    action, at observation 3, which only the reset point shows; then observations 0 and 1
+    (probability 0.45 each) and 2 (0.1). At 0 and 1 it acts o (probability 0.9, else one of the
+    other two), at 2 its task's action (2 for task 0, 0 for task 1, probability 0.9) where
+    ``told``, else 2 whatever its task. With each step's true distribution."""
+    rng = np.random.default_rng(seed)
+    episodes, truth = [], []
+    for _ in range(n_episodes):
+        task = int(rng.integers(2))
+        steps, dists = [(3, task)], [np.eye(3)[task] * 0.5 + np.array([0.25, 0.25, 0.0])]
+        for _ in range(length - 1):
+            o = int(rng.choice(3, p=[0.45, 0.45, 0.1]))
+            want = o if o < 2 else (2 if task == 0 or not told else 0)
+            p = np.full(3, 0.05)
+            p[want] = 0.9
+            steps.append((o, int(rng.choice(3, p=p))))
+            dists.append(p)
+        episodes.append(np.array(steps))
+        truth.append(np.array(dists))
+    return EpisodeSet(["left", "right", "door", "dock"], ["a", "b", "c"], episodes), truth
+
+
+def test_a_task_the_first_step_shows_gets_a_controller_of_its_own():
+    """Contexts of a few steps forget the task the first action showed; the first-step split
+    keeps it (a controller per first step), the folds prefer it, and its PPR is still exact."""
+    from learning.metrics import evaluate
+
+    data, _ = task_teacher_data(0)
+    test, truth = task_teacher_data(100)
+    split = ContextPPRLearner().fit(data)
+    one = ContextPPRLearner(first_steps=False).fit(data)
+    assert split.first_step_classes_ == [3 * 3 + 0, 3 * 3 + 1]  # (dock, a) and (dock, b)
+    gain, var = split.first_step_gain_
+    assert gain > np.sqrt(var)
+    assert one.first_step_classes_ == [] and one.first_step_gain_ is None
+    rmsd_split = evaluate(split.model_, test.episodes, truth)["rmsd"]
+    rmsd_one = evaluate(one.model_, test.episodes, truth)["rmsd"]
+    assert rmsd_split < 0.6 * rmsd_one, (rmsd_split, rmsd_one)
+    mapping = split.mapping_
+    for episode in test.episodes[:10]:
+        compact = np.column_stack([mapping[episode[:, 0]], episode[:, 1]])
+        want = split.controller_.predict_episode(compact)
+        assert np.abs(split.model_.predict_episode(episode) - want).max() < 1e-8
+        # the first step is predicted as by the one controller of all the episodes
+        np.testing.assert_allclose(want[0], one.controller_.predict_episode(compact)[0], atol=1e-12)
+    assert split.visits_.sum() == data.n_steps
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_a_first_step_that_tells_nothing_keeps_one_controller(seed):
+    """The same first steps, but the task never changes what the teacher does: the folds find
+    no gain beyond one standard error, and one controller is kept."""
+    data, _ = task_teacher_data(seed, told=False)
+    learner = ContextPPRLearner().fit(data)
+    assert learner.first_step_gain_ is not None  # two first steps began enough episodes
+    assert learner.first_step_classes_ == []
+    gain, var = learner.first_step_gain_
+    assert not gain > np.sqrt(var)
+
+
+def test_a_weighted_conversion_that_is_not_cut_is_exact():
+    """The visit weights of a cut conversion change which tests are kept, not what an exact
+    conversion predicts: with a cap at or above the rank the weighted PPR equals the controller."""
+    from learning.ppr_variants import LinearPolicy, _expand, linear_to_ppr
+
+    rng = np.random.default_rng(11)
+    fsc = random_fsc(rng)
+    data = EpisodeSet(fsc.observations, fsc.actions, sample_episodes(fsc, rng, n=40))
+    learner = ContextPPRLearner(orders=(1, 2), first_steps=False).fit(data)
+    lin = learner.controller_.to_linear()
+    w = learner.visits_ + 1.0
+    weighted = LinearPolicy(lin.n_obs, lin.n_act, lin.x0, lin.apply_t, scale=np.sqrt(w / w.min()))
+    model = _expand(*linear_to_ppr(weighted, learner.tol, learner.rank_ + 5), learner.used_, learner.mapping_,
+                    data.observations, data.actions)
+    assert model.n_core_tests == learner.rank_
+    for episode in sample_episodes(fsc, rng, n=10):
+        assert np.abs(model.predict_episode(episode) - learner.model_.predict_episode(episode)).max() < 1e-8
+    with pytest.raises(ValueError, match="basis or a scale"):
+        LinearPolicy(lin.n_obs, lin.n_act, lin.x0, lin.apply_t, np.eye(len(w)), scale=w)
+
+
+def test_the_route_segments_get_a_controller_per_first_step(world):
+    """One model of the whole route: the A..E group's controller splits by the four first steps
+    (each segment's certain first action, at B, C and D from one observation) and predicts
+    fresh traversals better than the one controller whose six steps forget the segment (means
+    over A..E and two training seeds: -0.006 measured; docs/ppr.md, "Episodes told apart by
+    their first step")."""
+    from learning.metrics import rmsd_of
+    from learning.ppr_components import observation_groups
+    from sim.maps import load_route
+    from sim.rollout import pathfinding_protocol
+    from wheelchair_ppr.experiments.pathfinding import segment_test
+
+    route = load_route(world.map, world.map.path)
+    gains = []
+    for seed in (102, 104):
+        train = pathfinding_protocol(20, seed, world, route)
+        test = pathfinding_protocol(20, seed + 1000, world, route)
+        group = max((train.data.subset(g) for g in observation_groups(train.data)), key=lambda d: d.n_steps)
+        split = ContextPPRLearner().fit_controller(group)
+        one = ContextPPRLearner(first_steps=False).fit_controller(group)
+        assert len(split.first_step_classes_) == 4
+        assert split.n_states_ < one.n_states_ / 2
+        for name in route.names()[:-1]:
+            episodes, truth = segment_test(test, name)
+            truth = np.concatenate(truth)
+            rmsd = [rmsd_of(np.concatenate([ctl.controller_.predict_episode(
+                np.column_stack([ctl.mapping_[e[:, 0]], e[:, 1]])) for e in episodes]), truth) for ctl in (split, one)]
+            gains.append(rmsd[0] - rmsd[1])
+    assert np.mean(gains) < -0.002, gains
