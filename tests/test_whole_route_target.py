@@ -43,9 +43,9 @@ def whole_route():
 def test_one_model_of_the_whole_route_at_40_repetitions(whole_route):
     """Issue 11's target in one model of the whole route at 40 repetitions, as means over four
     training sets: within 0.02 of the route floor on each of A..E, E -> F at most 0.05 above it,
-    and model files of at most 20 MB. Measured: 0.006, 0.017, 0.012, 0.014 and E -> F 0.033, files
-    9.8 to 15.2 MB; with the context budget of 250,000 D-E was 0.032 (docs/ppr.md, "The context
-    budget")."""
+    and model files of at most 20 MB. Measured: 0.002, 0.013, -0.001, 0.014 and E -> F 0.033, files
+    12.3 to 16.0 MB (with the first-step split, 2026-12-24; 0.006, 0.017, 0.012, 0.014 before it;
+    with the context budget of 250,000 D-E was 0.032: docs/ppr.md, "The context budget")."""
     gaps, sizes = whole_route
     for name in ("A-B", "B-C", "C-D", "D-E"):
         assert gaps[name] <= 0.02, (name, gaps)
