@@ -87,9 +87,10 @@ def segment_models(world: GridWorld, route: Route, tol: float = 1e-12) -> list[S
         filt = LearnerViewFilter(pathfinding_observations(), list(ACTION_NAMES), joint.eta_l, joint.psi_l,
                                  joint.observation, initial)
         out.append(SegmentModel(name, filt, np.nonzero(goal)[0], joint.world_of, joint.teacher_states))
-        arrived = arrival(joint.chain(), initial, goal, cap, tol)
-        start = np.bincount(joint.world_of, weights=arrived, minlength=world.n_states)
-        start /= start.sum()
+        if len(out) < len(route.segments):  # where the next segment starts (none after the last)
+            arrived = arrival(joint.chain(), initial, goal, cap, tol)
+            start = np.bincount(joint.world_of, weights=arrived, minlength=world.n_states)
+            start /= start.sum()
     return out
 
 

@@ -34,6 +34,38 @@ def test_rollout_pathfinding_and_abnormal(tmp_path):
     assert read_episodes(out).meta["task"] == "obstacle-abnormal"
 
 
+def test_a_segment_whose_teacher_never_arrives_is_told(tmp_path, capsys):
+    """On a map of the user's where F is not the north-east corner of its room, the E -> F
+    teacher (north, then east) never ends its segment: rollout says so in one line instead of
+    leaving 200-step episodes unexplained. On the default map it says nothing."""
+    from wheelchair_ppr.commands.rollout import unreached_segments
+
+    lines = ["####################",
+             "#A.......#.......B.#",
+             "#........#.........#",
+             "#..................#",
+             "#####.######.#######",
+             "#.C......#.....D...#",
+             "#..................#",
+             "####.#########.#####",
+             "#..E.....#.....F...#",
+             "#..................#",
+             "####################"]
+    path = tmp_path / "six.txt"
+    path.write_text("\n".join(lines) + "\n")
+    assert main(["rollout", "--task", "pathfinding", "--repetitions", "2", "--map", str(path),
+                 "--out", str(tmp_path / "p.json")]) == 0
+    out = capsys.readouterr().out
+    assert "note: the E-F teacher did not reach the segment's last cell in 2 of 2 traversals" in out
+    assert "A-B teacher" not in out
+    assert main(["rollout", "--task", "pathfinding", "--repetitions", "2", "--out", str(tmp_path / "d.json")]) == 0
+    assert "note:" not in capsys.readouterr().out
+    assert unreached_segments(["A-B", "E-F", "A-B", "E-F"], [True, False, True, True]) == [
+        "note: the E-F teacher did not reach the segment's last cell in 1 of 2 traversals (each held to its "
+        "cap of steps; docs/grid-world.md)"]
+    assert unreached_segments(None, None) == []
+
+
 def test_map_picture(tmp_path):
     episodes = tmp_path / "o.json"
     main(["rollout", "--task", "obstacle", "--steps", "60", "--out", str(episodes)])

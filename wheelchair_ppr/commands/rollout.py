@@ -91,7 +91,24 @@ def run(args: argparse.Namespace) -> int:
         data.meta["states"] = rollout.state_triples(world)
     write_episodes(args.out, data)
     announce(f"wrote {args.out}: {len(data.episodes)} episodes, {data.n_steps} steps ({args.sim}, {args.task}, seed {args.seed})")
+    for line in unreached_segments(data.meta.get("segments"), rollout.info.get("reached")):
+        announce(line)
     return 0
+
+
+def unreached_segments(segments, reached) -> list[str]:
+    """A note per segment whose teacher did not reach the segment's last cell in some traversals
+    (each is then held to its segment's cap of steps): on a map of the user's, the E -> F teacher
+    ends only where F is the north-east corner of its room (docs/grid-world.md)."""
+    if not segments or not reached:
+        return []
+    out = []
+    for name in dict.fromkeys(segments):
+        got = [r for n, r in zip(segments, reached) if n == name]
+        if not all(got):
+            out.append(f"note: the {name} teacher did not reach the segment's last cell in {len(got) - sum(got)} "
+                       f"of {len(got)} traversals (each held to its cap of steps; docs/grid-world.md)")
+    return out
 
 
 def _grid(args):
