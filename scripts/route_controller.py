@@ -31,6 +31,7 @@ traversals).
     .venv/bin/python scripts/route_controller.py --seeds 101 102 103 --unweighted --one-controller
     .venv/bin/python scripts/route_controller.py --repetitions 20 --seeds $(seq 101 120) --one-controller
     .venv/bin/python scripts/route_controller.py --seeds 101 --refine 30 300 3000
+    .venv/bin/python scripts/route_controller.py --map MAP.txt --seeds 1 2 3 4 5 6 --one-controller
 """
 
 from __future__ import annotations
@@ -66,6 +67,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", type=int, nargs="+", default=[101, 102, 103])
     parser.add_argument("--tests", type=int, default=20, help="test traversals per training seed")
     parser.add_argument("--core-tests", type=int, default=80, help="the cut (the default's A..E block: 80 to 86)")
+    parser.add_argument("--map", default=None, help="a map file with waypoints A..F (default: the project's map)")
     parser.add_argument("--unweighted", action="store_true", help="also the cut with every state alike")
     parser.add_argument("--one-controller", action="store_true",
                         help="also the controller without the first-step split, and its cut")
@@ -86,7 +88,13 @@ def main(argv: list[str] | None = None) -> int:
     from wheelchair_ppr.experiments.common import default_world
     from wheelchair_ppr.experiments.pathfinding import segment_test
 
-    world = default_world()
+    if args.map is None:
+        world = default_world()
+    else:
+        from sim.maps import load_map
+        from sim.world import GridWorld
+
+        world = GridWorld(load_map(args.map))
     route = load_route(world.map, world.map.path)
     whole = route_floor(segment_models(world, route))
     names = route.names()[:-1]  # A..E; E -> F is a group of its own
@@ -98,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
         test = pathfinding_protocol(args.tests, seed + 1000, world, route)
         tests = [segment_test(test, n) for n in names]
         floor = [evaluate(whole, *t)["rmsd"] for t in tests]
-        group = max((train.data.subset(g) for g in observation_groups(train.data)), key=lambda d: d.n_steps)
+        group = train.data.subset(observation_groups(train.data)[0])  # the group of the first episode, A -> B's
         learner = ContextPPRLearner().fit_controller(group)
         cut = learner.to_ppr(group.observations, group.actions, args.core_tests)
         split = f"split by {len(learner.first_step_classes_)} first steps, " if learner.first_step_classes_ else ""
