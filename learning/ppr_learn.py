@@ -135,7 +135,10 @@ class PPRLearner:
     ``n_states_`` (the level and number of states of the machine kept, None when the refined
     PPR is kept); ``context_score_`` (the context candidate's held-out score: its PPR's
     where the controller won as itself and was converted, the controller's where it did not;
-    None when not scored) and ``kept_`` (``"ppr"``, ``"machine"``, ``"em"`` (``n_states_`` is then
+    None when not scored), ``context_first_steps_`` (where the context controller is kept, the
+    number of first steps that got a controller of their own, 0 for one controller:
+    :class:`~learning.ppr_variants.ContextPPRLearner`'s ``first_step_classes_``; None otherwise)
+    and ``kept_`` (``"ppr"``, ``"machine"``, ``"em"`` (``n_states_`` is then
     the EM controller's number of states and ``n_modes_`` its number of modes, None otherwise) or ``"context"``: which candidate ``model_`` is;
     ``"groups"`` when the episodes were learned in groups: then ``groups_`` holds
     the learner of each group, in the order of their first episodes, with their own attributes,
@@ -273,6 +276,7 @@ class PPRLearner:
         iterations = 0
         self.refine_iterations_ = 0
         self.judged_model_kept_ = False
+        self.context_first_steps_ = None
         merge_on = self.epsilon is None if self.merge is None else self.merge
         context_on = self.epsilon is None if self.context is None else self.context
         em_on = self.epsilon is None if self.em is None else self.em
@@ -438,6 +442,7 @@ class PPRLearner:
             self.merge_alpha_ = None
             context = ContextPPRLearner(max_core_tests=context_core_tests(data, self.max_context_parameters)).fit(data)
             model = context.model_
+            self.context_first_steps_ = len(context.first_step_classes_)
             tests = [tuple(tuple(s) for s in t) for t in model.core_tests]
             initial, m_oa, m_oaq = model.initial, model.m_oa, model.m_oaq
             self.n_states_ = None

@@ -164,6 +164,16 @@ def test_learn_says_when_groups_of_episodes_were_learned_apart(tmp_path, capsys)
     assert code == 0 and "(2 groups of episodes whose observations never meet, one block each: " in stdout
 
 
+def test_learn_says_when_the_context_controller_split_by_first_steps(tmp_path, capsys):
+    """The whole route at 20 repetitions (training seed 102): the A..E group keeps the context
+    controller with one for each segment's first step, and learn says so."""
+    path = tmp_path / "route.json"
+    assert run(capsys, "rollout", "--task", "pathfinding", "--repetitions", "20", "--seed", "102",
+               "--out", path)[0] == 0
+    code, stdout, _ = run(capsys, "learn", path, "--out", tmp_path / "m.json")
+    assert code == 0 and "one block each: the context controller, one for each of 4 first steps; " in stdout
+
+
 BAD_EPISODES = [
     "",
     "{not json",

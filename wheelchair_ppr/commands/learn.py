@@ -69,7 +69,8 @@ def _kept(learner: PPRLearner) -> str:
     if learner.kept_ == "machine":
         return f"merged histories, a machine of {learner.n_states_} states"
     if learner.kept_ == "context":
-        return "the context controller"
+        k = learner.context_first_steps_
+        return f"the context controller, one for each of {k} first steps" if k else "the context controller"
     if learner.kept_ == "em":
         return f"a stochastic controller of {learner.n_states_} states learned by EM"
     return f"{learner.rank_} core tests"
