@@ -632,13 +632,24 @@ class ContextController:
         ctl.n_obs, ctl.n_act = probs.shape[1], probs.shape[2]
         return ctl
 
-    def visits(self, episodes: list[np.ndarray]) -> np.ndarray:
-        """(S,): how many steps of ``episodes`` (over compact ids) are taken in each state, all
-        episodes advanced together one step at a time."""
-        episodes = [e for e in episodes if len(e)]
+    def visits(self, episodes: list[np.ndarray], weights: np.ndarray | None = None) -> np.ndarray:
+        """(S,): how many steps of ``episodes`` (over compact ids) are taken in each state, each
+        episode counted ``weights[i]`` times (default once), all advanced together one step at a
+        time."""
         out = np.zeros(len(self.states))
-        if not episodes:
+        lengths = np.array([len(e) for e in episodes], dtype=np.int64)
+        if not lengths.sum():
             return out
+        w = np.ones(len(episodes)) if weights is None else np.asarray(weights, dtype=np.float64)
+        steps = np.concatenate([e for e in episodes if len(e)]).astype(np.int64)
+        begin = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+        state = np.full(len(episodes), self.start, dtype=np.int64)
+        for t in range(int(lengths.max())):
+            alive = np.flatnonzero(lengths > t)
+            s, rows = state[alive], begin[alive] + t
+            np.add.at(out, s, w[alive])
+            state[alive] = self.next[s, steps[rows, 0] * self.n_act + steps[rows, 1]]
+        return out
         lengths = np.array([len(e) for e in episodes])
         steps = np.concatenate(episodes).astype(np.int64)
         begin = np.concatenate([[0], np.cumsum(lengths)[:-1]])
@@ -694,7 +705,7 @@ def first_step_machine(one: ContextController, used: np.ndarray, own: dict, rest
     x = np.arange(n_obs * n_act)
     full_code = np.where(full[x // n_act] >= 0, full[x // n_act] * n_act + x % n_act, -1)
     index = {code: i for i, (code, _, _) in enumerate(blocks) if code is not None}
-    default = len(blocks) - 1 if rest else max(range(len(own)), key=lambda i: list(own.values())[i].n_steps_)
+    default = len(blocks) - 1 if rest else int(np.argmax([learner.n_steps_ for learner in own.values()]))
     target = np.array([index.get(int(c), default) for c in full_code.tolist()])
     for i, (_, ctl, _) in enumerate(blocks):
         sel = target == i
@@ -819,24 +830,23 @@ class ContextPPRLearner:
         flag = 0 if self.start_contexts_ else 1
         lengths = np.diff(table.begin)
 
-        def after_first(counts: np.ndarray, units: list[int], weights: np.ndarray) -> np.ndarray:
+        def after_first(counts: np.ndarray, units: np.ndarray, weights: np.ndarray) -> np.ndarray:
             logs = table.held_out_log_likelihood(counts, units, weights, **choice)[0, 0, 0, flag]
             firsts = np.cumsum(lengths[units]) - lengths[units]
             return np.add.reduceat(logs, firsts) - logs[firsts]
 
         diffs, weights = [], []
         for f in range(copies.shape[1]):
-            units = [u for u in held[f] if per_code[code[u]] >= FIRST_STEP_MIN_EPISODES]
-            if not units:
+            units = np.array([u for u in held[f] if per_code[code[u]] >= FIRST_STEP_MIN_EPISODES], dtype=np.int64)
+            if not len(units):
                 continue
             others = copies.sum(axis=1) - copies[:, f]
             one = after_first(total - table.counts(copies[:, f]), units, copies[:, f])
             own = np.zeros(len(units))
             for c in classes.tolist():
-                mine = [i for i, u in enumerate(units) if code[u] == c]
-                if mine:
-                    own[mine] = after_first(table.counts(np.where(code == c, others, 0.0)),
-                                            [units[i] for i in mine], copies[:, f])
+                mine = np.flatnonzero(code[units] == c)
+                if len(mine):
+                    own[mine] = after_first(table.counts(np.where(code == c, others, 0.0)), units[mine], copies[:, f])
             diffs.append(own - one)
             weights.append(copies[units, f])
         diffs, weights = np.concatenate(diffs), np.concatenate(weights)
@@ -916,5 +926,7 @@ class ContextPPRLearner:
         if self.first_steps and len(episodes) >= 2:
             self._split_by_first_step(data, table, total, held, copies)
         self.n_states_ = len(self.controller_.states)
-        self.visits_ = self.controller_.visits(episodes)
+        # over the distinct episodes, each by its copies: the same counts, without a pass over
+        # every one of 10^6 obstacle steps' 333,334 episodes
+        self.visits_ = self.controller_.visits(distinct, copies.sum(axis=1))
         return self
