@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import base64
+import binascii
 import json
 import math
 import os
@@ -10,6 +12,7 @@ import stat
 import sys
 import tempfile
 import unicodedata
+import zlib
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -24,6 +27,11 @@ from learning.errors import UserInputError
 MAX_FILE_BYTES = 128 * 2**20
 #: The deepest nesting of lists and objects read (the formats need 6), checked before parsing.
 MAX_DEPTH = 64
+#: The one encoding of a packed array (:func:`pack_array`, docs/spec.md section 4).
+PACKED_ENCODING = "float64-shuffle-zlib-base64"
+#: The most numbers a packed array may unpack to: as many as a text file of ``MAX_FILE_BYTES``
+#: could hold ("0," each), so that a small file cannot claim a huge array (a zlib bomb).
+MAX_PACKED_NUMBERS = MAX_FILE_BYTES // 2
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
@@ -378,6 +386,57 @@ def nested_array(path: Any, raw: Any, key: str, shape: tuple[int, ...], dims: st
 
     walk(raw, 0, "")
     return np.asarray(raw, dtype=np.float64).reshape(shape)
+
+
+def pack_array(a: np.ndarray) -> dict[str, Any]:
+    """``a`` as a packed array, exact: its float64 values little-endian, byte-shuffled (the first
+    byte of every number, then every second byte, ..., as HDF5's shuffle filter does, so that the
+    zeros and the shared exponents fall into long runs), compressed by zlib and written as base64
+    text. :func:`unpack_array` reads it back bit for bit."""
+    values = np.ascontiguousarray(a, dtype="<f8")
+    shuffled = values.reshape(-1).view(np.uint8).reshape(-1, 8).T.tobytes()
+    return {"encoding": PACKED_ENCODING, "shape": list(values.shape),
+            "data": base64.b64encode(zlib.compress(shuffled, 6)).decode("ascii")}
+
+
+def unpack_array(path: Any, raw: Any, key: str, shape: tuple[int, ...], dims: str) -> np.ndarray:
+    """A packed array (:func:`pack_array`) of exactly ``shape`` and finite values, or a
+    :class:`UserInputError` naming the file, the key and what is wrong."""
+    where = f"{path}: \"{key}\""
+    if not isinstance(raw, dict) or set(raw) != {"encoding", "shape", "data"}:
+        got = sorted(raw) if isinstance(raw, dict) else type(raw).__name__
+        raise UserInputError(f"{where} must be a {dims} nested list or a packed array with the keys "
+                             f"\"encoding\", \"shape\" and \"data\", got {got!r}"[:300])
+    if raw["encoding"] != PACKED_ENCODING:
+        raise UserInputError(f"{where}: encoding {raw['encoding']!r} is not known (expected {PACKED_ENCODING!r})"[:300])
+    if raw["shape"] != list(shape) or not all(type(n) is int for n in raw["shape"]):
+        raise UserInputError(f"{where} must be {dims} = {' x '.join(map(str, shape))}, "
+                             f"got the shape {raw['shape']!r}"[:300])
+    count = math.prod(shape)
+    if count > MAX_PACKED_NUMBERS:
+        raise UserInputError(f"{where} claims {count:,} numbers, more than a project file may hold "
+                             f"({MAX_PACKED_NUMBERS:,})")
+    if not isinstance(raw["data"], str):
+        raise UserInputError(f"{where}: \"data\" must be base64 text, got {type(raw['data']).__name__}")
+    try:
+        packed = base64.b64decode(raw["data"], validate=True)
+        unpacker = zlib.decompressobj()
+        shuffled = unpacker.decompress(packed, 8 * count + 1)  # never more than the shape holds
+        complete = unpacker.eof and not unpacker.unused_data
+    except (binascii.Error, ValueError):
+        raise UserInputError(f"{where}: \"data\" is not base64 text") from None
+    except zlib.error as exc:
+        raise UserInputError(f"{where}: \"data\" is not zlib-compressed ({exc})") from None
+    if len(shuffled) != 8 * count or not complete:
+        raise UserInputError(f"{where}: \"data\" does not hold the {count:,} numbers of its shape "
+                             f"({len(shuffled):,} bytes unpacked{'' if complete else ' or more'}, "
+                             f"expected {8 * count:,})")
+    values = np.frombuffer(shuffled, dtype=np.uint8).reshape(8, count).T.copy().view("<f8").reshape(shape)
+    bad = np.argwhere(~np.isfinite(values))
+    if len(bad):
+        at = "".join(f"[{int(i)}]" for i in bad[0])
+        raise UserInputError(f"{path}: {key}{at} is not a finite number ({float(values[tuple(bad[0])])!r})")
+    return values.astype(np.float64)
 
 
 def check_step(path: Any, where: str, step: Any, n_obs: int, n_act: int) -> tuple[int, int]:

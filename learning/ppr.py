@@ -24,14 +24,20 @@ from learning.fileio import (
     check_step,
     header,
     nested_array,
+    pack_array,
     read_json,
+    unpack_array,
 )
 from learning.policy import PolicyModel
 
 FORMAT = "ppr-model"
 #: The versions read. Version 2 stores the parameters of observations that share them once
-#: (docs/spec.md); a model whose observations all differ is still written as version 1.
-VERSIONS = (1, 2)
+#: (docs/spec.md); a model whose observations all differ is still written as version 1. Version 3
+#: is version 2 with its large arrays packed (:func:`learning.fileio.pack_array`).
+VERSIONS = (1, 2, 3)
+#: Writers pack an array of more numbers than this (version 3): past it nobody reads the numbers
+#: by eye, and as text a number takes 4 to 24 bytes, a zero as many as any (docs/spec.md).
+MAX_TEXT_NUMBERS = 2**16
 #: Below this the denominator Pr(o a | h) of eq. 4 counts as zero (docs/spec.md section 4).
 DENOMINATOR_FLOOR = 1e-9
 
@@ -192,18 +198,25 @@ class PPRModel(PolicyModel):
         """The ``ppr-model`` object: version 1, or version 2 when observations share their
         parameters (``m_oa[o]`` and ``m_oaq[o]`` equal for several o, as for the observations a
         learner never saw), each distinct block then written once with ``observation_rows[o]``
-        naming o's."""
-        # tolist() gives Python floats, which json writes with repr precision: a model read back
-        # holds bit-identical arrays, hence predicts exactly what this one predicts.
+        naming o's; version 3 is version 2 with the arrays of more than ``MAX_TEXT_NUMBERS``
+        numbers packed."""
+        # tolist() gives Python floats, which json writes with repr precision, and a packed array
+        # holds the float64 bytes: a model read back holds bit-identical arrays, hence predicts
+        # exactly what this one predicts.
         rows, first = _distinct_rows(self.m_oaq)
         body = {"core_tests": [[[o, a] for o, a in q] for q in self.core_tests],
                 "initial": self.initial.tolist()}
+        m_oa, m_oaq = self.m_oa[first], self.m_oaq[first]
+        if m_oaq.size > MAX_TEXT_NUMBERS:
+            return {**header(FORMAT, 3, self.observations, self.actions), **body,
+                    "observation_rows": rows.tolist(),
+                    "m_oa": pack_array(m_oa) if m_oa.size > MAX_TEXT_NUMBERS else m_oa.tolist(),
+                    "m_oaq": pack_array(m_oaq)}
         if len(first) == self.n_observations:
             return {**header(FORMAT, 1, self.observations, self.actions), **body,
-                    "m_oa": self.m_oa.tolist(), "m_oaq": self.m_oaq.tolist()}
+                    "m_oa": m_oa.tolist(), "m_oaq": m_oaq.tolist()}
         return {**header(FORMAT, 2, self.observations, self.actions), **body,
-                "observation_rows": rows.tolist(),
-                "m_oa": self.m_oa[first].tolist(), "m_oaq": self.m_oaq[first].tolist()}
+                "observation_rows": rows.tolist(), "m_oa": m_oa.tolist(), "m_oaq": m_oaq.tolist()}
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> PPRModel:
@@ -211,7 +224,7 @@ class PPRModel(PolicyModel):
 
     @classmethod
     def from_json(cls, obj: Any, path: str | os.PathLike = "<ppr-model>") -> PPRModel:
-        """Validate a ``ppr-model`` object (version 1 or 2); every error names the file and the
+        """Validate a ``ppr-model`` object (version 1, 2 or 3); every error names the file and the
         faulty key."""
         version = check_header(path, obj, FORMAT, VERSIONS)
         observations = check_names(path, obj, "observations")
@@ -224,13 +237,17 @@ class PPRModel(PolicyModel):
             m_oa = _array(path, obj, "m_oa", (n_obs, n_act, n), "|O| x |A| x N")
             m_oaq = _array(path, obj, "m_oaq", (n_obs, n_act, n, n), "|O| x |A| x N x N")
         else:
-            rows = _observation_rows(path, obj.get("observation_rows"), n_obs)
-            n_rows = len(obj["m_oa"]) if isinstance(obj.get("m_oa"), list) else 0
+            rows = _observation_rows(path, obj.get("observation_rows"), n_obs, version)
+            n_rows = _row_count(obj.get("m_oa"), version)
+            if n_rows == 0:
+                packed_too = " or a packed array" if version == 3 else ""
+                raise UserInputError(f"{path}: \"m_oa\" must be a non-empty R x |A| x N nested list{packed_too}")
             if n_rows <= int(rows.max()):
                 raise UserInputError(f"{path}: \"observation_rows\" names row {int(rows.max())}, but \"m_oa\" "
                                      f"has {n_rows} rows")
-            m_oa = _array(path, obj, "m_oa", (n_rows, n_act, n), "R x |A| x N")[rows]
-            m_oaq = _array(path, obj, "m_oaq", (n_rows, n_act, n, n), "R x |A| x N x N")[rows]
+            packed = version == 3
+            m_oa = _array(path, obj, "m_oa", (n_rows, n_act, n), "R x |A| x N", packed)[rows]
+            m_oaq = _array(path, obj, "m_oaq", (n_rows, n_act, n, n), "R x |A| x N x N", packed)[rows]
         if initial[0] != 1.0:
             raise UserInputError(f"{path}: \"initial\"[0] is {float(initial[0])!r}; the empty test has probability 1")
         if np.any(initial < 0.0) or np.any(initial > 1.0):
@@ -260,10 +277,10 @@ def _distinct_rows(m_oaq: np.ndarray) -> tuple[np.ndarray, list[int]]:
     return rows, first
 
 
-def _observation_rows(path, raw: Any, n_obs: int) -> np.ndarray:
+def _observation_rows(path, raw: Any, n_obs: int, version: int) -> np.ndarray:
     if not isinstance(raw, list) or len(raw) != n_obs:
         got = f"a list of {len(raw)}" if isinstance(raw, list) else repr(type(raw).__name__)
-        raise UserInputError(f"{path}: a ppr-model of version 2 needs \"observation_rows\", a list of "
+        raise UserInputError(f"{path}: a ppr-model of version {version} needs \"observation_rows\", a list of "
                              f"{n_obs} row numbers (one per observation), got {got}")
     for o, r in enumerate(raw):
         if type(r) is not int or r < 0:
@@ -291,9 +308,23 @@ def _core_tests(path, raw: Any, n_obs: int, n_act: int) -> list[list[tuple[int, 
     return tests
 
 
-def _array(path, obj: dict, key: str, shape: tuple[int, ...], dims: str) -> np.ndarray:
-    """A nested list of finite numbers of exactly ``shape`` (no ragged lists, no NaN)."""
+def _row_count(raw: Any, version: int) -> int:
+    """The rows of ``m_oa`` in a version-2 or version-3 file, as it holds them (0 if neither a
+    list nor, in version 3, a packed array with a shape)."""
+    if isinstance(raw, list):
+        return len(raw)
+    if version == 3 and isinstance(raw, dict) and isinstance(raw.get("shape"), list) and raw["shape"]:
+        first = raw["shape"][0]
+        return first if type(first) is int and first > 0 else 0
+    return 0
+
+
+def _array(path, obj: dict, key: str, shape: tuple[int, ...], dims: str, packed: bool = False) -> np.ndarray:
+    """A nested list of finite numbers of exactly ``shape`` (no ragged lists, no NaN) or, where
+    ``packed`` (version 3), a packed array of that shape."""
     raw = obj.get(key)
     if raw is None:
         raise UserInputError(f"{path}: \"{key}\" is missing")
+    if packed and isinstance(raw, dict):
+        return unpack_array(path, raw, key, shape, dims)
     return nested_array(path, raw, key, shape, dims)

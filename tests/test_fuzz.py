@@ -24,6 +24,7 @@ import pytest
 from hypothesis import HealthCheck, event, given, note, settings
 from hypothesis import strategies as st
 
+import learning.ppr as ppr
 from learning.episodes import EpisodeSet, read_episodes
 from learning.errors import UserInputError
 from learning.fileio import read_json
@@ -69,6 +70,12 @@ def files(tmp_path_factory):
                          "--out", str(root / "E2.json")]) == 0
         assert cli.main(["learn", str(root / "E2.json"), "--out", str(f["P2"])]) == 0
     assert json.loads(f["P2"].read_text())["version"] == 2
+    # a ppr-model of version 3: the same model with its arrays packed, as a large model's are
+    f["P3"] = root / "P3.json"
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(ppr, "MAX_TEXT_NUMBERS", 0)
+        ppr.PPRModel.load(f["P2"]).save(f["P3"])
+    assert json.loads(f["P3"].read_text())["version"] == 3
     f["room"] = root / "room.txt"
     f["room"].write_text(ROOM)
     f["deep"] = root / "deep.json"
@@ -328,7 +335,7 @@ READERS = {
 
 
 @pytest.mark.parametrize("reader", sorted(READERS))
-@pytest.mark.parametrize("source", ["E", "P", "P2", "F"])
+@pytest.mark.parametrize("source", ["E", "P", "P2", "P3", "F"])
 @given(data=st.data())
 def test_every_reader_reads_or_refuses_in_one_line(files, reader, source, data):
     original = files["originals"][files[source].name]

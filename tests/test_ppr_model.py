@@ -121,8 +121,9 @@ def _good() -> dict:
 
 BAD = [
     (lambda o: o.update(format="ppr-episodes"), "format"),
-    (lambda o: o.update(version=3), "version"),
+    (lambda o: o.update(version=4), "version"),
     (lambda o: o.update(version=2), "version 2"),  # a version-1 body under version 2: no observation_rows
+    (lambda o: o.update(version=3), "version 3"),
     (lambda o: o.pop("m_oa"), "m_oa"),
     (lambda o: o.update(core_tests=[[[0, 0]], []]), "core test 0"),
     (lambda o: o.update(core_tests=[[], [[7, 0]]]), "out of range"),
@@ -223,6 +224,107 @@ def test_malformed_version_2_files_are_rejected_with_the_file_and_key(tmp_path, 
         PPRModel.load(path)
     message = str(info.value)
     assert str(path) in message and word in message and "\n" not in message
+
+
+def _packed_model() -> PPRModel:
+    """A model of 20 core tests whose m_oaq is mostly zeros, as the block-diagonal one of groups
+    of episodes learned apart is: 3 x 3 x 20 x 20 = 3600 numbers."""
+    rng = np.random.default_rng(7)
+    n = 20
+    m_oaq = np.zeros((3, 3, n, n))
+    m_oaq[:, :, :, :6] = rng.random((3, 3, n, 6)) / 6
+    m_oaq[1, 2, 4, 3] = 1e-300  # the tiniest and the largest numbers come back bit for bit
+    m_oaq[2, 0, 5, 1] = 1e300
+    tests = [[]] + [[(i % 3, i // 3 % 3)] * (1 + i // 9) for i in range(n - 1)]
+    return PPRModel(OBS, ACTS, tests, np.linspace(1.0, 0.1, n), m_oaq[:, :, 0], m_oaq)
+
+
+def test_large_arrays_are_packed_as_version_3_and_read_back_exactly(tmp_path, monkeypatch):
+    """Past ``MAX_TEXT_NUMBERS`` an array is packed (float64 bytes, shuffled, zlib, base64): the
+    model reads back bit for bit and predicts the same, in a fraction of the text's bytes."""
+    import learning.ppr as ppr
+
+    model = _packed_model()
+    text = model.to_json()
+    assert text["version"] == 1 and isinstance(text["m_oaq"], list)  # 3600 numbers: text
+    monkeypatch.setattr(ppr, "MAX_TEXT_NUMBERS", 200)
+    obj = model.to_json()
+    assert obj["version"] == 3 and obj["observation_rows"] == [0, 1, 2]
+    assert obj["m_oaq"]["encoding"] == "float64-shuffle-zlib-base64" and obj["m_oaq"]["shape"] == [3, 3, 20, 20]
+    assert isinstance(obj["m_oa"], list)  # 180 numbers: text still
+    assert len(json.dumps(obj["m_oaq"])) < len(json.dumps(text["m_oaq"])) / 2
+    path = tmp_path / "m.json"
+    model.save(path)
+    back = PPRModel.load(path)
+    for arr in ("initial", "m_oa", "m_oaq"):
+        assert np.array_equal(getattr(back, arr), getattr(model, arr))
+    episode = np.random.default_rng(1).integers(3, size=(300, 2))
+    assert np.array_equal(back.predict_episode(episode), model.predict_episode(episode))
+    monkeypatch.setattr(ppr, "MAX_TEXT_NUMBERS", 10)  # m_oa packed too
+    obj = model.to_json()
+    assert isinstance(obj["m_oa"], dict)
+    back = PPRModel.from_json(json.loads(json.dumps(obj)))
+    assert np.array_equal(back.m_oaq, model.m_oaq) and np.array_equal(back.m_oa, model.m_oa)
+
+
+def _repacked(o: dict, key: str, array: np.ndarray) -> None:
+    from learning.fileio import pack_array
+
+    o[key] = pack_array(array)
+
+
+def _zlib_of(raw: bytes) -> str:
+    import base64
+    import zlib
+
+    return base64.b64encode(zlib.compress(raw)).decode()
+
+
+BAD_V3 = [
+    (lambda o: o["m_oaq"].update(encoding="float32-zlib"), "encoding 'float32-zlib'"),
+    (lambda o: o["m_oaq"].pop("data"), "packed array"),
+    (lambda o: o["m_oaq"].update(extra=1), "packed array"),
+    (lambda o: o["m_oaq"].update(shape=[3, 3, 20]), "got the shape [3, 3, 20]"),
+    (lambda o: o["m_oaq"].update(shape=[3, 3, 20, 20.0]), "got the shape"),
+    (lambda o: o["m_oaq"].update(data=17), "base64 text"),
+    (lambda o: o["m_oaq"].update(data="not base64!"), "not base64"),
+    (lambda o: o["m_oaq"].update(data="AAAA"), "not zlib"),
+    (lambda o: o["m_oaq"].update(data=_zlib_of(bytes(8 * 3599))), "3,600 numbers"),  # one short
+    (lambda o: o["m_oaq"].update(data=_zlib_of(bytes(8 * 3601))), "or more"),  # one too many
+    (lambda o: o["m_oaq"].update(data=o["m_oaq"]["data"][:-40]), "m_oaq"),  # cut off
+    (lambda o: _repacked(o, "m_oaq", np.where(np.arange(3600).reshape(3, 3, 20, 20) == 1234, np.inf,
+                                              np.asarray(_packed_model().m_oaq))), "m_oaq[1][0][1][14]"),
+    (lambda o: o["m_oaq"].update(data=_zlib_of(bytes(8))), "m_oaq"),
+    (lambda o: o.update(version=2), "m_oaq"),  # a packed array is version 3's alone
+    (lambda o: _repacked(o, "m_oa", np.asarray(_packed_model().m_oa)[:2]), "row 2"),  # packed, a row short
+    (lambda o: o.update(m_oa={"shape": "x"}), "m_oa"),
+]
+
+
+@pytest.mark.parametrize("spoil, word", BAD_V3)
+def test_malformed_version_3_files_are_rejected_with_the_file_and_key(tmp_path, monkeypatch, spoil, word):
+    import learning.ppr as ppr
+
+    monkeypatch.setattr(ppr, "MAX_TEXT_NUMBERS", 200)
+    obj = _packed_model().to_json()
+    spoil(obj)
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(obj))
+    with pytest.raises(UserInputError) as info:
+        PPRModel.load(path)
+    message = str(info.value)
+    assert str(path) in message and word in message and "\n" not in message
+
+
+def test_a_packed_array_may_not_claim_more_numbers_than_a_file_holds(tmp_path):
+    """A zlib stream of zeros is tiny whatever its length: the shape is checked against the file
+    limit before anything is unpacked, so a small file cannot take the memory of a huge one."""
+    from learning.fileio import MAX_PACKED_NUMBERS, unpack_array
+
+    side = int(np.sqrt(MAX_PACKED_NUMBERS / 9)) + 1
+    raw = {"encoding": "float64-shuffle-zlib-base64", "shape": [3, 3, side, side], "data": _zlib_of(bytes(8))}
+    with pytest.raises(UserInputError, match="more than a project file may hold"):
+        unpack_array(tmp_path / "m.json", raw, "m_oaq", (3, 3, side, side), "R x |A| x N x N")
 
 
 def test_unreadable_model_files(tmp_path):
