@@ -51,11 +51,15 @@ MERGE_ALPHAS = (1e-2, 1e-3, 1e-4, 1e-5, 1e-6)
 #: (|O| |A| N^2; about 5 MB of ppr-model JSON).
 MAX_MERGED_PARAMETERS = 250_000
 #: The context controller's PPR (:class:`ContextCandidate`) is cut to the core tests that keep
-#: its stored parameters (observation blocks written, docs/spec.md, times |A| N^2) within this:
-#: about 13 MB of ppr-model JSON, within the 20 MB a model file may take. Groups of episodes
-#: learned apart share it in proportion to their steps, the smallest first, each passing on what
-#: it does not use, so the whole model keeps to it (docs/ppr.md, "The context budget").
-MAX_CONTEXT_PARAMETERS = 500_000
+#: its stored parameters (observation blocks written, docs/spec.md, times |A| N^2) within this.
+#: Where the groups keep the context controller, a model's nonzero numbers are at most these (an
+#: observation's rows are nonzero only in its own group's block, the others' are zeros), so its
+#: file keeps within the 20 MB a model file may take even where no number compresses: 8 bytes
+#: each as packed base64 text is 10.7 bytes, 15.3 MB (version 3, docs/spec.md; 9.5 to 13.1 MB
+#: packed on the whole route at 40 repetitions). Groups of episodes learned apart share
+#: it in proportion to their steps, the smallest first, each passing on what it does not use, so
+#: the whole model keeps to it (docs/ppr.md, "The context budget").
+MAX_CONTEXT_PARAMETERS = 1_500_000
 #: Where discovery proposes one core test, the context controller must beat the per-observation
 #: counts by this many standard errors of the per-step difference summed over five folds (a
 #: one-sided level of about 0.1%; :class:`ContextCandidate`). On 256 reactive training sets the
