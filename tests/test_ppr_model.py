@@ -99,20 +99,25 @@ def test_out_of_range_ids_are_errors():
         model.update(0, 5)
 
 
-def test_file_round_trip_predicts_exactly_the_same(tmp_path):
-    rng = np.random.default_rng(2)
-    m_oa = rng.random((3, 3, 2)) / 3
-    m_oaq = rng.random((3, 3, 2, 2)) / 3
-    m_oaq[:, :, 0] = m_oa
-    model = PPRModel(OBS, ACTS, [[], [(2, 1)]], [1.0, 0.123456789012345678], m_oa, m_oaq)
+def _assert_read_back_exactly(tmp_path, model: PPRModel, seed: int) -> None:
+    """``model`` saved and loaded holds bit-identical arrays and predicts the same."""
     path = tmp_path / "m.json"
     model.save(path)
     back = PPRModel.load(path)
     assert back.core_tests == model.core_tests
     for arr in ("initial", "m_oa", "m_oaq"):
         assert np.array_equal(getattr(back, arr), getattr(model, arr))
-    episode = rng.integers(3, size=(300, 2))
+    episode = np.random.default_rng(seed).integers(3, size=(300, 2))
     assert np.array_equal(back.predict_episode(episode), model.predict_episode(episode))
+
+
+def test_file_round_trip_predicts_exactly_the_same(tmp_path):
+    rng = np.random.default_rng(2)
+    m_oa = rng.random((3, 3, 2)) / 3
+    m_oaq = rng.random((3, 3, 2, 2)) / 3
+    m_oaq[:, :, 0] = m_oa
+    model = PPRModel(OBS, ACTS, [[], [(2, 1)]], [1.0, 0.123456789012345678], m_oa, m_oaq)
+    _assert_read_back_exactly(tmp_path, model, 2)
 
 
 def _good() -> dict:
@@ -140,9 +145,8 @@ BAD = [
 ]
 
 
-@pytest.mark.parametrize("spoil, word", BAD)
-def test_malformed_model_files_are_rejected_with_the_file_and_key(tmp_path, spoil, word):
-    obj = _good()
+def _assert_refused(tmp_path, obj: dict, spoil, word: str) -> None:
+    """``obj`` spoiled and written is refused in one line naming the file and ``word``."""
     spoil(obj)
     path = tmp_path / "bad.json"
     path.write_text(json.dumps(obj))  # NaN is written as the token NaN, which json reads back
@@ -150,6 +154,12 @@ def test_malformed_model_files_are_rejected_with_the_file_and_key(tmp_path, spoi
         PPRModel.load(path)
     message = str(info.value)
     assert str(path) in message and word in message and "\n" not in message
+
+
+@pytest.mark.parametrize("spoil, word", BAD)
+def test_malformed_model_files_are_rejected_with_the_file_and_key(tmp_path, spoil, word):
+    obj = _good()
+    _assert_refused(tmp_path, obj, spoil, word)
 
 
 def _shared_model() -> PPRModel:
@@ -167,13 +177,7 @@ def test_shared_observations_are_written_once_as_version_2(tmp_path):
     obj = model.to_json()
     assert obj["version"] == 2 and obj["observation_rows"] == [0, 1, 2, 1]
     assert len(obj["m_oa"]) == len(obj["m_oaq"]) == 3
-    path = tmp_path / "m.json"
-    model.save(path)
-    back = PPRModel.load(path)
-    for arr in ("initial", "m_oa", "m_oaq"):
-        assert np.array_equal(getattr(back, arr), getattr(model, arr))
-    episode = np.random.default_rng(0).integers(3, size=(300, 2))
-    assert np.array_equal(back.predict_episode(episode), model.predict_episode(episode))
+    _assert_read_back_exactly(tmp_path, model, 0)
     assert two_test_model().to_json()["version"] == 1
 
 
@@ -217,13 +221,7 @@ BAD_V2 = [
 @pytest.mark.parametrize("spoil, word", BAD_V2)
 def test_malformed_version_2_files_are_rejected_with_the_file_and_key(tmp_path, spoil, word):
     obj = _shared_model().to_json()
-    spoil(obj)
-    path = tmp_path / "bad.json"
-    path.write_text(json.dumps(obj))
-    with pytest.raises(UserInputError) as info:
-        PPRModel.load(path)
-    message = str(info.value)
-    assert str(path) in message and word in message and "\n" not in message
+    _assert_refused(tmp_path, obj, spoil, word)
 
 
 def _packed_model() -> PPRModel:
@@ -253,13 +251,7 @@ def test_large_arrays_are_packed_as_version_3_and_read_back_exactly(tmp_path, mo
     assert obj["m_oaq"]["encoding"] == "float64-shuffle-zlib-base64" and obj["m_oaq"]["shape"] == [3, 3, 20, 20]
     assert isinstance(obj["m_oa"], list)  # 180 numbers: text still
     assert len(json.dumps(obj["m_oaq"])) < len(json.dumps(text["m_oaq"])) / 2
-    path = tmp_path / "m.json"
-    model.save(path)
-    back = PPRModel.load(path)
-    for arr in ("initial", "m_oa", "m_oaq"):
-        assert np.array_equal(getattr(back, arr), getattr(model, arr))
-    episode = np.random.default_rng(1).integers(3, size=(300, 2))
-    assert np.array_equal(back.predict_episode(episode), model.predict_episode(episode))
+    _assert_read_back_exactly(tmp_path, model, 1)
     monkeypatch.setattr(ppr, "MAX_TEXT_NUMBERS", 10)  # m_oa packed too
     obj = model.to_json()
     assert isinstance(obj["m_oa"], dict)
@@ -307,13 +299,7 @@ def test_malformed_version_3_files_are_rejected_with_the_file_and_key(tmp_path, 
 
     monkeypatch.setattr(ppr, "MAX_TEXT_NUMBERS", 200)
     obj = _packed_model().to_json()
-    spoil(obj)
-    path = tmp_path / "bad.json"
-    path.write_text(json.dumps(obj))
-    with pytest.raises(UserInputError) as info:
-        PPRModel.load(path)
-    message = str(info.value)
-    assert str(path) in message and word in message and "\n" not in message
+    _assert_refused(tmp_path, obj, spoil, word)
 
 
 def test_a_packed_array_may_not_claim_more_numbers_than_a_file_holds(tmp_path):
