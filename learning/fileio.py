@@ -422,15 +422,19 @@ def unpack_array(path: Any, raw: Any, key: str, shape: tuple[int, ...], dims: st
         packed = base64.b64decode(raw["data"], validate=True)
         unpacker = zlib.decompressobj()
         shuffled = unpacker.decompress(packed, 8 * count + 1)  # never more than the shape holds
-        complete = unpacker.eof and not unpacker.unused_data
     except (binascii.Error, ValueError):
         raise UserInputError(f"{where}: \"data\" is not base64 text") from None
     except zlib.error as exc:
         raise UserInputError(f"{where}: \"data\" is not zlib-compressed ({exc})") from None
-    if len(shuffled) != 8 * count or not complete:
-        raise UserInputError(f"{where}: \"data\" does not hold the {count:,} numbers of its shape "
-                             f"({len(shuffled):,} bytes unpacked{'' if complete else ' or more'}, "
-                             f"expected {8 * count:,})")
+    numbers = f"the {count:,} numbers of its shape"
+    if len(shuffled) > 8 * count:
+        raise UserInputError(f"{where}: \"data\" holds more than {numbers}")
+    if not unpacker.eof:
+        raise UserInputError(f"{where}: \"data\" is cut off (its zlib stream ends early)")
+    if unpacker.unused_data:
+        raise UserInputError(f"{where}: \"data\" has bytes after its zlib stream")
+    if len(shuffled) != 8 * count:
+        raise UserInputError(f"{where}: \"data\" holds {len(shuffled):,} bytes, not the {8 * count:,} of {numbers}")
     values = np.frombuffer(shuffled, dtype=np.uint8).reshape(8, count).T.copy().view("<f8").reshape(shape)
     bad = np.argwhere(~np.isfinite(values))
     if len(bad):

@@ -36,7 +36,8 @@ FORMAT = "ppr-model"
 #: is version 2 with its large arrays packed (:func:`learning.fileio.pack_array`).
 VERSIONS = (1, 2, 3)
 #: Writers pack an array of more numbers than this (version 3): past it nobody reads the numbers
-#: by eye, and as text a number takes 4 to 24 bytes, a zero as many as any (docs/spec.md).
+#: by eye, and as text a number takes 4 to 24 bytes, a zero no fewer than 4, where packed zeros
+#: take almost nothing (docs/spec.md).
 MAX_TEXT_NUMBERS = 2**16
 #: Below this the denominator Pr(o a | h) of eq. 4 counts as zero (docs/spec.md section 4).
 DENOMINATOR_FLOOR = 1e-9

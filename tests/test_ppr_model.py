@@ -265,11 +265,18 @@ def _repacked(o: dict, key: str, array: np.ndarray) -> None:
     o[key] = pack_array(array)
 
 
-def _zlib_of(raw: bytes) -> str:
+def _zlib_of(raw: bytes, tail: bytes = b"") -> str:
     import base64
     import zlib
 
-    return base64.b64encode(zlib.compress(raw)).decode()
+    return base64.b64encode(zlib.compress(raw) + tail).decode()
+
+
+def _cut_off(data: str) -> str:
+    """Packed ``data`` whose zlib stream lost its last 20 bytes (still whole base64)."""
+    import base64
+
+    return base64.b64encode(base64.b64decode(data)[:-20]).decode()
 
 
 BAD_V3 = [
@@ -281,9 +288,11 @@ BAD_V3 = [
     (lambda o: o["m_oaq"].update(data=17), "base64 text"),
     (lambda o: o["m_oaq"].update(data="not base64!"), "not base64"),
     (lambda o: o["m_oaq"].update(data="AAAA"), "not zlib"),
-    (lambda o: o["m_oaq"].update(data=_zlib_of(bytes(8 * 3599))), "3,600 numbers"),  # one short
-    (lambda o: o["m_oaq"].update(data=_zlib_of(bytes(8 * 3601))), "or more"),  # one too many
-    (lambda o: o["m_oaq"].update(data=o["m_oaq"]["data"][:-40]), "m_oaq"),  # cut off
+    (lambda o: o["m_oaq"].update(data=_zlib_of(bytes(8 * 3599))), "not the 28,800 of the 3,600 numbers"),
+    (lambda o: o["m_oaq"].update(data=_zlib_of(bytes(8 * 3601))), "more than the 3,600 numbers"),
+    (lambda o: o["m_oaq"].update(data=_cut_off(o["m_oaq"]["data"])), "cut off"),
+    (lambda o: o["m_oaq"].update(data=_zlib_of(bytes(8 * 3600), b"tail")), "bytes after its zlib stream"),
+    (lambda o: o["m_oaq"].update(data=o["m_oaq"]["data"][:-2]), "not base64"),
     (lambda o: _repacked(o, "m_oaq", np.where(np.arange(3600).reshape(3, 3, 20, 20) == 1234, np.inf,
                                               np.asarray(_packed_model().m_oaq))), "m_oaq[1][0][1][14]"),
     (lambda o: o["m_oaq"].update(data=_zlib_of(bytes(8))), "m_oaq"),
