@@ -107,16 +107,19 @@ class PPRModel(PolicyModel):
 
     ``core_tests[i]`` is a list of ``(o, a)`` steps (``core_tests[0] == []``), ``initial`` is
     Pr(Q | empty history), ``m_oa`` has shape ``(|O|, |A|, N)`` and ``m_oaq`` ``(|O|, |A|, N, N)``
-    with ``m_oaq[o, a, 0] == m_oa[o, a]``.
+    with ``m_oaq[o, a, 0] == m_oa[o, a]``. The model copies the arrays, unless ``copy=False``:
+    then it takes float64 arrays as they are, for a caller that made them for it (the learners'
+    models of a whole route hold hundreds of MB, and each copy costs its time and its memory).
     """
 
-    def __init__(self, observations, actions, core_tests, initial, m_oa, m_oaq) -> None:
+    def __init__(self, observations, actions, core_tests, initial, m_oa, m_oaq, *, copy: bool = True) -> None:
         self.observations = list(observations)
         self.actions = list(actions)
         self.core_tests = [[(int(o), int(a)) for o, a in q] for q in core_tests]
+        as_array = np.array if copy else np.asarray
         self.initial = np.array(initial, dtype=np.float64)
-        self.m_oa = np.array(m_oa, dtype=np.float64)
-        self.m_oaq = np.array(m_oaq, dtype=np.float64)
+        self.m_oa = as_array(m_oa, dtype=np.float64)
+        self.m_oaq = as_array(m_oaq, dtype=np.float64)
         n_obs, n_act, n = len(self.observations), len(self.actions), len(self.core_tests)
         if n == 0 or self.core_tests[0]:
             raise ValueError("core_tests[0] must be the empty test")

@@ -75,4 +75,4 @@ def block_diagonal(models: list[PPRModel], groups: list[EpisodeSet]) -> PPRModel
         obs = np.flatnonzero(owner == k)
         m_oaq[np.ix_(obs, np.arange(n_act), idx[k], idx[k])] = m.m_oaq[obs]
     tests = [[]] + [t for m in models for t in m.core_tests[1:]]
-    return PPRModel(first.observations, first.actions, tests, initial, m_oaq[:, :, 0].copy(), m_oaq)
+    return PPRModel(first.observations, first.actions, tests, initial, m_oaq[:, :, 0].copy(), m_oaq, copy=False)

@@ -201,7 +201,7 @@ def linear_to_ppr(lin: LinearPolicy, tol: float = TOLERANCE, max_core_tests: int
 def _expand(tests, initial, m_oa, m_oaq, used, mapping, observations, actions) -> PPRModel:
     """The PPR in the full vocabulary from one over compact ids (the last compact id: unseen)."""
     full_tests = [[(int(used[o]), int(a)) for o, a in t] for t in tests]
-    return PPRModel(observations, actions, full_tests, initial, m_oa[mapping], m_oaq[mapping])
+    return PPRModel(observations, actions, full_tests, initial, m_oa[mapping], m_oaq[mapping], copy=False)
 
 
 def _reachable_basis(n_obs: int, n_act: int, x0: np.ndarray, apply, tol: float = TOLERANCE) -> np.ndarray:
