@@ -390,3 +390,15 @@ def test_predict_episodes_runs_all_episodes_at_once_with_the_same_numbers():
         model.predict_episodes([np.array([[0, 0], [3, 1]])])
     with pytest.raises(ValueError, match="action id -1"):
         model.predict_episodes([np.array([[0, -1]])])
+
+
+def test_the_model_copies_its_arrays_unless_told_not_to():
+    """By default a model owns copies (a caller's later change does not reach it); with
+    ``copy=False`` it takes the float64 arrays it is given, as the learners give theirs."""
+    source = two_test_model()
+    m_oa, m_oaq = source.m_oa.copy(), source.m_oaq.copy()
+    owned = PPRModel(OBS, ACTS, source.core_tests, source.initial, m_oa, m_oaq)
+    taken = PPRModel(OBS, ACTS, source.core_tests, source.initial, m_oa, m_oaq, copy=False)
+    assert taken.m_oaq is m_oaq and taken.m_oa is m_oa
+    m_oaq[0, 0, 1, 1] = 0.25
+    assert owned.m_oaq[0, 0, 1, 1] == source.m_oaq[0, 0, 1, 1] != 0.25
