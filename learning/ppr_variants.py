@@ -650,16 +650,6 @@ class ContextController:
             np.add.at(out, s, w[alive])
             state[alive] = self.next[s, steps[rows, 0] * self.n_act + steps[rows, 1]]
         return out
-        lengths = np.array([len(e) for e in episodes])
-        steps = np.concatenate(episodes).astype(np.int64)
-        begin = np.concatenate([[0], np.cumsum(lengths)[:-1]])
-        state = np.full(len(episodes), self.start, dtype=np.int64)
-        for t in range(int(lengths.max())):
-            alive = np.flatnonzero(lengths > t)
-            s, rows = state[alive], begin[alive] + t
-            np.add.at(out, s, 1.0)
-            state[alive] = self.next[s, steps[rows, 0] * self.n_act + steps[rows, 1]]
-        return out
 
 
 # --------------------------------------------------------- episodes told apart by their first step
@@ -821,7 +811,8 @@ class ContextPPRLearner:
         n_act = data.n_actions
         first = table.begin[:-1]  # each distinct episode's first step (no episode is empty)
         code = table.obs[first] * n_act + table.act[first]
-        per_code = np.bincount(code, weights=copies.sum(axis=1))
+        episodes = copies.sum(axis=1)  # each distinct episode's copies over all the folds
+        per_code = np.bincount(code, weights=episodes)
         classes = np.flatnonzero(per_code >= FIRST_STEP_MIN_EPISODES)
         if len(classes) < 2:
             return
@@ -840,7 +831,7 @@ class ContextPPRLearner:
             units = np.array([u for u in held[f] if per_code[code[u]] >= FIRST_STEP_MIN_EPISODES], dtype=np.int64)
             if not len(units):
                 continue
-            others = copies.sum(axis=1) - copies[:, f]
+            others = episodes - copies[:, f]
             one = after_first(total - table.counts(copies[:, f]), units, copies[:, f])
             own = np.zeros(len(units))
             for c in classes.tolist():

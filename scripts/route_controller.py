@@ -83,19 +83,11 @@ def main(argv: list[str] | None = None) -> int:
     from learning.ppr_refine import refine
     from learning.ppr_variants import ContextPPRLearner
     from sim.floor import route_floor, segment_models
-    from sim.maps import load_route
     from sim.rollout import pathfinding_protocol
-    from wheelchair_ppr.experiments.common import default_world
+    from wheelchair_ppr.commands.common import load_world
     from wheelchair_ppr.experiments.pathfinding import segment_test
 
-    if args.map is None:
-        world = default_world()
-    else:
-        from sim.maps import load_map
-        from sim.world import GridWorld
-
-        world = GridWorld(load_map(args.map))
-    route = load_route(world.map, world.map.path)
+    world, route = load_world(args.map, with_route=True)  # None: the shipped map
     whole = route_floor(segment_models(world, route))
     names = route.names()[:-1]  # A..E; E -> F is a group of its own
     rows: dict[str, list[list[float]]] = {}
